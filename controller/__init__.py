@@ -1,0 +1,1 @@
+"""voxplore controller package."""

@@ -1,0 +1,1 @@
+"""voxplore hardware package."""

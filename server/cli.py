@@ -1,0 +1,74 @@
+"""The `voxplore` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+
+def simulate(args: argparse.Namespace) -> int:
+    """Run the benchmark block for a while and print what it did."""
+    from sim import advance, build_model, centre_of_mass, initial_state
+    from sim.errors import SimulationDiverged
+    from sim.scenes import benchmark_block, benchmark_wave
+
+    model = build_model(benchmark_block(tuple(args.shape)))
+    state = initial_state(model)
+    print(
+        f"benchmark block {args.shape[0]}x{args.shape[1]}x{args.shape[2]}: "
+        f"{model.voxel_count} voxels, {model.link_count} links, dt = {model.dt_s:.4g} s"
+    )
+    start = centre_of_mass(model, state)
+    started = time.perf_counter()
+    try:
+        for second in range(1, int(args.seconds) + 1):
+            advance(model, state, benchmark_wave(), 1.0)
+            com = centre_of_mass(model, state)
+            print(f"  t = {second:3d} s   centre of mass x = {com[0] * 100:+7.3f} cm")
+    except SimulationDiverged as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    wall = time.perf_counter() - started
+    travel = centre_of_mass(model, state)[0] - start[0]
+    print(
+        f"crawled {travel * 100:+.2f} cm along x in {int(args.seconds)} simulated s "
+        f"({wall:.2f} s wall, including compilation on a first run)"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every `voxplore` sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="voxplore", description="Self-organised locomotion of soft voxel robots."
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    sim_cmd = commands.add_parser("simulate", help="run the benchmark block and print its travel")
+    sim_cmd.add_argument("--seconds", type=_positive_int, default=5, help="simulated seconds")
+    sim_cmd.add_argument(
+        "--shape", type=_positive_int, nargs=3, default=[12, 3, 2], metavar=("NX", "NY", "NZ")
+    )
+    sim_cmd.set_defaults(run=simulate)
+    return parser
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{value} must be positive")
+    return value
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `voxplore` console script."""
+    args = build_parser().parse_args(argv)
+    return args.run(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,196 @@
+"""`advance(model, state, control, duration)`: all substeps of one control interval in one call.
+
+Each substep reads top to bottom as its stages: actuation (rest sizes) → link forces → per-voxel
+loads, contact, friction and integration → sensor samples. The whole interval runs inside one
+`@njit(nogil=True)` kernel, so there is no Python per substep and the GIL is released for the
+interval. After the call the state is checked; a non-finite or exploding state raises
+`SimulationDiverged`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from sim.control import Control
+from sim.errors import SimulationDiverged
+from sim.kernels.actuation import update_rest_scale
+from sim.kernels.links import STRAIN_LIMIT, link_forces, link_forces_parallel
+from sim.kernels.sensors import record_sample, total_momentum
+from sim.kernels.voxels import integrate_voxels, integrate_voxels_parallel
+from sim.model import VoxelModel
+from sim.state import VoxelState
+
+# Kernel status codes.
+OK, STRAIN_EXCEEDED = 0, 1
+
+# Position magnitude (in voxel sizes) beyond which a state counts as exploded.
+POSITION_LIMIT_VOXELS = 1e6
+
+
+class Samples(NamedTuple):
+    """Sensor samples taken during one `advance` call. s samples, c cells.
+
+    Attributes:
+        time_s (s,): simulated time of each sample.
+        com_position_m (s, 3): centre of mass.
+        acceleration_m_s2 (s, 3): accelerometer reading (specific force, gravity included, so
+            +9.81 along the body's up axis at rest) in the sensor voxel's frame.
+        cell_strain (s, c): geometric strain of each cell.
+    """
+
+    time_s: np.ndarray
+    com_position_m: np.ndarray
+    acceleration_m_s2: np.ndarray
+    cell_strain: np.ndarray
+
+
+class _Buffers(NamedTuple):
+    link_force_neg: np.ndarray
+    link_moment_neg: np.ndarray
+    link_moment_pos: np.ndarray
+    link_strain: np.ndarray
+    cell_scale: np.ndarray
+
+
+def _interval_kernel(link_stage, voxel_stage):
+    """The kernel of one interval, built on serial or parallel stage functions (compiled lazily:
+    a serial run never pays for compiling the parallel variant)."""
+
+    def substeps(model, state, control, buffers, count, every, samples):
+        dt = model.dt_s
+        start = state.time_s[0]
+        momentum = total_momentum(model, state)
+        row = 0
+        for step in range(count):
+            now = start + step * dt
+            update_rest_scale(
+                model, control, now - start, now, buffers.cell_scale, state.voxel_rest_scale
+            )
+            if link_stage(model, state, buffers):
+                state.time_s[0] = now
+                return STRAIN_EXCEEDED
+            voxel_stage(model, state, buffers, dt)
+            state.time_s[0] = start + (step + 1) * dt
+            if every > 0 and (step + 1) % every == 0 and row < samples[0].shape[0]:
+                momentum = record_sample(model, state, row, momentum, every * dt, samples)
+                row += 1
+        return OK
+
+    return njit(cache=True, nogil=True)(substeps)
+
+
+_substeps_serial = _interval_kernel(link_forces, integrate_voxels)
+_substeps_parallel = _interval_kernel(link_forces_parallel, integrate_voxels_parallel)
+
+
+def kernel_control(control: Control, cell_count: int) -> Control:
+    """The control with every optional array filled in and every field typed for the kernel."""
+    zeros = np.zeros(cell_count)
+    start = np.asarray(control.cell_scale_start, dtype=np.float64)
+    target = np.asarray(control.cell_scale_target, dtype=np.float64)
+    for name, values in (("cell_scale_start", start), ("cell_scale_target", target)):
+        if values.shape != (cell_count,):
+            raise ValueError(f"control.{name} must have one value per cell ({cell_count})")
+        if not np.all(np.isfinite(values)) or np.any(values <= 0):
+            raise ValueError(f"control.{name} must hold finite rest scales > 0, got {values}")
+    wave = zeros if control.cell_wave_amplitude is None else control.cell_wave_amplitude
+    phase = zeros if control.cell_wave_phase_rad is None else control.cell_wave_phase_rad
+    return Control(
+        start,
+        target,
+        float(control.ramp_duration_s),
+        np.asarray(wave, dtype=np.float64).reshape(cell_count),
+        np.asarray(phase, dtype=np.float64).reshape(cell_count),
+        float(control.wave_frequency_hz),
+        float(control.temperature_amplitude_c),
+        float(control.temperature_period_s),
+    )
+
+
+def substep_count(model: VoxelModel, duration_s: float) -> int:
+    """Number of time steps that cover `duration_s` (rounded to the nearest, at least 1)."""
+    return max(1, round(duration_s / model.dt_s))
+
+
+def advance(
+    model: VoxelModel,
+    state: VoxelState,
+    control: Control,
+    duration_s: float,
+    sample_interval_s: float | None = None,
+    parallel: bool = False,
+) -> Samples:
+    """Advance `state` in place by `duration_s` of simulated time under `control`.
+
+    Args:
+        model: the robot.
+        state: updated in place.
+        control: the cells' rest sizes over this interval.
+        duration_s: simulated time to advance (s); rounded to whole time steps.
+        sample_interval_s: take a sensor sample every this many seconds (rounded to whole time
+            steps); None for no samples.
+        parallel: run links and voxels on all numba threads (deterministic: each link and each
+            voxel writes only its own row).
+
+    Returns:
+        The sensor samples of the interval.
+
+    Raises:
+        SimulationDiverged: the state became non-finite or exploded; the state is left as it was
+            at detection, for inspection.
+    """
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
+    substeps = substep_count(model, duration_s)
+    every = 0
+    rows = 0
+    if sample_interval_s is not None:
+        if not (math.isfinite(sample_interval_s) and sample_interval_s > 0):
+            raise ValueError(f"sample_interval_s must be > 0, got {sample_interval_s!r}")
+        every = max(1, round(sample_interval_s / model.dt_s))
+        rows = substeps // every
+    cells = model.cell_count
+    samples = Samples(
+        np.zeros(rows), np.zeros((rows, 3)), np.zeros((rows, 3)), np.zeros((rows, cells))
+    )
+    links = model.link_count
+    buffers = _Buffers(
+        np.zeros((links, 3)),
+        np.zeros((links, 3)),
+        np.zeros((links, 3)),
+        np.zeros(links),
+        np.zeros(cells),
+    )
+    kernel = _substeps_parallel if parallel else _substeps_serial
+    status = kernel(
+        model, state, kernel_control(control, cells), buffers, substeps, every, tuple(samples)
+    )
+    check_state(model, state, status)
+    return samples
+
+
+def check_state(model: VoxelModel, state: VoxelState, status: int = OK) -> None:
+    """Raise `SimulationDiverged` if the kernel reported trouble or the state is not sane."""
+    hint = (
+        f"The time step {model.dt_s:.3g} s may be too large for the stiffest material "
+        "(lower dt_fraction, below 1), or a load or actuation too violent for the stiffness."
+    )
+    if status == STRAIN_EXCEEDED:
+        raise SimulationDiverged(
+            f"a link strain exceeded {STRAIN_LIMIT:g} or became non-finite", state.time, hint
+        )
+    for name in (
+        "voxel_position",
+        "voxel_orientation",
+        "voxel_linear_momentum",
+        "voxel_angular_momentum",
+    ):
+        if not np.all(np.isfinite(getattr(state, name))):
+            raise SimulationDiverged(f"{name} became non-finite", state.time, hint)
+    span = np.max(np.abs(state.voxel_position)) / model.voxel_size_m
+    if span > POSITION_LIMIT_VOXELS:
+        raise SimulationDiverged(f"a voxel flew {span:.3g} voxel sizes away", state.time, hint)

@@ -1,0 +1,221 @@
+"""What a voxel robot is: materials, a voxel grid, actuated cells and boundary conditions.
+
+A `RobotDescription` is plain, editable data (it is what a VoxCAD file holds). It is built once
+into an immutable `VoxelModel` (`sim.model.build_model`) that the kernels read.
+
+Grid convention (VoxCAD's): voxel (i, j, k) of the grid sits with its centre at
+(i·a, j·a, k·a) where a is `voxel_size_m`; the floor is the plane z = −a/2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from sim.errors import DescriptionError
+
+EMPTY = 0
+"""Material id of an empty grid position (material ids are 1-based palette positions)."""
+
+PASSIVE = -1
+"""Cell id of a voxel that belongs to no actuated cell."""
+
+# Fixed-degree-of-freedom bits, as in VoxCAD's `DofFixed`.
+FIX_X, FIX_Y, FIX_Z = 0x01, 0x02, 0x04
+FIX_RX, FIX_RY, FIX_RZ = 0x08, 0x10, 0x20
+FIX_TRANSLATION = FIX_X | FIX_Y | FIX_Z
+FIX_ROTATION = FIX_RX | FIX_RY | FIX_RZ
+FIX_ALL = FIX_TRANSLATION | FIX_ROTATION
+
+
+@dataclass(frozen=True)
+class Material:
+    """One material of the palette.
+
+    Attributes:
+        name: display name.
+        youngs_modulus_pa: Young's modulus E (Pa).
+        density_kg_m3: density ρ (kg/m³).
+        poisson_ratio: ν (dimensionless). Held by the data model; the engine simulates ν = 0
+            (VoxCAD's default unless volume effects are enabled), see `sim.model.build_model`.
+        cte_per_c: coefficient of thermal expansion (1/°C); used by VoxCAD thermal actuation.
+        static_friction: floor Coulomb coefficient μ_s.
+        kinetic_friction: floor Coulomb coefficient μ_k.
+        bond_damping_ratio: ζ of the links' relative motion.
+        global_damping_ratio: ζ of the drag on absolute velocity.
+        collision_damping_ratio: ζ of the floor contact's normal velocity.
+        colour_rgba: display colour, each component in [0, 1].
+    """
+
+    name: str = "material"
+    youngs_modulus_pa: float = 1e6
+    density_kg_m3: float = 1000.0
+    poisson_ratio: float = 0.0
+    cte_per_c: float = 0.0
+    static_friction: float = 0.0
+    kinetic_friction: float = 0.0
+    bond_damping_ratio: float = 1.0
+    global_damping_ratio: float = 0.0
+    collision_damping_ratio: float = 0.0
+    colour_rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
+
+    def __post_init__(self) -> None:
+        checks = {
+            "youngs_modulus_pa": self.youngs_modulus_pa > 0,
+            "density_kg_m3": self.density_kg_m3 > 0,
+            "poisson_ratio": -1.0 < self.poisson_ratio < 0.5,
+            "static_friction": self.static_friction >= 0,
+            "kinetic_friction": self.kinetic_friction >= 0,
+            "bond_damping_ratio": self.bond_damping_ratio >= 0,
+            "global_damping_ratio": self.global_damping_ratio >= 0,
+            "collision_damping_ratio": self.collision_damping_ratio >= 0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (np.isfinite(value) and ok):
+                raise DescriptionError(
+                    f"material {self.name!r}: {name} = {value!r} is out of range"
+                )
+
+
+@dataclass(frozen=True)
+class BoundaryCondition:
+    """Fixed degrees of freedom and applied loads on a region of voxels.
+
+    Attributes:
+        region: boolean grid (nx, ny, nz) selecting the voxels.
+        fixed_dof: bitmask of `FIX_*` flags; fixed DOFs hold their initial value plus the
+            prescribed displacement / rotation.
+        force_n: total force (N) spread evenly over the region's voxels.
+        moment_nm: total moment (N·m) spread evenly over the region's voxels.
+        displacement_m: prescribed displacement of the fixed translational DOFs (m).
+    """
+
+    region: np.ndarray
+    fixed_dof: int = 0
+    force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    moment_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    displacement_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Environment:
+    """The world around the robot and the integration settings.
+
+    Attributes:
+        gravity_g: gravity as a multiple of g = 9.80665 m/s², acting along −z (0 = off).
+        floor_enabled: a floor plane at z = −a/2 with contact and friction.
+        dt_fraction: time step as a fraction of the recommended (stability) step.
+        temperature_amplitude_c: VoxCAD thermal actuation amplitude (°C, relative).
+        temperature_period_s: VoxCAD thermal actuation period (s); 0 = no thermal actuation.
+    """
+
+    gravity_g: float = 1.0
+    floor_enabled: bool = True
+    dt_fraction: float = 0.9
+    temperature_amplitude_c: float = 0.0
+    temperature_period_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.dt_fraction <= 10.0 and np.isfinite(self.dt_fraction)):
+            raise DescriptionError(f"dt_fraction = {self.dt_fraction!r} must be in (0, 10]")
+        if not (np.isfinite(self.gravity_g) and self.gravity_g >= 0):
+            raise DescriptionError(f"gravity_g = {self.gravity_g!r} must be >= 0")
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """A voxel robot.
+
+    Attributes:
+        name: robot name.
+        voxel_size_m: lattice pitch a (m).
+        materials: the palette; grid value m refers to `materials[m - 1]`.
+        material_grid: int array (nx, ny, nz), 0 = empty, else a 1-based palette index.
+        cell_grid: int array (nx, ny, nz), the actuated cell of each voxel, `PASSIVE` (-1) for none.
+            Cells are numbered 0..n_cells-1; cell c is motor channel c.
+        phase_offset_grid: float array (nx, ny, nz) of VoxCAD per-voxel phase offsets (cycles),
+            or None.
+        boundary_conditions: fixed DOFs and loads.
+        environment: gravity, floor, time step settings.
+        cell_names: optional display name per cell.
+    """
+
+    name: str
+    voxel_size_m: float
+    materials: tuple[Material, ...]
+    material_grid: np.ndarray
+    cell_grid: np.ndarray | None = None
+    phase_offset_grid: np.ndarray | None = None
+    boundary_conditions: tuple[BoundaryCondition, ...] = ()
+    environment: Environment = field(default_factory=Environment)
+    cell_names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        grid = np.asarray(self.material_grid)
+        if grid.ndim != 3 or grid.size == 0:
+            raise DescriptionError(f"robot {self.name!r}: material_grid must be a 3-D array")
+        if not np.issubdtype(grid.dtype, np.integer):
+            raise DescriptionError(f"robot {self.name!r}: material_grid must hold integers")
+        if not (np.isfinite(self.voxel_size_m) and self.voxel_size_m > 0):
+            raise DescriptionError(f"robot {self.name!r}: voxel_size_m must be > 0")
+        if grid.min() < 0 or grid.max() > len(self.materials):
+            raise DescriptionError(
+                f"robot {self.name!r}: material ids must be in 0..{len(self.materials)}, "
+                f"found {grid.min()}..{grid.max()} (is a palette material missing?)"
+            )
+        if not np.any(grid > 0):
+            raise DescriptionError(f"robot {self.name!r} has no voxels")
+        for name in ("cell_grid", "phase_offset_grid"):
+            other = getattr(self, name)
+            if other is not None and np.shape(other) != grid.shape:
+                raise DescriptionError(
+                    f"robot {self.name!r}: {name} has shape {np.shape(other)}, "
+                    f"material_grid has {grid.shape}"
+                )
+        cells = self.cells
+        used = np.unique(cells[(grid > 0) & (cells >= 0)])
+        if used.size and not np.array_equal(used, np.arange(used.size)):
+            raise DescriptionError(
+                f"robot {self.name!r}: cells must be numbered 0..n-1 without gaps, found {used}"
+            )
+
+    @property
+    def cells(self) -> np.ndarray:
+        """The cell grid, all `PASSIVE` when the robot has none."""
+        if self.cell_grid is None:
+            return np.full(np.shape(self.material_grid), PASSIVE, dtype=np.int64)
+        return np.asarray(self.cell_grid)
+
+    @property
+    def voxel_count(self) -> int:
+        """Number of occupied grid positions."""
+        return int(np.count_nonzero(np.asarray(self.material_grid)))
+
+    @property
+    def cell_count(self) -> int:
+        """Number of actuated cells (motor channels)."""
+        cells = self.cells[np.asarray(self.material_grid) > 0]
+        return int(cells.max() + 1) if cells.size and cells.max() >= 0 else 0
+
+    def replace(self, **changes: object) -> RobotDescription:
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+def block(
+    shape: tuple[int, int, int],
+    material: Material | None = None,
+    voxel_size_m: float = 0.01,
+    name: str = "block",
+    environment: Environment | None = None,
+) -> RobotDescription:
+    """A solid block of one material, without cells: the test and benchmark workhorse."""
+    return RobotDescription(
+        name=name,
+        voxel_size_m=voxel_size_m,
+        materials=(material or Material(),),
+        material_grid=np.ones(shape, dtype=np.int64),
+        environment=environment or Environment(),
+    )

@@ -1,0 +1,34 @@
+"""Rest size of every voxel at a given time: the control's cell ramps and waves plus VoxCAD's
+thermal actuation (see `sim.control`)."""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def update_rest_scale(model, control, elapsed_s, time_s, cell_scale, rest_scale):
+    """Write each voxel's rest scale (size / a) into `rest_scale`; `cell_scale` is scratch (c,)."""
+    ramp = 1.0
+    if control.ramp_duration_s > 0.0:
+        ramp = min(1.0, elapsed_s / control.ramp_duration_s)
+    omega = 2.0 * math.pi * control.wave_frequency_hz
+    for cell in range(cell_scale.shape[0]):
+        start = control.cell_scale_start[cell]
+        scale = start + (control.cell_scale_target[cell] - start) * ramp
+        if control.cell_wave_amplitude[cell] != 0.0:
+            scale += control.cell_wave_amplitude[cell] * math.sin(
+                omega * time_s - control.cell_wave_phase_rad[cell]
+            )
+        cell_scale[cell] = scale
+    thermal = control.temperature_period_s > 0.0 and control.temperature_amplitude_c != 0.0
+    for voxel in range(rest_scale.shape[0]):
+        cell = model.voxel_cell[voxel]
+        scale = cell_scale[cell] if cell >= 0 else 1.0
+        if thermal and model.voxel_cte[voxel] != 0.0:
+            phase = time_s / control.temperature_period_s + model.voxel_phase_offset[voxel]
+            temperature = control.temperature_amplitude_c * math.sin(2.0 * math.pi * phase)
+            scale *= 1.0 + model.voxel_cte[voxel] * temperature
+        rest_scale[voxel] = scale

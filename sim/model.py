@@ -1,0 +1,282 @@
+"""The immutable, structure-of-arrays model the kernels read, built once from a description.
+
+Entity-prefixed names: `voxel_*` arrays have one row per voxel, `link_*` arrays one row per link.
+A link joins a voxel (its negative end) to the neighbour after it along one lattice axis (its
+positive end). Each link is a 3-D Euler–Bernoulli frame element of length a, square section a²
+(specs/physics.md §1.3).
+
+Deliberate differences from Voxelyze, and why:
+* Poisson's ratio is held by the description but simulated as ν = 0 (VoxCAD's own behaviour
+  unless volume effects are enabled); `build_model` warns when a material sets it.
+* Bond damping acts on the rates of the link's deformation measures (axial stretch rate, the two
+  ends' rotation rates relative to the link chord, twist rate) taken from the voxels' momenta,
+  rather than on finite differences of link-local positions. It needs no per-link history and
+  never damps rigid-body motion.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+
+from sim.description import FIX_ALL, RobotDescription
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+
+# Order of a voxel's six link slots in `voxel_link`: −x, +x, −y, +y, −z, +z.
+LINK_SLOTS = 6
+
+
+class VoxelModel(NamedTuple):
+    """Immutable arrays of one robot (the kernels' read-only input). n voxels, k links, c cells.
+
+    Scalars:
+        voxel_size_m: lattice pitch a (m).
+        dt_s: integration time step (m) = dt_fraction × recommended step.
+        gravity_m_s2: gravitational acceleration along −z (m/s²).
+        floor_enabled: whether the floor plane z = −a/2 exists.
+        cell_count: c, the number of actuated cells.
+        sensor_voxel: index of the voxel nearest the initial centroid (carries the accelerometer).
+        total_mass_kg: Σ voxel mass.
+    Voxel arrays:
+        voxel_grid_index (n, 3) int: lattice coordinates.
+        voxel_initial_position (n, 3) m.
+        voxel_mass (n,) kg; voxel_inertia (n,) kg·m² (cube about a central axis, m a²/6).
+        voxel_material (n,) int: 0-based palette index.
+        voxel_cell (n,) int: actuated cell, -1 for passive.
+        voxel_cte (n,) 1/°C; voxel_phase_offset (n,) cycles (VoxCAD thermal actuation).
+        voxel_floor_stiffness (n,) N/m: 2·E·a.
+        voxel_collision_damping (n,) N·s/m: 2ζ√(m·E·a).
+        voxel_global_damping (n,) N·s/m; voxel_global_rotational_damping (n,) N·m·s.
+        voxel_static_friction (n,), voxel_kinetic_friction (n,): μ_s, μ_k.
+        voxel_link (n, 6) int: link in slot (−x, +x, −y, +y, −z, +z), -1 for none.
+        voxel_fixed_dof (n,) int: `FIX_*` bitmask.
+        voxel_external_force (n, 3) N; voxel_external_moment (n, 3) N·m.
+        voxel_prescribed_displacement (n, 3) m.
+    Link arrays:
+        link_voxel_neg (k,), link_voxel_pos (k,) int: end voxels; link_axis (k,) int 0/1/2.
+        link_youngs_modulus (k,) Pa: series combination of the two materials.
+        link_area (k,) m²: a².
+        link_bending_stiffness (k,) N·m/rad: 2EI/L = E·a³/6 (k_b3).
+        link_torsion_stiffness (k,) N·m/rad: GJ/L = E·a³/12 (ν = 0).
+        link_axial_damping (k,) N·s/m; link_bending_damping (k,) N·m·s;
+        link_torsion_damping (k,) N·m·s.
+    """
+
+    voxel_size_m: float
+    dt_s: float
+    gravity_m_s2: float
+    floor_enabled: bool
+    cell_count: int
+    sensor_voxel: int
+    total_mass_kg: float
+    voxel_grid_index: np.ndarray
+    voxel_initial_position: np.ndarray
+    voxel_mass: np.ndarray
+    voxel_inertia: np.ndarray
+    voxel_material: np.ndarray
+    voxel_cell: np.ndarray
+    voxel_cte: np.ndarray
+    voxel_phase_offset: np.ndarray
+    voxel_floor_stiffness: np.ndarray
+    voxel_collision_damping: np.ndarray
+    voxel_global_damping: np.ndarray
+    voxel_global_rotational_damping: np.ndarray
+    voxel_static_friction: np.ndarray
+    voxel_kinetic_friction: np.ndarray
+    voxel_link: np.ndarray
+    voxel_fixed_dof: np.ndarray
+    voxel_external_force: np.ndarray
+    voxel_external_moment: np.ndarray
+    voxel_prescribed_displacement: np.ndarray
+    link_voxel_neg: np.ndarray
+    link_voxel_pos: np.ndarray
+    link_axis: np.ndarray
+    link_youngs_modulus: np.ndarray
+    link_area: np.ndarray
+    link_bending_stiffness: np.ndarray
+    link_torsion_stiffness: np.ndarray
+    link_axial_damping: np.ndarray
+    link_bending_damping: np.ndarray
+    link_torsion_damping: np.ndarray
+
+    @property
+    def voxel_count(self) -> int:
+        """Number of voxels n."""
+        return int(self.voxel_mass.shape[0])
+
+    @property
+    def link_count(self) -> int:
+        """Number of links k."""
+        return int(self.link_voxel_neg.shape[0])
+
+
+def series_modulus(youngs_a: np.ndarray, youngs_b: np.ndarray) -> np.ndarray:
+    """Young's modulus of two half-links in series, 2E₁E₂/(E₁+E₂) (Pa)."""
+    return 2.0 * youngs_a * youngs_b / (youngs_a + youngs_b)
+
+
+def recommended_time_step(model_or_description: VoxelModel | RobotDescription) -> float:
+    """The stability time step 1/(2π ω_max), ω_max² = max over links k_axial / min(m₁, m₂) (s).
+
+    For one material this is (a/2π)·√(ρ/E). A robot without links uses its lightest voxel on
+    its own floor spring of E·a, the same bound.
+    """
+    model = (
+        model_or_description
+        if isinstance(model_or_description, VoxelModel)
+        else build_model(model_or_description, dt_fraction=1.0)
+    )
+    if model.link_count:
+        axial = model.link_youngs_modulus * model.voxel_size_m
+        lighter = np.minimum(
+            model.voxel_mass[model.link_voxel_neg], model.voxel_mass[model.link_voxel_pos]
+        )
+        omega_sq = np.max(axial / lighter)
+    else:
+        omega_sq = np.max(model.voxel_floor_stiffness / 2.0 / model.voxel_mass)
+    return float(1.0 / (2.0 * math.pi * math.sqrt(omega_sq)))
+
+
+def build_model(description: RobotDescription, dt_fraction: float | None = None) -> VoxelModel:
+    """Build the immutable arrays of a robot; `dt_fraction` overrides the description's."""
+    grid = np.asarray(description.material_grid)
+    cells = description.cells
+    a = float(description.voxel_size_m)
+    env = description.environment
+
+    occupied = np.argwhere(grid > 0)
+    # VoxCAD's scan order: x fastest, then y, then z.
+    occupied = occupied[np.lexsort((occupied[:, 0], occupied[:, 1], occupied[:, 2]))]
+    n = occupied.shape[0]
+    index_of = -np.ones(grid.shape, dtype=np.int64)
+    index_of[tuple(occupied.T)] = np.arange(n)
+
+    materials = description.materials
+    if any(m.poisson_ratio != 0.0 for m in materials):
+        warnings.warn(
+            "Poisson's ratio is simulated as 0 (VoxCAD without volume effects)",
+            stacklevel=2,
+        )
+    voxel_material = grid[tuple(occupied.T)].astype(np.int64) - 1
+
+    def per_voxel(attribute: str) -> np.ndarray:
+        values = np.array([getattr(m, attribute) for m in materials], dtype=np.float64)
+        return values[voxel_material]
+
+    youngs = per_voxel("youngs_modulus_pa")
+    mass = per_voxel("density_kg_m3") * a**3
+    inertia = mass * a**2 / 6.0
+    stiffness_ea = youngs * a
+
+    neg, pos, axis = [], [], []
+    voxel_link = -np.ones((n, LINK_SLOTS), dtype=np.int64)
+    for direction in range(3):
+        step = np.zeros(3, dtype=np.int64)
+        step[direction] = 1
+        neighbour = occupied + step
+        inside = neighbour[:, direction] < grid.shape[direction]
+        has = np.zeros(n, dtype=bool)
+        has[inside] = index_of[tuple(neighbour[inside].T)] >= 0
+        for i in np.flatnonzero(has):
+            j = index_of[tuple(neighbour[i])]
+            link = len(neg)
+            neg.append(i)
+            pos.append(j)
+            axis.append(direction)
+            voxel_link[i, 2 * direction + 1] = link
+            voxel_link[j, 2 * direction] = link
+    link_voxel_neg = np.array(neg, dtype=np.int64)
+    link_voxel_pos = np.array(pos, dtype=np.int64)
+
+    def link_mean(values: np.ndarray) -> np.ndarray:
+        return 0.5 * (values[link_voxel_neg] + values[link_voxel_pos])
+
+    link_youngs = series_modulus(youngs[link_voxel_neg], youngs[link_voxel_pos])
+    bond_zeta = link_mean(per_voxel("bond_damping_ratio"))
+    # The two-body (reduced) mass and inertia: ζ = 1 then critically damps the link's own
+    # relative mode, and explicit integration stays stable at the recommended step.
+    link_mass = (
+        mass[link_voxel_neg] * mass[link_voxel_pos] / (mass[link_voxel_neg] + mass[link_voxel_pos])
+    )
+    link_inertia = link_mass * a**2 / 6.0
+    bending = link_youngs * a**3 / 6.0
+    torsion = link_youngs * a**3 / 12.0
+
+    voxel_fixed = np.zeros(n, dtype=np.int64)
+    force = np.zeros((n, 3))
+    moment = np.zeros((n, 3))
+    displacement = np.zeros((n, 3))
+    for condition in description.boundary_conditions:
+        region = np.asarray(condition.region, dtype=bool)
+        if region.shape != grid.shape:
+            raise ValueError(
+                f"boundary condition region has shape {region.shape}, not {grid.shape}"
+            )
+        members = index_of[region & (grid > 0)]
+        if members.size == 0:
+            continue
+        voxel_fixed[members] |= condition.fixed_dof & FIX_ALL
+        force[members] += np.asarray(condition.force_n) / members.size
+        moment[members] += np.asarray(condition.moment_nm) / members.size
+        displacement[members] = np.asarray(condition.displacement_m)
+
+    phase = (
+        np.zeros(n)
+        if description.phase_offset_grid is None
+        else np.asarray(description.phase_offset_grid, dtype=np.float64)[tuple(occupied.T)]
+    )
+    position = occupied.astype(np.float64) * a
+    centroid = np.average(position, axis=0, weights=mass)
+    sensor_voxel = int(np.argmin(np.sum((position - centroid) ** 2, axis=1)))
+
+    sqrt_m_ea = np.sqrt(mass * stiffness_ea)
+    model = VoxelModel(
+        voxel_size_m=a,
+        dt_s=1.0,
+        gravity_m_s2=float(env.gravity_g) * STANDARD_GRAVITY_M_S2,
+        floor_enabled=bool(env.floor_enabled),
+        cell_count=description.cell_count,
+        sensor_voxel=sensor_voxel,
+        total_mass_kg=float(mass.sum()),
+        voxel_grid_index=occupied.astype(np.int64),
+        voxel_initial_position=position,
+        voxel_mass=mass,
+        voxel_inertia=inertia,
+        voxel_material=voxel_material,
+        voxel_cell=cells[tuple(occupied.T)].astype(np.int64),
+        voxel_cte=per_voxel("cte_per_c"),
+        voxel_phase_offset=phase,
+        voxel_floor_stiffness=2.0 * stiffness_ea,
+        voxel_collision_damping=2.0 * per_voxel("collision_damping_ratio") * sqrt_m_ea,
+        voxel_global_damping=2.0 * per_voxel("global_damping_ratio") * sqrt_m_ea,
+        voxel_global_rotational_damping=2.0
+        * per_voxel("global_damping_ratio")
+        * np.sqrt(inertia * youngs * a**3),
+        voxel_static_friction=per_voxel("static_friction"),
+        voxel_kinetic_friction=per_voxel("kinetic_friction"),
+        voxel_link=voxel_link,
+        voxel_fixed_dof=voxel_fixed,
+        voxel_external_force=force,
+        voxel_external_moment=moment,
+        voxel_prescribed_displacement=displacement,
+        link_voxel_neg=link_voxel_neg,
+        link_voxel_pos=link_voxel_pos,
+        link_axis=np.array(axis, dtype=np.int64),
+        link_youngs_modulus=link_youngs,
+        link_area=np.full(len(neg), a * a),
+        link_bending_stiffness=bending,
+        link_torsion_stiffness=torsion,
+        link_axial_damping=2.0 * bond_zeta * np.sqrt(link_mass * link_youngs * a),
+        # Proportional to the (2, 1; 1, 2) bending matrix, with each end's diagonal term
+        # 2ζ√(I·k_b3/2) (reduced inertia I). The full 2ζ√(I·4EI/L) overdamps the rotation modes
+        # of interior voxels beyond what explicit Euler can integrate at the recommended step;
+        # with this choice ζ up to about 1.2 stays stable in a 6-connected interior (measured).
+        link_bending_damping=bond_zeta * np.sqrt(link_inertia * bending / 2.0),
+        link_torsion_damping=2.0 * bond_zeta * np.sqrt(link_inertia * torsion),
+    )
+    fraction = env.dt_fraction if dt_fraction is None else dt_fraction
+    return model._replace(dt_s=fraction * recommended_time_step(model))

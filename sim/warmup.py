@@ -1,0 +1,29 @@
+"""Compile (and cache on disk) every numba kernel once: `python -m sim.warmup`.
+
+CI runs it before the tests so that no test pays for compilation; a user never needs it (the
+first run compiles and caches by itself).
+"""
+
+from __future__ import annotations
+
+import time
+
+from sim.advance import advance
+from sim.model import build_model
+from sim.scenes import benchmark_block, benchmark_wave
+from sim.state import initial_state
+
+
+def main() -> None:
+    """Run a tiny interval through the serial and the parallel kernels."""
+    started = time.perf_counter()
+    model = build_model(benchmark_block((3, 2, 2)))
+    for parallel in (False, True):
+        advance(
+            model, initial_state(model), benchmark_wave(), 10 * model.dt_s, 2 * model.dt_s, parallel
+        )
+    print(f"numba kernels compiled and cached in {time.perf_counter() - started:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

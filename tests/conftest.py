@@ -1,0 +1,26 @@
+"""Shared pytest fixtures.
+
+Reference data lives in ``../shared/reference/`` beside the repository (CI always has it). It is
+read in place, never copied into the repo; tests that need it skip with a clear reason when the
+folder is absent, as in a user's clone.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED_DIR = REPO_ROOT.parent / "shared"
+REFERENCE_DIR = SHARED_DIR / "reference"
+
+
+@pytest.fixture(scope="session")
+def reference_dir() -> Path:
+    """The shared reference data folder, or skip when this clone has none beside it."""
+    if not REFERENCE_DIR.is_dir():
+        pytest.skip(
+            f"reference data folder {REFERENCE_DIR} is absent (only CI and the team have it)"
+        )
+    return REFERENCE_DIR

@@ -1,0 +1,287 @@
+"""The engine against analytic truth: specs/physics.md §3 (beam theory, vibration, contact)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from sim.advance import advance
+from sim.control import hold, step_to
+from sim.description import (
+    FIX_ALL,
+    BoundaryCondition,
+    Environment,
+    Material,
+    RobotDescription,
+)
+from sim.model import STANDARD_GRAVITY_M_S2, build_model
+from sim.state import initial_state
+
+NO_GRAVITY = Environment(gravity_g=0.0, floor_enabled=False)
+E, RHO = 1e6, 1000.0
+
+
+def cantilever(shape, tip_force_n, voxel_size_m=0.01, bond_zeta=1.0, global_zeta=0.0):
+    """A block fixed at its x = 0 layer and loaded along −z on its last layer (no gravity)."""
+    grid = np.ones(shape, dtype=np.int64)
+    root = np.zeros(shape, dtype=bool)
+    root[0] = True
+    tip = np.zeros(shape, dtype=bool)
+    tip[-1] = True
+    material = Material(
+        youngs_modulus_pa=E,
+        density_kg_m3=RHO,
+        bond_damping_ratio=bond_zeta,
+        global_damping_ratio=global_zeta,
+    )
+    return RobotDescription(
+        "cantilever",
+        voxel_size_m,
+        (material,),
+        grid,
+        boundary_conditions=(
+            BoundaryCondition(root, fixed_dof=FIX_ALL),
+            BoundaryCondition(tip, force_n=(0.0, 0.0, -tip_force_n)),
+        ),
+        environment=NO_GRAVITY,
+    )
+
+
+def first_mode_global_zeta(shape, a):
+    """Global damping ratio that critically damps the block's first bending mode (§1.7)."""
+    length = (shape[0] - 0.5) * a
+    width, height = shape[1] * a, shape[2] * a
+    inertia = width * height**3 / 12
+    omega = 1.8751**2 * math.sqrt(E * inertia / (RHO * width * height * length**4))
+    return omega / math.sqrt(E * a / (RHO * a**3))
+
+
+def settle(model, state, measure, chunk_s, max_chunks, tolerance=1e-7):
+    """Advance until `measure(state)` changes by less than `tolerance` (relative) per chunk."""
+    previous = measure(state)
+    for _ in range(max_chunks):
+        advance(model, state, hold(model.cell_count), chunk_s)
+        value = measure(state)
+        if abs(value - previous) <= tolerance * abs(value):
+            return value
+        previous = value
+    raise AssertionError(f"no equilibrium after {max_chunks} chunks: {previous} -> {value}")
+
+
+def tip_deflection(model):
+    tip = model.voxel_grid_index[:, 0] == model.voxel_grid_index[:, 0].max()
+    return lambda state: (
+        -float(np.mean(state.voxel_position[tip, 2] - model.voxel_initial_position[tip, 2]))
+    )
+
+
+@pytest.mark.parametrize(
+    ("voxels", "a", "force"), [(3, 0.001, 5e-6), (11, 0.01, 1e-4), (21, 0.01, 1e-4)]
+)
+def test_voxel_line_is_an_euler_bernoulli_cantilever(voxels, a, force):
+    shape = (voxels, 1, 1)
+    description = cantilever(shape, force, a, global_zeta=first_mode_global_zeta(shape, a))
+    model = build_model(description)
+    length = (voxels - 1) * a
+    expected = force * length**3 / (3 * E * a**4 / 12)
+    got = settle(model, initial_state(model), tip_deflection(model), 0.05, 400)
+    assert got == pytest.approx(expected, rel=1e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shape", [(11, 3, 3), (21, 5, 5)])
+def test_voxel_block_is_a_timoshenko_cantilever(shape):
+    a, force = 0.01, 0.01
+    description = cantilever(shape, force, a, global_zeta=first_mode_global_zeta(shape, a))
+    model = build_model(description)
+    length = (shape[0] - 1) * a
+    width, height = shape[1] * a, shape[2] * a
+    bending = force * length**3 / (3 * E * width * height**3 / 12)
+    shear = force * length / (5 / 6 * E / 2 * width * height)
+    got = settle(model, initial_state(model), tip_deflection(model), 0.05, 400)
+    assert got == pytest.approx(bending + shear, rel=0.02)
+
+
+def test_axial_period_of_a_bond():
+    a = 0.001
+    root = np.array([True, False]).reshape(2, 1, 1)
+    description = RobotDescription(
+        "bond",
+        a,
+        (Material(youngs_modulus_pa=E, density_kg_m3=RHO, bond_damping_ratio=0.0),),
+        np.ones((2, 1, 1), dtype=np.int64),
+        boundary_conditions=(BoundaryCondition(root, fixed_dof=FIX_ALL),),
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description, dt_fraction=0.1)
+    state = initial_state(model)
+    state.voxel_position[1, 0] += 1e-3 * a
+    mass = RHO * a**3
+    period = 2 * math.pi * math.sqrt(mass / (E * a))
+    samples = advance(model, state, hold(0), 5.2 * period, sample_interval_s=model.dt_s)
+    stretch = 2 * samples.com_position_m[:, 0] - a  # COM = (x₀ + x₁)/2 with x₀ = 0
+    assert measured_period(samples.time_s, stretch) == pytest.approx(period, rel=1e-3)
+
+
+def measured_period(time_s, signal):
+    """Mean period from the upward zero crossings of `signal` (linear interpolation)."""
+    signal = signal - signal.mean()
+    up = np.flatnonzero((signal[:-1] < 0) & (signal[1:] >= 0))
+    crossings = time_s[up] - signal[up] * (time_s[up + 1] - time_s[up]) / (
+        signal[up + 1] - signal[up]
+    )
+    assert crossings.size >= 3
+    return float(np.mean(np.diff(crossings)))
+
+
+def test_first_bending_frequency_of_a_voxel_line():
+    shape, a = (11, 1, 1), 0.01
+    loaded = cantilever(shape, 1e-3, a, global_zeta=first_mode_global_zeta(shape, a))
+    model = build_model(loaded)
+    state = initial_state(model)
+    settle(model, state, tip_deflection(model), 0.05, 400)
+    free = build_model(cantilever(shape, 0.0, a, bond_zeta=0.0))
+    samples = advance(free, state, hold(0), 1.2, sample_interval_s=2e-4)
+    length = (shape[0] - 1) * a + a / 2
+    inertia = a**4 / 12
+    expected_hz = 1.8751**2 / (2 * math.pi) * math.sqrt(E * inertia / (RHO * a * a * length**4))
+    got_hz = 1 / measured_period(samples.time_s, samples.com_position_m[:, 2])
+    assert got_hz == pytest.approx(expected_hz, rel=5e-3)
+
+
+def test_free_rest_size_expansion_is_exact():
+    shape = (10, 3, 3)
+    description = RobotDescription(
+        "swelling",
+        0.01,
+        (Material(global_damping_ratio=0.05),),
+        np.ones(shape, dtype=np.int64),
+        cell_grid=np.zeros(shape, dtype=np.int64),
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    advance(model, state, step_to(np.ones(1), np.full(1, 1.1), ramp_duration_s=0.05), 0.5)
+    ends = model.voxel_grid_index[:, 0]
+    first, last = np.flatnonzero(ends == 0)[0], np.flatnonzero(ends == 9)[0]
+    stretched = np.linalg.norm(state.voxel_position[last] - state.voxel_position[first])
+    assert stretched / (9 * 0.01) - 1 == pytest.approx(0.1, abs=1e-6)
+
+
+def voxel_on_floor(static_mu=0.0, kinetic_mu=0.0, force=(0.0, 0.0, 0.0)):
+    material = Material(
+        youngs_modulus_pa=E,
+        density_kg_m3=RHO,
+        static_friction=static_mu,
+        kinetic_friction=kinetic_mu,
+        collision_damping_ratio=1.0,
+    )
+    everything = np.ones((1, 1, 1), dtype=bool)
+    return RobotDescription(
+        "voxel",
+        0.01,
+        (material,),
+        np.ones((1, 1, 1), dtype=np.int64),
+        boundary_conditions=(BoundaryCondition(everything, force_n=force),),
+    )
+
+
+def test_floor_sinkage():
+    model = build_model(voxel_on_floor())
+    state = initial_state(model)
+    sinkage = settle(model, state, lambda s: -float(s.voxel_position[0, 2]), 0.01, 100, 1e-9)
+    mass = RHO * 0.01**3
+    assert sinkage == pytest.approx(mass * STANDARD_GRAVITY_M_S2 / (2 * E * 0.01), rel=1e-6)
+
+
+@pytest.mark.parametrize("push", [0.5, 1.5])
+def test_coulomb_stick_and_slip(push):
+    static_mu, kinetic_mu = 1.0, 0.5
+    resting = build_model(voxel_on_floor(static_mu, kinetic_mu))
+    state = initial_state(resting)
+    settle(resting, state, lambda s: -float(s.voxel_position[0, 2]), 0.01, 100, 1e-9)
+    weight = resting.voxel_mass[0] * STANDARD_GRAVITY_M_S2
+    pushed = build_model(voxel_on_floor(static_mu, kinetic_mu, (push * static_mu * weight, 0, 0)))
+    start = state.voxel_position[0, 0]
+    samples = advance(pushed, state, hold(0), 0.1, sample_interval_s=pushed.dt_s)
+    travel = samples.com_position_m[:, 0] - start
+    if push < static_mu:
+        assert np.all(travel == 0.0)
+    else:
+        expected = (push * static_mu - kinetic_mu) * STANDARD_GRAVITY_M_S2
+        fitted = 2 * np.polyfit(samples.time_s - samples.time_s[0] + pushed.dt_s, travel, 2)[0]
+        assert fitted == pytest.approx(expected, rel=2e-3)
+
+
+def free_tumbling_block(bond_zeta, seed=0, dt_fraction=None, jitter_m=2e-4):
+    rng = np.random.default_rng(seed)
+    material = Material(youngs_modulus_pa=E, density_kg_m3=RHO, bond_damping_ratio=bond_zeta)
+    description = RobotDescription(
+        "tumbler", 0.01, (material,), np.ones((4, 3, 2), dtype=np.int64), environment=NO_GRAVITY
+    )
+    model = build_model(description, dt_fraction=dt_fraction)
+    state = initial_state(model)
+    n = model.voxel_count
+    state.voxel_position[:] += rng.normal(0, jitter_m, (n, 3))
+    state.voxel_linear_momentum[:] = rng.normal(0, 1e-4, (n, 3))
+    state.voxel_angular_momentum[:] = rng.normal(0, 1e-9, (n, 3))
+    return model, state
+
+
+def momenta(model, state):
+    linear = state.voxel_linear_momentum.sum(axis=0)
+    angular = (
+        np.cross(state.voxel_position, state.voxel_linear_momentum) + state.voxel_angular_momentum
+    ).sum(axis=0)
+    return linear, angular
+
+
+def test_momentum_is_conserved_without_floor_or_damping():
+    model, state = free_tumbling_block(bond_zeta=0.0)
+    linear0, angular0 = momenta(model, state)
+    advance(model, state, hold(0), 0.2)
+    linear, angular = momenta(model, state)
+    scale = np.abs(state.voxel_linear_momentum).max()
+    np.testing.assert_allclose(linear, linear0, atol=1e-12 * scale * model.voxel_count)
+    spin = np.abs(angular0).max()
+    np.testing.assert_allclose(angular, angular0, atol=1e-9 * spin)
+
+
+def total_energy(model, state):
+    from sim.state import kinetic_energy
+    from tests.sim.reference import elastic_energy
+
+    return kinetic_energy(model, state) + elastic_energy(model, state)
+
+
+def test_energy_is_conserved_without_damping():
+    """Symplectic Euler keeps the energy within O(ω·dt) of its start, without drift.
+
+    At small strain (here ~0.5 %) where the frame element is linear; at finite rotations the
+    log-map moments are not an exact gradient (an O(strain) relative drift, as in Voxelyze).
+    """
+    model, state = free_tumbling_block(bond_zeta=0.0, dt_fraction=0.05, jitter_m=5e-5)
+    energy0 = total_energy(model, state)
+    energies = []
+    for _ in range(10):
+        advance(model, state, hold(0), 0.01)
+        energies.append(total_energy(model, state))
+    assert np.max(np.abs(np.array(energies) / energy0 - 1)) < 0.01
+
+
+def test_energy_decays_with_damping():
+    model, state = free_tumbling_block(bond_zeta=1.0)
+    linear, _ = momenta(model, state)
+    drift = 0.5 * np.sum(linear**2) / model.total_mass_kg  # the centre of mass keeps moving
+    energies = [total_energy(model, state) - drift]
+    for _ in range(10):
+        advance(model, state, hold(0), 0.005)
+        energies.append(total_energy(model, state) - drift)
+    assert all(
+        later <= earlier * (1 + 1e-9)
+        for earlier, later in itertools.pairwise(energies)
+    )
+    assert energies[-1] < 0.5 * energies[0]
