@@ -1,0 +1,228 @@
+"""The simulated body: a robot behind the loop contract that the real rig also satisfies.
+
+    body = SimBody("inchworm")
+    sensors, info = body.reset(seed=1)
+    sensors, info = body.step(np.array([1.0, -1.0, 0.0]))   # one control interval (2 s)
+
+Sensors (channel table `sensor_channels`): accelerometer x, y, z in units of g, fixed to the
+voxel at the centre (so it sees tilt and gravity: ≈ (0, 0, 1) g at rest), then the geometric
+strain of each actuated cell. Each step's sensor vector is a reduction of the samples taken during
+the interval at `sample_rate_hz`: by default their mean ("mean"), or the value at the end of the
+interval ("last"); the samples themselves are in `info["sensor_samples"]`.
+
+Motors (`motor_channels`): one value m in [-1, 1] per cell, mapped to the cell's rest size
+1 + amplitude·m, reached with a linear ramp of `ramp_duration_s` from the previous target so a
+step change does not hit the structure like an impulse.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from sim.advance import Samples, advance
+from sim.control import step_to
+from sim.description import RobotDescription
+from sim.model import STANDARD_GRAVITY_M_S2, VoxelModel, build_model
+from sim.robots import load_robot
+from sim.state import VoxelState, centre_of_mass, initial_state
+
+Channel = tuple[str, str, float, float]
+"""(name, unit, low, high): one row of a channel table."""
+
+ACCELERATION_RANGE_G = 4.0
+STRAIN_RANGE = 0.5
+
+
+@dataclass(frozen=True)
+class BodyParams:
+    """Settings of a simulated body.
+
+    Attributes:
+        control_interval_s: simulated time per `step` (s).
+        sample_rate_hz: sensor sampling rate during a step (Hz).
+        actuation_amplitude: rest-size change at |m| = 1 (fraction of the voxel size).
+        ramp_duration_s: time to move a cell from its previous to its new rest size (s).
+        reduction: how a step's samples become its sensor vector: "mean" or "last".
+        settle_s: time the robot settles under gravity at `reset`, motors at 0 (s).
+        initial_jitter_m: s.d. of a seeded random displacement of every voxel at reset (m).
+        parallel: run the kernels on all numba threads (worth it from ~1,000 voxels).
+    """
+
+    control_interval_s: float = 2.0
+    sample_rate_hz: float = 100.0
+    actuation_amplitude: float = 0.2
+    ramp_duration_s: float = 0.25
+    reduction: Literal["mean", "last"] = "mean"
+    settle_s: float = 1.0
+    initial_jitter_m: float = 0.0
+    parallel: bool = False
+
+    def __post_init__(self) -> None:
+        positive = ("control_interval_s", "sample_rate_hz")
+        non_negative = ("ramp_duration_s", "settle_s", "initial_jitter_m")
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if item.name in positive and not (_is_number(value) and value > 0):
+                raise ValueError(f"{item.name} must be a positive number, got {value!r}")
+            if item.name in non_negative and not (_is_number(value) and value >= 0):
+                raise ValueError(f"{item.name} must be a number >= 0, got {value!r}")
+        if not (_is_number(self.actuation_amplitude) and 0 <= self.actuation_amplitude < 1):
+            raise ValueError(
+                f"actuation_amplitude must be in [0, 1), got {self.actuation_amplitude!r}"
+            )
+        if self.reduction not in ("mean", "last"):
+            raise ValueError(f"reduction must be 'mean' or 'last', got {self.reduction!r}")
+        if self.sample_rate_hz * self.control_interval_s < 1:
+            raise ValueError("sample_rate_hz × control_interval_s must give at least one sample")
+
+    def replace(self, **changes: Any) -> BodyParams:
+        """A validated copy with some settings changed."""
+        return replace(self, **changes)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+class SimBody:
+    """A simulated voxel robot with the body contract: reset / step / close + channel tables."""
+
+    def __init__(self, robot: RobotDescription | str, params: BodyParams | None = None) -> None:
+        self.description = load_robot(robot) if isinstance(robot, str) else robot
+        if self.description.cell_count == 0:
+            raise ValueError(f"robot {self.description.name!r} has no actuated cells to drive")
+        self.model: VoxelModel = build_model(self.description)
+        self._params = params or BodyParams()
+        self._state: VoxelState | None = None
+        self._cell_scale = np.ones(self.n_motors)
+        self._time_origin_s = 0.0
+        self._closed = False
+        names = self.description.cell_names or tuple(f"cell {c}" for c in range(self.n_motors))
+        self.motor_channels: tuple[Channel, ...] = tuple((n, "1", -1.0, 1.0) for n in names)
+        accelerometer = tuple(
+            (f"acceleration {axis}", "g", -ACCELERATION_RANGE_G, ACCELERATION_RANGE_G)
+            for axis in "xyz"
+        )
+        strains = tuple((f"strain {n}", "1", -STRAIN_RANGE, STRAIN_RANGE) for n in names)
+        self.sensor_channels: tuple[Channel, ...] = accelerometer + strains
+
+    @property
+    def n_sensors(self) -> int:
+        """Length of the sensor vector."""
+        return 3 + self.description.cell_count
+
+    @property
+    def n_motors(self) -> int:
+        """Length of the motor vector (one per actuated cell)."""
+        return self.description.cell_count
+
+    @property
+    def params(self) -> BodyParams:
+        """Current settings; assign a new `BodyParams` to change them between steps."""
+        return self._params
+
+    @params.setter
+    def params(self, value: BodyParams) -> None:
+        if not isinstance(value, BodyParams):
+            raise TypeError("params must be a BodyParams")
+        self._params = value
+
+    @property
+    def state(self) -> VoxelState:
+        """A copy of the current physical state."""
+        return self._live_state().copy()
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Put the robot back at rest on the floor; let it settle; return its first sensors."""
+        self._check_open()
+        state = initial_state(self.model)
+        jitter = self._params.initial_jitter_m
+        if jitter > 0:
+            rng = np.random.default_rng(seed)
+            state.voxel_position[:] += rng.normal(0.0, jitter, state.voxel_position.shape)
+        self._state = state
+        self._cell_scale = np.ones(self.n_motors)
+        self._time_origin_s = 0.0
+        samples = self._run(self._cell_scale, max(self._params.settle_s, self._sample_period()))
+        self._time_origin_s = state.time
+        return self._sensors(samples), self._info(samples, np.zeros(self.n_motors))
+
+    def step(self, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """Drive the cells with `motors` for one control interval; return the sensors then."""
+        self._live_state()
+        motors = self._validated_motors(motors)
+        target = 1.0 + self._params.actuation_amplitude * motors
+        samples = self._run(target, self._params.control_interval_s)
+        return self._sensors(samples), self._info(samples, motors)
+
+    def close(self) -> None:
+        """Release the body; further steps raise. Idempotent."""
+        self._closed = True
+        self._state = None
+
+    def _run(self, target: np.ndarray, duration_s: float) -> Samples:
+        ramp = min(self._params.ramp_duration_s, duration_s)
+        control = step_to(self._cell_scale, target, ramp)
+        samples = advance(
+            self.model,
+            self._live_state(),
+            control,
+            duration_s,
+            sample_interval_s=self._sample_period(),
+            parallel=self._params.parallel,
+        )
+        self._cell_scale = np.array(target, dtype=np.float64)
+        return samples
+
+    def _sample_period(self) -> float:
+        return 1.0 / self._params.sample_rate_hz
+
+    def _sample_vectors(self, samples: Samples) -> np.ndarray:
+        acceleration_g = samples.acceleration_m_s2 / STANDARD_GRAVITY_M_S2
+        return np.hstack([acceleration_g, samples.cell_strain])
+
+    def _sensors(self, samples: Samples) -> np.ndarray:
+        vectors = self._sample_vectors(samples)
+        if self._params.reduction == "last":
+            return vectors[-1].copy()
+        return vectors.mean(axis=0)
+
+    def _info(self, samples: Samples, motors: np.ndarray) -> dict[str, Any]:
+        state = self._live_state()
+        return {
+            "time_s": state.time - self._time_origin_s,
+            "com_position_m": centre_of_mass(self.model, state),
+            "voxel_position_m": state.voxel_position.copy(),
+            "voxel_orientation": state.voxel_orientation.copy(),
+            "cell_rest_scale": self._cell_scale.copy(),
+            "motors": motors.copy(),
+            "sensor_samples": self._sample_vectors(samples),
+            "sample_time_s": samples.time_s - self._time_origin_s,
+            "com_samples_m": samples.com_position_m.copy(),
+        }
+
+    def _validated_motors(self, motors: np.ndarray) -> np.ndarray:
+        values = np.asarray(motors, dtype=np.float64)
+        if values.shape != (self.n_motors,):
+            raise ValueError(
+                f"motors: expected {self.n_motors} values (one per cell), got shape {values.shape}"
+            )
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"motors must be finite, got {values}")
+        if np.any(np.abs(values) > 1.0):
+            raise ValueError(f"motors must be in [-1, 1], got {values}")
+        return values
+
+    def _live_state(self) -> VoxelState:
+        self._check_open()
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        return self._state
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("this body is closed")

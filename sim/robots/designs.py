@@ -1,0 +1,109 @@
+"""The paper's three voxel robots, built in code (the packaged VoxCAD files are written from these).
+
+All use 1 cm voxels and two silicone-like materials: a soft active one (cells whose rest size the
+motors set) and a stiffer passive one. Floor friction μ_s = 1, μ_k = 0.5; bond ζ = 1, collision
+ζ = 0.8, a little global damping so slow body modes settle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.description import PASSIVE, Environment, Material, RobotDescription
+
+VOXEL_SIZE_M = 0.01
+
+_COMMON = dict(
+    density_kg_m3=1000.0,
+    static_friction=1.0,
+    kinetic_friction=0.5,
+    bond_damping_ratio=1.0,
+    global_damping_ratio=0.01,
+    collision_damping_ratio=0.8,
+)
+ACTIVE = Material(
+    name="active silicone", youngs_modulus_pa=1e5, colour_rgba=(0.90, 0.36, 0.30, 1.0), **_COMMON
+)
+PASSIVE_MATERIAL = Material(
+    name="passive silicone", youngs_modulus_pa=2e5, colour_rgba=(0.32, 0.55, 0.85, 1.0), **_COMMON
+)
+MATERIALS = (PASSIVE_MATERIAL, ACTIVE)
+PASSIVE_ID, ACTIVE_ID = 1, 2
+
+
+def _robot(name: str, grid: np.ndarray, cells: np.ndarray, cell_names: tuple[str, ...]):
+    grid = grid.astype(np.int64)
+    active = cells >= 0
+    grid[active & (grid > 0)] = ACTIVE_ID
+    return RobotDescription(
+        name=name,
+        voxel_size_m=VOXEL_SIZE_M,
+        materials=MATERIALS,
+        material_grid=grid,
+        cell_grid=np.where(grid > 0, cells, PASSIVE).astype(np.int64),
+        environment=Environment(gravity_g=1.0, floor_enabled=True, dt_fraction=0.9),
+        cell_names=cell_names,
+    )
+
+
+def inchworm() -> RobotDescription:
+    """Inchworm: 72 voxels, a 12×3×2 bar.
+
+    Shape: 12 (x, length) × 3 (y) × 2 (z) voxels of 1 cm. The lower layer is passive and
+    deformable; the top layer is three 4×3 active cells (rear, middle, front along +x), each an
+    independent motor. Swelling a top cell bends that segment down at its ends (bimorph), so a
+    wave of cells makes it crawl.
+    Sensors: accelerometer x, y, z (g) at the centre voxel; strain of cells 0, 1, 2.
+    Motors: cells 0, 1, 2 (rest size 1 + amplitude·m).
+    """
+    grid = np.full((12, 3, 2), PASSIVE_ID)
+    cells = np.full(grid.shape, PASSIVE)
+    for cell in range(3):
+        cells[4 * cell : 4 * cell + 4, :, 1] = cell
+    return _robot("inchworm", grid, cells, ("rear", "middle", "front"))
+
+
+def legged() -> RobotDescription:
+    """Legged robot: 73 voxels, a body on four legs with a head.
+
+    Shape: body 9×3×2 voxels (z = 2, 3), four legs of 2×1×2 voxels (z = 0, 1) under the body's
+    corners (x = 0–1 and 7–8, y = 0 and 2), a 1×3×1 head in front of the body (x = 9, z = 3).
+    Each leg is an active cell: swelling lengthens and thickens it, pushing the body up and
+    sideways; alternating legs rock and push the body along.
+    Sensors: accelerometer x, y, z (g); strain of the four legs.
+    Motors: legs rear-left, rear-right, front-left, front-right.
+    """
+    grid = np.zeros((10, 3, 4), dtype=np.int64)
+    cells = np.full(grid.shape, PASSIVE)
+    grid[0:9, :, 2:4] = PASSIVE_ID
+    grid[9, :, 3] = PASSIVE_ID
+    names = []
+    for cell, (x0, y) in enumerate(((0, 0), (0, 2), (7, 0), (7, 2))):
+        grid[x0 : x0 + 2, y, 0:2] = PASSIVE_ID
+        cells[x0 : x0 + 2, y, 0:2] = cell
+        names.append(f"{'rear' if x0 == 0 else 'front'}-{'left' if y == 2 else 'right'}")
+    return _robot("legged", grid, cells, tuple(names))
+
+
+def non_bio_inspired() -> RobotDescription:
+    """Non-bio-inspired robot: 62 voxels, a shape that resembles no animal.
+
+    Shape: a 5×4×2 base (z = 0, 1; its lower layer passive, its upper layer two active cells,
+    the rear 3×4 and the front 2×4 voxels), a 2×2×4 active tower on the base's rear-left
+    corner (z = 2–5) and a passive 3×2×1 flap sticking out of the base's front at floor level
+    (x = 5–7, y = 0–1, z = 0).
+    Sensors: accelerometer x, y, z (g); strain of the three cells.
+    Motors: base rear half, base front half, tower.
+    """
+    grid = np.zeros((8, 4, 6), dtype=np.int64)
+    cells = np.full(grid.shape, PASSIVE)
+    grid[0:5, :, 0:2] = PASSIVE_ID
+    cells[0:3, :, 1] = 0
+    cells[3:5, :, 1] = 1
+    grid[0:2, 2:4, 2:6] = PASSIVE_ID
+    cells[0:2, 2:4, 2:6] = 2
+    grid[5:8, 0:2, 0] = PASSIVE_ID
+    return _robot("non-bio-inspired", grid, cells, ("base rear", "base front", "tower"))
+
+
+DESIGNS = {"inchworm": inchworm, "legged": legged, "non-bio-inspired": non_bio_inspired}
