@@ -13,10 +13,10 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from sim.control import Control
 from sim.errors import SimulationDiverged
+from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
 from sim.kernels.links import STRAIN_LIMIT, link_forces, link_forces_parallel
 from sim.kernels.sensors import record_sample, total_momentum
@@ -80,7 +80,7 @@ def _interval_kernel(link_stage, voxel_stage):
                 row += 1
         return OK
 
-    return njit(cache=True, nogil=True)(substeps)
+    return kernel(substeps)
 
 
 _substeps_serial = _interval_kernel(link_forces, integrate_voxels)

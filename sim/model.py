@@ -45,6 +45,8 @@ class VoxelModel(NamedTuple):
         voxel_grid_index (n, 3) int: lattice coordinates.
         voxel_initial_position (n, 3) m.
         voxel_mass (n,) kg; voxel_inertia (n,) kg·m² (cube about a central axis, m a²/6).
+        voxel_inverse_mass (n,) 1/kg; voxel_inverse_inertia (n,) 1/(kg·m²) (the hot loops
+            multiply rather than divide).
         voxel_material (n,) int: 0-based palette index.
         voxel_cell (n,) int: actuated cell, -1 for passive.
         voxel_cte (n,) 1/°C; voxel_phase_offset (n,) cycles (VoxCAD thermal actuation).
@@ -77,6 +79,8 @@ class VoxelModel(NamedTuple):
     voxel_initial_position: np.ndarray
     voxel_mass: np.ndarray
     voxel_inertia: np.ndarray
+    voxel_inverse_mass: np.ndarray
+    voxel_inverse_inertia: np.ndarray
     voxel_material: np.ndarray
     voxel_cell: np.ndarray
     voxel_cte: np.ndarray
@@ -246,6 +250,8 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_initial_position=position,
         voxel_mass=mass,
         voxel_inertia=inertia,
+        voxel_inverse_mass=1.0 / mass,
+        voxel_inverse_inertia=1.0 / inertia,
         voxel_material=voxel_material,
         voxel_cell=cells[tuple(occupied.T)].astype(np.int64),
         voxel_cte=per_voxel("cte_per_c"),

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from sim.kernels import kernel
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def update_rest_scale(model, control, elapsed_s, time_s, cell_scale, rest_scale):
     """Write each voxel's rest scale (size / a) into `rest_scale`; `cell_scale` is scratch (c,)."""
     ramp = 1.0

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 
-from numba import njit, prange
+from numba import prange
 
+from sim.kernels import kernel, parallel_kernel
 from sim.kernels.quaternion import atan_ratio, multiply, rotate, to_matrix, to_rotation_vector
 
 # Link strain beyond which the state counts as exploded (specs/physics.md §1.3).
@@ -49,11 +50,13 @@ def _link_forces(model, state, buffers):
         # Positive voxel's centre seen from the negative voxel's frame.
         ux, uy, uz = rotate(nw, -nx, -ny, -nz, rx, ry, rz)
         length = math.sqrt(ux * ux + uy * uy + uz * uz)
-        ux, uy, uz = ux / length, uy / length, uz / length
+        inverse_length = 1.0 / length
+        ux, uy, uz = ux * inverse_length, uy * inverse_length, uz * inverse_length
 
         # Smallest rotation e_x → û, and the negative voxel's rotation relative to the chord (−it).
-        half_norm = math.sqrt(2.0 * (1.0 + ux))
-        cw, cy, cz = (1.0 + ux) / half_norm, -uz / half_norm, uy / half_norm
+        inverse_half_norm = 1.0 / math.sqrt(2.0 * (1.0 + ux))
+        cw = (1.0 + ux) * inverse_half_norm
+        cy, cz = -uz * inverse_half_norm, uy * inverse_half_norm
         # Rotation angle of the chord, 2·atan(|û_yz| / (1 + û_x)), over |û_yz|.
         chord_factor = 2.0 / (1.0 + ux) * atan_ratio(math.sqrt(uy * uy + uz * uz) / (1.0 + ux))
         theta_n_y = uz * chord_factor
@@ -71,16 +74,16 @@ def _link_forces(model, state, buffers):
 
         # Deformation rates from the momenta, in the link frame (its matrix transposed).
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = to_matrix(lw, lx, ly, lz)
-        mn, mp = model.voxel_mass[n], model.voxel_mass[p]
-        jn, jp = model.voxel_inertia[n], model.voxel_inertia[p]
-        dvx = mom[p, i0] / mp - mom[n, i0] / mn
-        dvy = mom[p, i1] / mp - mom[n, i1] / mn
-        dvz = mom[p, i2] / mp - mom[n, i2] / mn
+        mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
+        jn, jp = model.voxel_inverse_inertia[n], model.voxel_inverse_inertia[p]
+        dvx = mom[p, i0] * mp - mom[n, i0] * mn
+        dvy = mom[p, i1] * mp - mom[n, i1] * mn
+        dvz = mom[p, i2] * mp - mom[n, i2] * mn
         vx = r00 * dvx + r10 * dvy + r20 * dvz
         vy = r01 * dvx + r11 * dvy + r21 * dvz
         vz = r02 * dvx + r12 * dvy + r22 * dvz
-        wnx0, wny0, wnz0 = ang[n, i0] / jn, ang[n, i1] / jn, ang[n, i2] / jn
-        wpx0, wpy0, wpz0 = ang[p, i0] / jp, ang[p, i1] / jp, ang[p, i2] / jp
+        wnx0, wny0, wnz0 = ang[n, i0] * jn, ang[n, i1] * jn, ang[n, i2] * jn
+        wpx0, wpy0, wpz0 = ang[p, i0] * jp, ang[p, i1] * jp, ang[p, i2] * jp
         wnx = r00 * wnx0 + r10 * wny0 + r20 * wnz0
         wny = r01 * wnx0 + r11 * wny0 + r21 * wnz0
         wnz = r02 * wnx0 + r12 * wny0 + r22 * wnz0
@@ -88,7 +91,7 @@ def _link_forces(model, state, buffers):
         wpy = r01 * wpx0 + r11 * wpy0 + r21 * wpz0
         wpz = r02 * wpx0 + r12 * wpy0 + r22 * wpz0
         # The chord turns at e_x × v / length; end rotation rates are relative to it.
-        chord_y, chord_z = -vz / length, vy / length
+        chord_y, chord_z = -vz * inverse_length, vy * inverse_length
         rate_n_y, rate_n_z = wny - chord_y, wnz - chord_z
         rate_p_y, rate_p_z = wpy - chord_y, wpz - chord_z
 
@@ -102,8 +105,8 @@ def _link_forces(model, state, buffers):
         m_p_y = -bend * (theta_n_y + 2.0 * theta_p_y) - bend_damp * (rate_n_y + 2.0 * rate_p_y)
         m_n_z = -bend * (2.0 * theta_n_z + theta_p_z) - bend_damp * (2.0 * rate_n_z + rate_p_z)
         m_p_z = -bend * (theta_n_z + 2.0 * theta_p_z) - bend_damp * (rate_n_z + 2.0 * rate_p_z)
-        shear_y = (m_n_z + m_p_z) / length
-        shear_z = -(m_n_y + m_p_y) / length
+        shear_y = (m_n_z + m_p_z) * inverse_length
+        shear_z = -(m_n_y + m_p_y) * inverse_length
 
         # Back to permuted world coordinates, then un-permute.
         force_neg[link, i0] = r00 * axial + r01 * shear_y + r02 * shear_z
@@ -118,5 +121,5 @@ def _link_forces(model, state, buffers):
     return exploded
 
 
-link_forces = njit(cache=True, nogil=True)(_link_forces)
-link_forces_parallel = njit(cache=True, nogil=True, parallel=True)(_link_forces)
+link_forces = kernel(_link_forces)
+link_forces_parallel = parallel_kernel(_link_forces)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from sim.kernels import kernel
 
 # Below this rotation angle (rad) the series forms are exact to double precision.
 SMALL_ANGLE_RAD = 1e-6
@@ -16,7 +16,7 @@ SMALL_ANGLE_RAD = 1e-6
 SERIES_TANGENT = 0.05
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def multiply(aw, ax, ay, az, bw, bx, by, bz):
     """Hamilton product a ⊗ b (rotate by b, then by a)."""
     return (
@@ -27,7 +27,7 @@ def multiply(aw, ax, ay, az, bw, bx, by, bz):
     )
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def rotate(qw, qx, qy, qz, vx, vy, vz):
     """q v q* for a unit quaternion q."""
     tx = 2.0 * (qy * vz - qz * vy)
@@ -40,7 +40,7 @@ def rotate(qw, qx, qy, qz, vx, vy, vz):
     )
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def to_matrix(qw, qx, qy, qz):
     """Rotation matrix entries (row-major r00..r22) of a unit quaternion."""
     xx, yy, zz = qx * qx, qy * qy, qz * qz
@@ -53,7 +53,7 @@ def to_matrix(qw, qx, qy, qz):
     )  # fmt: skip
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def atan_ratio(tangent):
     """atan(t) / t, by its series below `SERIES_TANGENT` (relative error < 1e-10) to spare the
     atan2 of the hot path, exactly above."""
@@ -63,7 +63,7 @@ def atan_ratio(tangent):
     return math.atan(tangent) / tangent
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def to_rotation_vector(qw, qx, qy, qz):
     """The rotation vector (axis × angle, rad) of a unit quaternion, angle in [0, π]."""
     if qw < 0.0:
@@ -76,7 +76,7 @@ def to_rotation_vector(qw, qx, qy, qz):
     return qx * factor, qy * factor, qz * factor
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def from_rotation_vector(rx, ry, rz):
     """The unit quaternion of a rotation vector (rad)."""
     angle = math.sqrt(rx * rx + ry * ry + rz * rz)

@@ -3,12 +3,11 @@ geometric strain of each actuated cell."""
 
 from __future__ import annotations
 
-from numba import njit
-
+from sim.kernels import kernel
 from sim.kernels.quaternion import rotate
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def total_momentum(model, state):
     """Σ voxel linear momentum (kg·m/s) as a 3-tuple."""
     px = py = pz = 0.0
@@ -19,7 +18,7 @@ def total_momentum(model, state):
     return px, py, pz
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def record_sample(model, state, row, momentum_before, interval_s, samples):
     """Write sample `row` of the `samples` buffers; return the momentum now (for the next one).
 

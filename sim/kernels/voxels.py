@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import math
 
-from numba import njit, prange
+from numba import prange
 
+from sim.kernels import kernel, parallel_kernel
 from sim.kernels.quaternion import from_rotation_vector, multiply
 
 FIX_X, FIX_Y, FIX_Z, FIX_ROTATION = 0x01, 0x02, 0x04, 0x38
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def coulomb_friction(px, py, fx, fy, normal_force, static_mu, kinetic_mu, stuck, dt):
     """Horizontal momentum after one step of floor friction, and whether the voxel is stuck.
 
@@ -47,7 +48,8 @@ def _integrate_voxels(model, state, buffers, dt):
     moment_pos = buffers.link_moment_pos
     for i in prange(model.voxel_mass.shape[0]):
         mass = model.voxel_mass[i]
-        inertia = model.voxel_inertia[i]
+        inverse_mass = model.voxel_inverse_mass[i]
+        inverse_inertia = model.voxel_inverse_inertia[i]
         fx = model.voxel_external_force[i, 0]
         fy = model.voxel_external_force[i, 1]
         fz = model.voxel_external_force[i, 2]
@@ -73,11 +75,11 @@ def _integrate_voxels(model, state, buffers, dt):
                 my += moment_pos[link, 1]
                 mz += moment_pos[link, 2]
 
-        drag = model.voxel_global_damping[i] / mass
+        drag = model.voxel_global_damping[i] * inverse_mass
         fx -= drag * mom[i, 0]
         fy -= drag * mom[i, 1]
         fz -= drag * mom[i, 2] + mass * model.gravity_m_s2
-        spin_drag = model.voxel_global_rotational_damping[i] / inertia
+        spin_drag = model.voxel_global_rotational_damping[i] * inverse_inertia
         mx -= spin_drag * ang[i, 0]
         my -= spin_drag * ang[i, 1]
         mz -= spin_drag * ang[i, 2]
@@ -85,7 +87,7 @@ def _integrate_voxels(model, state, buffers, dt):
         penetration = 0.5 * a * state.voxel_rest_scale[i] - (x[i, 2] + 0.5 * a)
         if model.floor_enabled and penetration > 0.0:
             normal_force = model.voxel_floor_stiffness[i] * penetration
-            normal_force -= model.voxel_collision_damping[i] * mom[i, 2] / mass
+            normal_force -= model.voxel_collision_damping[i] * mom[i, 2] * inverse_mass
             normal_force = max(normal_force, 0.0)
             fz += normal_force
             new_px, new_py, stuck = coulomb_friction(
@@ -119,15 +121,16 @@ def _integrate_voxels(model, state, buffers, dt):
                     + model.voxel_prescribed_displacement[i, axis]
                 )
             else:
-                x[i, axis] += mom[i, axis] / mass * dt
+                x[i, axis] += mom[i, axis] * inverse_mass * dt
         if fixed & FIX_ROTATION:
             # Any fixed rotation holds the orientation (partial rotational fixing is not modelled).
             ang[i, 0] = 0.0
             ang[i, 1] = 0.0
             ang[i, 2] = 0.0
             continue
+        turn = inverse_inertia * dt
         step_w, step_x, step_y, step_z = from_rotation_vector(
-            ang[i, 0] / inertia * dt, ang[i, 1] / inertia * dt, ang[i, 2] / inertia * dt
+            ang[i, 0] * turn, ang[i, 1] * turn, ang[i, 2] * turn
         )
         w, qx, qy, qz = multiply(step_w, step_x, step_y, step_z, q[i, 0], q[i, 1], q[i, 2], q[i, 3])
         norm = 1.0 / math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
@@ -137,5 +140,5 @@ def _integrate_voxels(model, state, buffers, dt):
         q[i, 3] = qz * norm
 
 
-integrate_voxels = njit(cache=True, nogil=True)(_integrate_voxels)
-integrate_voxels_parallel = njit(cache=True, nogil=True, parallel=True)(_integrate_voxels)
+integrate_voxels = kernel(_integrate_voxels)
+integrate_voxels_parallel = parallel_kernel(_integrate_voxels)
