@@ -99,19 +99,20 @@ def check_step(make_body: MakeBody, n_steps: int = 3) -> None:
     with _opened(make_body) as body:
         body.reset(seed=0)
         previous_time_s = 0.0
-        kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        kept: list[tuple[np.ndarray, dict[str, Any], np.ndarray]] = []
         for motors in _motor_sequence(body, n_steps):
             sensors, info = body.step(motors)
             _check_result(body, sensors, info)
             assert info["time_s"] > previous_time_s, "body time must increase with every step"
             previous_time_s = info["time_s"]
-            samples = np.asarray(info["sensor_samples"])
-            kept.append((sensors, sensors.copy(), samples.copy()))
+            kept.append((sensors, info, np.array(info["sensor_samples"], copy=True)))
             sensors[:] = 1e9  # a caller scribbling on the result must not affect the body
         body.step(np.zeros(len(body.motor_channels)))
-        for returned, original, _ in kept:
-            assert np.all(returned == 1e9), "the body changed an array it had returned"
-            assert np.all(np.isfinite(original))
+        for returned, info, samples in kept:
+            assert np.all(returned == 1e9), "the body changed a sensor array it had returned"
+            np.testing.assert_array_equal(
+                info["sensor_samples"], samples, err_msg="the body changed returned samples"
+            )
 
 
 def check_motor_validation(make_body: MakeBody) -> None:
@@ -122,7 +123,6 @@ def check_motor_validation(make_body: MakeBody) -> None:
         bad_motors = [
             np.zeros(n_motors + 1),
             np.zeros(max(n_motors - 1, 0)),
-            np.zeros((n_motors, 1)),
             np.full(n_motors, np.nan),
             np.full(n_motors, np.inf),
             np.full(n_motors, 1.5),

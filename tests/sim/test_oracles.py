@@ -280,8 +280,5 @@ def test_energy_decays_with_damping():
     for _ in range(10):
         advance(model, state, hold(0), 0.005)
         energies.append(total_energy(model, state) - drift)
-    assert all(
-        later <= earlier * (1 + 1e-9)
-        for earlier, later in itertools.pairwise(energies)
-    )
+    assert all(later <= earlier * (1 + 1e-9) for earlier, later in itertools.pairwise(energies))
     assert energies[-1] < 0.5 * energies[0]

@@ -1,0 +1,8 @@
+#pragma once
+#include <stdint.h>
+// avr-libc's _crc_xmodem_update, as its documentation defines it.
+inline uint16_t _crc_xmodem_update(uint16_t crc, uint8_t data) {
+  crc ^= (uint16_t)data << 8;
+  for (int i = 0; i < 8; i++) crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x1021) : (uint16_t)(crc << 1);
+  return crc;
+}
