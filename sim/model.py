@@ -35,7 +35,7 @@ class VoxelModel(NamedTuple):
 
     Scalars:
         voxel_size_m: lattice pitch a (m).
-        dt_s: integration time step (m) = dt_fraction × recommended step.
+        dt_s: integration time step (s) = dt_fraction × recommended step.
         gravity_m_s2: gravitational acceleration along −z (m/s²).
         floor_enabled: whether the floor plane z = −a/2 exists.
         cell_count: c, the number of actuated cells.
