@@ -107,3 +107,26 @@ def non_bio_inspired() -> RobotDescription:
 
 
 DESIGNS = {"inchworm": inchworm, "legged": legged, "non-bio-inspired": non_bio_inspired}
+
+
+def write_files(folder: str | None = None) -> list[str]:
+    """(Re)write the packaged VoxCAD files from these designs; returns the paths written.
+
+    Run `python -m sim.robots.designs` after changing a design.
+    """
+    from pathlib import Path
+
+    from sim.voxcad import save_robot_file
+
+    target = Path(folder) if folder else Path(__file__).parent
+    written = []
+    for name, design in DESIGNS.items():
+        path = target / f"{name}.vxa"
+        save_robot_file(design(), path, encoding="ASCII_READABLE")
+        written.append(str(path))
+    return written
+
+
+if __name__ == "__main__":
+    for written_path in write_files():
+        print(written_path)

@@ -138,3 +138,17 @@ def test_papers_protocol_of_200_steps_on_the_inchworm_completes():
         sensors, info = body.step(rng.uniform(-1, 1, 3))
     assert np.all(np.isfinite(sensors))
     assert info["time_s"] == pytest.approx(400.0, rel=1e-4)
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_packaged_robot_files_are_the_designs(name):
+    """The VoxCAD files in the package hold exactly the designs (rewrite them if this fails:
+    `python -m sim.robots.designs`)."""
+    from sim.robots.designs import DESIGNS
+
+    loaded, designed = load_robot(name), DESIGNS[name]()
+    np.testing.assert_array_equal(loaded.material_grid, designed.material_grid)
+    np.testing.assert_array_equal(loaded.cells, designed.cells)
+    assert loaded.materials == designed.materials
+    assert loaded.environment == designed.environment
+    assert loaded.cell_names == designed.cell_names
