@@ -7,6 +7,9 @@ import sys
 import time
 from collections.abc import Sequence
 
+from server.analysis_cli import add_commands as add_analysis_commands
+from server.rig_cli import add_commands as add_rig_commands
+
 
 def simulate(args: argparse.Namespace) -> int:
     """Run the benchmark block for a while and print what it did."""
@@ -39,6 +42,29 @@ def simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def serve(args: argparse.Namespace) -> int:
+    """Run the exploration service and the viewer until interrupted (Ctrl-C)."""
+    from server.app import create_app
+    from server.settings import Settings
+    from server.viewer_wiring import run_service
+
+    overrides = {
+        name: value
+        for name, value in (("host", args.host), ("port", args.port), ("data_dir", args.data_dir))
+        if value is not None
+    }
+    settings = Settings(**overrides)
+    print(f"voxplore data folder: {settings.data_dir}")
+    if settings.api_token is None:
+        print("no VOXPLORE_API_TOKEN set: every call is open to whoever can reach the port")
+    app = create_app(settings)
+    try:
+        run_service(app, settings)
+    except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its clean shutdown
+        print("voxplore stopped")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every `voxplore` sub-command."""
     parser = argparse.ArgumentParser(
@@ -51,6 +77,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--shape", type=_positive_int, nargs=3, default=[12, 3, 2], metavar=("NX", "NY", "NZ")
     )
     sim_cmd.set_defaults(run=simulate)
+    add_analysis_commands(commands)
+    add_rig_commands(commands)
+    serve_cmd = commands.add_parser(
+        "serve", help="run the exploration service (settings also from VOXPLORE_* variables)"
+    )
+    serve_cmd.add_argument("--host", help="interface to bind (default 127.0.0.1)")
+    serve_cmd.add_argument("--port", type=int, help="TCP port (default 8000)")
+    serve_cmd.add_argument("--data-dir", help="folder of the database (default ./data)")
+    serve_cmd.set_defaults(run=serve)
     return parser
 
 

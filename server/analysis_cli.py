@@ -1,0 +1,223 @@
+"""The `explore`, `analyse` and `reproduce` sub-commands of `voxplore` (the paper's experiment).
+
+    voxplore explore --robot inchworm --steps 200 --seed 1 [--eps-c 5 --noise 0.05 ...]
+    voxplore analyse RUN_DIR [--out DIR --replays 3 --replay-interval 0.5 --workers 2]
+    voxplore reproduce [--robot inchworm --seeds 5 --steps 200 --out DIR --workers 2]
+
+`server.cli` registers them with `add_commands`. Bad input ends with a one-line
+``error: ...`` on stderr and exit status 1 (2 for arguments argparse refuses), never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from server.exploration import StepRecord
+from server.explore import ExploreSettings
+from server.replay import ReplaySettings
+
+PROGRESS_WIDTH = 30
+"""Characters of the progress bar."""
+
+REPLAY_INTERVAL_S = 0.5
+"""Default control interval of the replays: the crawl is quasi-static, so a 0.5 s step moves
+the inchworm as far per cycle as a 2 s step (checked in every report), in a quarter of the time."""
+
+# (option, ExploreSettings field, type, help); defaults come from ExploreSettings.
+EXPLORE_OPTIONS: tuple[tuple[str, str, type, str], ...] = (
+    ("--steps", "steps", int, "control steps"),
+    ("--interval", "control_interval_s", float, "control interval (s)"),
+    ("--amplitude", "actuation_amplitude", float, "rest-size change at |motor| = 1"),
+    ("--eps-c", "eps_c", float, "TiPI controller learning rate (also --epsC)"),
+    ("--eps-a", "eps_a", float, "TiPI model learning rate (also --epsA)"),
+    ("--sense", "sense", float, "TiPI sensitivity (anti-Hebbian factor)"),
+    ("--damping", "damping", float, "TiPI cubic pull of C to 1.2·I"),
+    ("--noise", "noise", float, "sensor noise strength (controller units)"),
+    ("--noise-tau", "noise_tau", float, "noise colour, (0, 1], 1 = white"),
+    ("--acceleration-scale", "acceleration_scale_g", float, "g per controller unit"),
+    ("--strain-scale", "strain_scale", float, "strain per controller unit"),
+    ("--initial-feedback", "initial_feedback", float, "initial gain strain -> own cell"),
+)
+ALIASES = {"--eps-c": ("--epsC",), "--eps-a": ("--epsA",)}
+
+
+def add_commands(commands: Any) -> None:
+    """Register `explore`, `analyse` and `reproduce` on an argparse sub-parsers object."""
+    explore_cmd = commands.add_parser(
+        "explore", help="run one TiPI exploration on the simulator into a run directory"
+    )
+    explore_cmd.add_argument("--robot", default=ExploreSettings.robot, help="built-in robot")
+    explore_cmd.add_argument("--seed", type=int, default=ExploreSettings.seed)
+    explore_cmd.add_argument("--out", type=Path, help="run directory (default runs/ROBOT-seedN)")
+    _add_explore_options(explore_cmd)
+    explore_cmd.set_defaults(run=explore)
+
+    analyse_cmd = commands.add_parser(
+        "analyse", help="patterns, replays, MI, figures and report of a run directory"
+    )
+    analyse_cmd.add_argument("run_dir", type=Path, help="a directory written by `explore`")
+    analyse_cmd.add_argument("--out", type=Path, help="report folder (default RUN_DIR/analysis)")
+    _add_replay_options(analyse_cmd)
+    analyse_cmd.set_defaults(run=analyse)
+
+    reproduce_cmd = commands.add_parser(
+        "reproduce", help="the paper's experiment: explorations over seeds, analysis, report"
+    )
+    reproduce_cmd.add_argument("--robot", default=ExploreSettings.robot, help="built-in robot")
+    reproduce_cmd.add_argument("--seeds", type=int, default=5, help="seeds 1..N")
+    reproduce_cmd.add_argument("--out", type=Path, help="output folder (default reproduce-ROBOT)")
+    _add_explore_options(reproduce_cmd)
+    _add_replay_options(reproduce_cmd)
+    reproduce_cmd.set_defaults(run=reproduce_command)
+
+
+def _add_explore_options(parser: argparse.ArgumentParser) -> None:
+    for option, name, kind, text in EXPLORE_OPTIONS:
+        default = next(f.default for f in fields(ExploreSettings) if f.name == name)
+        parser.add_argument(
+            option,
+            *ALIASES.get(option, ()),
+            dest=name,
+            type=_finite(kind),
+            default=default,
+            help=f"{text} (default {default})",
+        )
+
+
+def _add_replay_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--replays", type=int, default=ReplaySettings.replays)
+    parser.add_argument("--measured-cycles", type=int, default=ReplaySettings.measured_cycles)
+    parser.add_argument("--warmup-cycles", type=int, default=ReplaySettings.warmup_cycles)
+    parser.add_argument("--mi-steps", type=int, default=ReplaySettings.mi_steps)
+    parser.add_argument("--mi-surrogates", type=int, default=ReplaySettings.mi_surrogates)
+    parser.add_argument(
+        "--replay-interval",
+        type=_finite(float),
+        default=REPLAY_INTERVAL_S,
+        help=f"control interval of the replays (s, default {REPLAY_INTERVAL_S})",
+    )
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+
+
+def _finite(kind: type) -> Any:
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        return value
+
+    return parse
+
+
+def _explore_settings(args: argparse.Namespace, seed: int) -> ExploreSettings:
+    values = {name: getattr(args, name) for _, name, _, _ in EXPLORE_OPTIONS}
+    return ExploreSettings(robot=args.robot, seed=seed, **values)
+
+
+def _replay_settings(args: argparse.Namespace, settings: ExploreSettings) -> ReplaySettings:
+    if args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    return ReplaySettings(
+        replays=args.replays,
+        measured_cycles=args.measured_cycles,
+        warmup_cycles=args.warmup_cycles,
+        mi_steps=args.mi_steps,
+        mi_surrogates=args.mi_surrogates,
+        control_interval_s=args.replay_interval,
+        actuation_amplitude=settings.actuation_amplitude,
+    )
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr: step, TiPI, distance so far along x."""
+
+    def __init__(self) -> None:
+        self.started = time.perf_counter()
+
+    def __call__(self, record: StepRecord, total: int, start_com_m: np.ndarray) -> None:
+        filled = round(PROGRESS_WIDTH * record.step / total)
+        distance_mm = 1e3 * (record.com_position_m[0] - start_com_m[0])
+        line = (
+            f"\r[{'#' * filled}{'.' * (PROGRESS_WIDTH - filled)}] step {record.step}/{total}"
+            f"  TiPI {record.stats.get('tipi', math.nan):6.3f} nats"
+            f"  distance {distance_mm:+7.2f} mm  {time.perf_counter() - self.started:5.0f} s"
+        )
+        print(line, end="\n" if record.step == total else "", file=sys.stderr, flush=True)
+
+
+def _guarded(command: Any) -> Any:
+    """Turn bad input into `error: ...` and exit status 1."""
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return command(args)
+        except (ValueError, OSError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+
+    run.__doc__ = command.__doc__
+    return run
+
+
+@_guarded
+def explore(args: argparse.Namespace) -> int:
+    """Run one exploration and write its run directory."""
+    from server.explore import run_exploration
+    from server.runs import write_run
+
+    settings = _explore_settings(args, args.seed)
+    out = args.out or Path("runs") / f"{settings.robot}-seed{settings.seed}"
+    record = run_exploration(settings, progress=ProgressBar())
+    write_run(out, record)
+    moved = 1e3 * record.displacement_m()[-1]
+    print(f"wrote {out} ({record.n_steps} steps, moved x {moved[0]:+.2f} mm, y {moved[1]:+.2f} mm)")
+    return 0
+
+
+@_guarded
+def analyse(args: argparse.Namespace) -> int:
+    """Analyse a run directory: figures and report."""
+    from server.reproduce import analyse_run_dir
+    from server.runs import read_run
+
+    run = read_run(args.run_dir)
+    settings = ExploreSettings.from_dict(run.params)
+    out = args.out or args.run_dir / "analysis"
+    report = analyse_run_dir(args.run_dir, _replay_settings(args, settings), out, args.workers)
+    _print_summary(report, out)
+    return 0
+
+
+@_guarded
+def reproduce_command(args: argparse.Namespace) -> int:
+    """The paper's experiment over seeds 1..N."""
+    from server.reproduce import reproduce
+
+    if args.seeds < 1:
+        raise ValueError(f"--seeds must be at least 1, got {args.seeds}")
+    settings = _explore_settings(args, seed=1)
+    replay = _replay_settings(args, settings)
+    out = args.out or Path(f"reproduce-{settings.robot}")
+    report = reproduce(settings, list(range(1, args.seeds + 1)), replay, out, args.workers)
+    _print_summary(report, out)
+    return 0
+
+
+def _print_summary(report: dict[str, Any], out: Path) -> None:
+    for run in report["runs"]:
+        print(
+            f"seed {run['seed']}: {run['patterns_found']} patterns "
+            f"(cycles {run['cycle_lengths']}), {run['travelling_patterns']} travel"
+        )
+    print(f"wrote {out / 'report.md'} and {out / 'report.json'} in {report['wall_time_s']:.0f} s")

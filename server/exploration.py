@@ -1,0 +1,155 @@
+"""One exploration: a body and a controller wired into the sensorimotor loop.
+
+This is the composition the session worker and the `voxplore explore` command both run:
+
+    motors  = controller.step(scaled sensors)   # TiPI learns here
+    sensors = body.step(motors)                 # one control interval of the robot
+
+The controller does not see physical units: each sensor channel is shifted by its reading at rest
+(taken at reset) and divided by a scale per unit (`SensorScaling`), so that what moves the robot
+reads O(1). Everything recorded keeps the physical values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from controller.protocol import Controller
+
+Channel = tuple[str, str, float, float]
+
+
+class Body(Protocol):
+    """The body contract (simulated body and lab rig)."""
+
+    sensor_channels: tuple[Channel, ...]
+    motor_channels: tuple[Channel, ...]
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]: ...
+
+    def step(self, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class SensorScaling:
+    """Per-unit scales of what the controller sees: (reading − reading at rest) / scale.
+
+    Attributes:
+        acceleration_scale_g: scale of channels in g.
+        strain_scale: scale of dimensionless channels (strain, bend).
+    """
+
+    acceleration_scale_g: float = 0.05
+    strain_scale: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("acceleration_scale_g", "strain_scale"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+
+    def replace(self, **changes: Any) -> SensorScaling:
+        """A validated copy with some scales changed."""
+        return replace(self, **changes)
+
+    def scales(self, channels: tuple[Channel, ...]) -> np.ndarray:
+        """The scale of each channel, by its unit."""
+        by_unit = {"g": self.acceleration_scale_g}
+        return np.array([by_unit.get(unit, self.strain_scale) for _, unit, _, _ in channels])
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What one control step did (physical units).
+
+    Attributes:
+        step: 1-based step number.
+        time_s: body time at the end of the step (s).
+        motors: the motor vector sent during the step.
+        sensors: the body's sensor vector at the end of the step.
+        controller_input: the scaled sensor vector the controller saw before choosing `motors`.
+        stats: the controller's statistics of this step (TiPI estimate, errors, norms).
+        com_position_m: centre of mass at the end of the step (m), NaN where unknown (rig).
+        info: the body's info dict of the step (samples, voxel positions, ...).
+    """
+
+    step: int
+    time_s: float
+    motors: np.ndarray
+    sensors: np.ndarray
+    controller_input: np.ndarray
+    stats: dict[str, float]
+    com_position_m: np.ndarray
+    info: dict[str, Any]
+
+
+class Exploration:
+    """A body driven by a controller, one control step at a time."""
+
+    def __init__(
+        self, body: Body, controller: Controller, scaling: SensorScaling | None = None
+    ) -> None:
+        if controller.n_sensors != len(body.sensor_channels):
+            raise ValueError(
+                f"controller expects {controller.n_sensors} sensors, "
+                f"the body has {len(body.sensor_channels)}"
+            )
+        if controller.n_motors != len(body.motor_channels):
+            raise ValueError(
+                f"controller drives {controller.n_motors} motors, "
+                f"the body has {len(body.motor_channels)}"
+            )
+        self.body = body
+        self.controller = controller
+        self.scaling = scaling or SensorScaling()
+        self.steps_done = 0
+        self.sensors = np.zeros(len(body.sensor_channels))
+        self.rest_sensors = np.zeros(len(body.sensor_channels))
+        self.start_info: dict[str, Any] = {}
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Reset body and controller; the body's first reading becomes the rest reference."""
+        self.sensors, self.start_info = self.body.reset(seed)
+        self.rest_sensors = self.sensors.copy()
+        self.controller.reset()
+        self.steps_done = 0
+        return self.sensors
+
+    def scaled(self, sensors: np.ndarray) -> np.ndarray:
+        """What the controller sees for a physical sensor vector."""
+        return (sensors - self.rest_sensors) / self.scaling.scales(self.body.sensor_channels)
+
+    def replay_step(self, motors: np.ndarray) -> np.ndarray:
+        """Move the body with a recorded motor vector, the controller left out.
+
+        Replaying a run's recorded motors after `reset` with the same seed brings a
+        deterministic body back to where the run left it (how a session resumes after a
+        restart); load the controller's saved state separately.
+        """
+        self.sensors, _ = self.body.step(np.asarray(motors, dtype=np.float64))
+        self.steps_done += 1
+        return self.sensors
+
+    def step(self) -> StepRecord:
+        """One control step: the controller chooses, the body moves, the result is returned."""
+        seen = self.scaled(self.sensors)
+        motors = np.clip(self.controller.step(seen), -1.0, 1.0)
+        sensors, info = self.body.step(motors)
+        self.sensors = sensors
+        self.steps_done += 1
+        com = np.asarray(info.get("com_position_m", np.full(3, np.nan)), dtype=np.float64)
+        return StepRecord(
+            step=self.steps_done,
+            time_s=float(info.get("time_s", np.nan)),
+            motors=motors,
+            sensors=sensors,
+            controller_input=seen,
+            stats=dict(self.controller.stats),
+            com_position_m=com,
+            info=info,
+        )

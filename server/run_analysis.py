@@ -1,0 +1,283 @@
+"""The paper's analysis of recorded explorations: patterns, chance level, travel, information.
+
+For each run (`specs/analysis.md` §C): the periodic motor patterns (`controller.patterns`),
+their count against shuffled and Markov surrogates, each pattern's travel distance by open-loop
+replay (`server.replay`) and the sensor-motor MI of those replays at equal step counts. Replays
+are independent jobs; pass `mapper` (e.g. a process pool's `map`) to spread them over cores.
+
+    analyses = analyse_runs([record], ReplaySettings(), mapper=pool.map)
+    analyses[0].as_dict()
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.stats import spearmanr
+
+from controller.patterns import Pattern, find_patterns, pattern_surrogates
+from server.replay import (
+    Replay,
+    ReplayInformation,
+    ReplaySettings,
+    replay_information,
+    replay_pattern,
+)
+from server.runs import RunRecord
+
+TRAVEL_THRESHOLD_M_PER_CYCLE = 1e-4
+"""A pattern travels if its mean replay distance exceeds this (0.1 mm per cycle, a fifth of the
+inchworm's travelling wave at amplitude 0.2), in the same direction in every replay, and by more
+than twice the spread between replays."""
+
+PATTERN_SURROGATES = 200
+"""Surrogate symbol sequences of each kind (shuffled, Markov) per run."""
+
+Mapper = Callable[[Callable[..., Any], Iterable[Any]], Iterator[Any]]
+"""``map``-like: apply a function to each item (builtin `map`, `Executor.map`)."""
+
+ReplayJob = tuple[str, np.ndarray, ReplaySettings, int]
+
+
+@dataclass(frozen=True, eq=False)
+class PatternResult:
+    """One pattern of a run with its replays and information.
+
+    Attributes:
+        pattern: the pattern as found (key, period, occurrences, motor prototype).
+        replays: the open-loop replays of its prototype.
+        information: MI of those replays.
+        in_situ_distance_per_cycle_m: mean x displacement per cycle during the run's own
+            occurrences (secondary: mixes transitions and learning).
+    """
+
+    pattern: Pattern
+    replays: tuple[Replay, ...]
+    information: ReplayInformation
+    in_situ_distance_per_cycle_m: float
+
+    @property
+    def distances_per_cycle_m(self) -> np.ndarray:
+        """(replays,) signed distance per cycle of each replay (m)."""
+        return np.array([r.distance_per_cycle_m for r in self.replays])
+
+    @property
+    def distance_per_cycle_m(self) -> float:
+        """Mean over replays of the signed distance per cycle (m)."""
+        return float(np.mean(self.distances_per_cycle_m))
+
+    @property
+    def distance_sd_m(self) -> float:
+        """Standard deviation over replays of the distance per cycle (m)."""
+        return _sd(self.distances_per_cycle_m)
+
+    @property
+    def sign_consistent(self) -> bool:
+        """Every replay moved in the same direction."""
+        signs = np.sign(self.distances_per_cycle_m)
+        return bool(np.all(signs == signs[0]) and signs[0] != 0)
+
+    @property
+    def travels(self) -> bool:
+        """See `TRAVEL_THRESHOLD_M_PER_CYCLE`."""
+        mean = abs(self.distance_per_cycle_m)
+        return (
+            mean > TRAVEL_THRESHOLD_M_PER_CYCLE
+            and self.sign_consistent
+            and mean > 2 * self.distance_sd_m
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain values for the JSON report (distances in mm)."""
+        speeds = np.array([r.distance_per_second_m_s for r in self.replays])
+        lateral = np.array([r.lateral_per_cycle_m for r in self.replays])
+        info = self.information
+        return {
+            "key": list(self.pattern.key),
+            "period_steps": self.pattern.period,
+            "occurrences": [
+                {"start_step": o.start_step, "end_step": o.end_step, "cycles": o.cycles}
+                for o in self.pattern.occurrences
+            ],
+            "total_cycles": self.pattern.total_cycles,
+            "motor_prototype": np.round(self.pattern.motor_prototype, 4).tolist(),
+            "distance_per_cycle_mm": 1e3 * self.distance_per_cycle_m,
+            "distance_per_cycle_sd_mm": 1e3 * self.distance_sd_m,
+            "distance_per_cycle_replays_mm": (1e3 * self.distances_per_cycle_m).tolist(),
+            "speed_mm_s": 1e3 * float(np.mean(speeds)),
+            "speed_sd_mm_s": 1e3 * _sd(speeds),
+            "lateral_per_cycle_mm": 1e3 * float(np.mean(lateral)),
+            "lateral_per_cycle_sd_mm": 1e3 * _sd(lateral),
+            "sign_consistent": self.sign_consistent,
+            "travels": self.travels,
+            "in_situ_distance_per_cycle_mm": 1e3 * self.in_situ_distance_per_cycle_m,
+            "mi_bits": info.mi_bits,
+            "mi_null_mean_bits": info.null_mean_bits,
+            "mi_null_sd_bits": info.null_sd_bits,
+            "mi_excess_bits": info.excess_bits,
+            "mi_p_value": info.p_value,
+            "motor_entropy_bits": info.motor_entropy_bits,
+            "mi_over_entropy": info.normalised,
+            "mi_steps": info.n_steps,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class RunAnalysis:
+    """The analysis of one run.
+
+    Attributes:
+        run: the recorded exploration.
+        patterns: its patterns in order of first occurrence, with replays and MI.
+        surrogate_patterns: observed, shuffled and Markov pattern counts.
+    """
+
+    run: RunRecord
+    patterns: tuple[PatternResult, ...]
+    surrogate_patterns: dict[str, Any]
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain values for the JSON report."""
+        displacement = self.run.displacement_m()[-1] if self.run.n_steps else np.zeros(3)
+        return {
+            "seed": self.run.params.get("seed"),
+            "robot": self.run.params.get("robot"),
+            "steps": self.run.n_steps,
+            "exploration_wall_time_s": self.run.params.get("wall_time_s"),
+            "tipi_first_20_mean_nats": _mean(self.run.tipi[20:40]),
+            "tipi_last_20_mean_nats": _mean(self.run.tipi[-20:]),
+            "displacement_mm": (1e3 * displacement).tolist(),
+            "motor_sign_changes": int(np.sum(np.diff(self.run.motors > 0, axis=0))),
+            "patterns_found": len(self.patterns),
+            "surrogates": self.surrogate_patterns,
+            "cycle_lengths": [p.pattern.period for p in self.patterns],
+            "travelling_patterns": sum(p.travels for p in self.patterns),
+            "information_vs_travel": information_vs_travel(self.patterns),
+            "patterns": [p.as_dict() for p in self.patterns],
+        }
+
+
+def analyse_runs(
+    runs: list[RunRecord],
+    settings: ReplaySettings,
+    mapper: Mapper = map,
+    seed: int = 0,
+) -> list[RunAnalysis]:
+    """Analyse several runs; all their replays go through one `mapper` call."""
+    found = [find_patterns(run.motors) if run.n_steps else [] for run in runs]
+    jobs = [
+        job
+        for run, patterns in zip(runs, found, strict=True)
+        for pattern in patterns
+        for job in _replay_jobs(run, pattern, settings)
+    ]
+    replays = iter(list(mapper(_replay_job, jobs)))
+    rng = np.random.default_rng(seed)
+    analyses = []
+    for run, patterns in zip(runs, found, strict=True):
+        results = []
+        for pattern in patterns:
+            own = tuple(next(replays) for _ in range(settings.replays))
+            results.append(
+                PatternResult(
+                    pattern=pattern,
+                    replays=own,
+                    information=replay_information(list(own), settings, rng),
+                    in_situ_distance_per_cycle_m=_in_situ_distance(run, pattern),
+                )
+            )
+        analyses.append(RunAnalysis(run, tuple(results), _surrogate_counts(run, rng)))
+    return analyses
+
+
+def _replay_jobs(run: RunRecord, pattern: Pattern, settings: ReplaySettings) -> list[ReplayJob]:
+    robot = str(run.params.get("robot", "inchworm"))
+    cycle = np.array(pattern.motor_prototype)
+    return [(robot, cycle, settings, index) for index in range(settings.replays)]
+
+
+def _replay_job(job: ReplayJob) -> Replay:
+    robot, cycle, settings, seed = job
+    return replay_pattern(robot, cycle, settings, seed=seed)
+
+
+def _in_situ_distance(run: RunRecord, pattern: Pattern) -> float:
+    com_x = np.concatenate([[run.start_com_position_m[0]], run.com_position_m[:, 0]])
+    moved = sum(com_x[o.end_step] - com_x[o.start_step] for o in pattern.occurrences)
+    steps = sum(o.end_step - o.start_step for o in pattern.occurrences)
+    return float(moved * pattern.period / steps)
+
+
+def _surrogate_counts(run: RunRecord, rng: np.random.Generator) -> dict[str, Any]:
+    if run.n_steps < 2:
+        return {"observed_patterns": 0}
+    counts = pattern_surrogates(run.motors, rng=rng, n_surrogates=PATTERN_SURROGATES)
+    summary: dict[str, Any] = {
+        "observed_patterns": counts.observed_patterns,
+        "observed_runs": counts.observed_runs,
+        "n_surrogates": PATTERN_SURROGATES,
+    }
+    for kind in ("shuffled", "markov"):
+        values = getattr(counts, f"{kind}_patterns")
+        summary[f"{kind}_patterns_mean"] = float(np.mean(values))
+        summary[f"{kind}_patterns_sd"] = _sd(values)
+        # One-sided: how often chance finds at least as many patterns as the run.
+        summary[f"{kind}_p_value"] = float(
+            (1 + np.count_nonzero(values >= counts.observed_patterns)) / (1 + len(values))
+        )
+    return summary
+
+
+def information_vs_travel(patterns: Iterable[PatternResult]) -> dict[str, Any]:
+    """Do high-MI patterns travel further? Rank correlation and a median split.
+
+    `spearman_rho` between MI (bits) and |distance per cycle| (`normalised_spearman_rho`: the
+    same with MI / H(M)); `high_mi_*` and `low_mi_*` are the mean |distance| (mm per cycle) and
+    the share of travelling patterns above and at or below the median MI. Fewer than 3 patterns,
+    or no spread, give no correlation (None).
+    """
+    results = list(patterns)
+    if not results:
+        return {"n_patterns": 0}
+    mi = np.array([p.information.mi_bits for p in results])
+    distance = np.abs([p.distance_per_cycle_m for p in results]) * 1e3
+    travels = np.array([p.travels for p in results])
+    summary: dict[str, Any] = {"n_patterns": len(results)}
+    normalised = np.array([p.information.normalised for p in results])
+    summary |= _rank_correlation("", mi, distance)
+    # MI is capped by H(M); MI / H(M) tells whether the sensors say more than the cycle length.
+    summary |= _rank_correlation("normalised_", normalised, distance)
+    summary["median_mi_over_entropy"] = _median(normalised)
+    high = mi > np.median(mi)
+    for name, members in (("high_mi", high), ("low_mi", ~high)):
+        summary[f"{name}_patterns"] = int(np.count_nonzero(members))
+        summary[f"{name}_mean_abs_distance_mm"] = _mean(distance[members])
+        summary[f"{name}_travelling_share"] = _mean(travels[members].astype(float))
+    return summary
+
+
+def _rank_correlation(prefix: str, x: np.ndarray, y: np.ndarray) -> dict[str, float | None]:
+    finite = np.isfinite(x) & np.isfinite(y)
+    x, y = x[finite], y[finite]
+    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return {f"{prefix}spearman_rho": None, f"{prefix}spearman_p_value": None}
+    rho, p_value = spearmanr(x, y)
+    return {f"{prefix}spearman_rho": float(rho), f"{prefix}spearman_p_value": float(p_value)}
+
+
+def _median(values: np.ndarray) -> float | None:
+    values = values[np.isfinite(values)]
+    return float(np.median(values)) if values.size else None
+
+
+def _sd(values: np.ndarray) -> float:
+    return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+
+
+def _mean(values: np.ndarray) -> float | None:
+    values = np.asarray(values, dtype=np.float64)
+    values = values[np.isfinite(values)]
+    return float(np.mean(values)) if values.size else None

@@ -1,0 +1,394 @@
+"""The session manager: the state machine of every session and the commands to its worker.
+
+    created ─start→ queued ⇄ running ⇄ paused      (queued: waiting for a free running slot)
+    running → finished | diverged | failed        (the worker ends it)
+    any live state ─stop→ stopped;  server down → interrupted ─resume→ queued / running
+
+All transitions happen here, under one lock, and are stored before the call returns; workers
+only receive queued commands and report how they ended. At most `max_running_sessions` workers
+take steps at once; the others wait in `queued`, first come first served.
+
+A `backend: rig` session leases the server's one rig (`RigManager`) when it starts and gives it
+back when its worker ends: starting a second one, or one while the rig is not connected, is a
+409. It cannot resume after a restart (the rig's state is gone with the server).
+"""
+
+from __future__ import annotations
+
+import logging
+import secrets
+import threading
+import time
+from collections import deque
+from typing import Any
+
+from pydantic import ValidationError
+
+from server.assembly import (
+    RIG_ROBOT,
+    check_parameters,
+    make_body,
+    rig_channel_tables,
+    robot_description,
+)
+from server.errors import InvalidInput, NotFound, WrongState
+from server.frames import FrameBus
+from server.rig import RigLease, RigManager
+from server.schemas import Backend, ParametersUpdate, SessionCreate, SessionParameters
+from server.settings import Settings
+from server.storage import SessionRecord, Storage, now_utc
+from server.worker import Hold, Run, SessionWorker, SetParameters, Shutdown, Stop
+from sim.description import RobotDescription
+from sim.robots import ROBOT_NAMES
+
+logger = logging.getLogger(__name__)
+
+LIVE = ("queued", "running", "paused")
+"""States with a worker thread."""
+TERMINAL = ("finished", "stopped", "diverged", "failed")
+
+
+class SessionManager:
+    """Creates sessions, moves them through their states and talks to their workers."""
+
+    def __init__(
+        self, storage: Storage, bus: FrameBus, settings: Settings, rig: RigManager | None = None
+    ) -> None:
+        self.storage = storage
+        self.bus = bus
+        self.settings = settings
+        self.rig = rig or RigManager(settings)
+        self._lock = threading.RLock()
+        self._workers: dict[str, SessionWorker] = {}
+        self._running: set[str] = set()
+        self._waiting: deque[str] = deque()
+        self._closed = False
+
+    # --- lifecycle of the manager -----------------------------------------------------------
+
+    def start(self) -> None:
+        """Mark the sessions a previous server left live as `interrupted`."""
+        for session_id in self.storage.session_ids_in(LIVE):
+            self.storage.update_session(
+                session_id,
+                state="interrupted",
+                message="the server stopped while this session was live; "
+                "POST /sessions/{id}/resume continues from its last recorded step",
+            )
+
+    def close(self) -> None:
+        """Tell every worker to end, wait for the steps in flight, mark them interrupted."""
+        with self._lock:
+            workers = list(self._workers.values())
+            for worker in workers:
+                worker.send(Shutdown())
+        deadline = time.monotonic() + self.settings.shutdown_timeout_s
+        for worker in workers:
+            worker.join(max(0.0, deadline - time.monotonic()))
+        with self._lock:
+            self._closed = True
+            for session_id in list(self._workers):
+                self._set_state(session_id, "interrupted", "the server shut down; resume it")
+            self._workers.clear()
+            self._running.clear()
+            self._waiting.clear()
+
+    # --- sessions ---------------------------------------------------------------------------
+
+    def create(self, request: SessionCreate) -> SessionRecord:
+        """Store a new session in state `created`."""
+        check_parameters(request.parameters, request.backend)
+        self._check_steps(request.parameters.steps)
+        robot = self._robot(request.robot, request.backend)
+        return self._add(
+            robot,
+            request.controller,
+            request.parameters,
+            request.seed,
+            message="created; POST /sessions/{id}/start runs it",
+            backend=request.backend,
+        )
+
+    def create_replay(
+        self, source_id: str, key: str, pattern: list[list[float]], cycles: int, seed: int | None
+    ) -> SessionRecord:
+        """A new session that plays `pattern` open-loop `cycles` times on the source's robot."""
+        source = self.get(source_id)
+        parameters = SessionParameters.model_validate(source.parameters).model_copy(
+            update={"steps": min(len(pattern) * cycles, self.settings.max_steps)}
+        )
+        return self._add(
+            source.robot,
+            "pattern",
+            parameters,
+            source.seed if seed is None else seed,
+            message=f"replay of pattern {key} of session {source_id}; start it to play it",
+            replay_of={"session_id": source_id, "pattern_key": key},
+            pattern=pattern,
+            backend=source.backend,  # type: ignore[arg-type]
+        )
+
+    def _add(
+        self,
+        robot: str,
+        controller: str,
+        parameters: SessionParameters,
+        seed: int | None,
+        message: str,
+        replay_of: dict[str, str] | None = None,
+        pattern: list[list[float]] | None = None,
+        backend: Backend = "sim",
+    ) -> SessionRecord:
+        if backend == "rig":
+            sensors, motors = _rows(*rig_channel_tables(self.rig.config))
+        else:
+            description = robot_description(robot, self.storage.robot_file(robot))
+            sensors, motors = _channel_tables(description, parameters)
+        created = now_utc()
+        record = SessionRecord(
+            id=secrets.token_hex(6),
+            robot=robot,
+            backend=backend,
+            controller=controller,
+            state="created",
+            message=message,
+            parameters=parameters.model_dump(),
+            seed=secrets.randbelow(2**32) if seed is None else seed,
+            steps_done=0,
+            created_at=created,
+            updated_at=created,
+            replay_of=replay_of,
+            pattern=pattern,
+            sensor_channels=sensors,
+            motor_channels=motors,
+        )
+        self.storage.add_session(record)
+        return record
+
+    def get(self, session_id: str) -> SessionRecord:
+        """A session, or `NotFound`."""
+        record = self.storage.session(session_id)
+        if record is None:
+            raise NotFound(f"no session {session_id!r}; GET /sessions lists the sessions")
+        return record
+
+    def list_sessions(self, offset: int, limit: int) -> tuple[list[SessionRecord], int]:
+        """A page of sessions, newest first, and the total count."""
+        return self.storage.sessions(offset, limit)
+
+    def delete(self, session_id: str) -> None:
+        """Remove a session that has no live worker, with its steps."""
+        with self._lock:
+            record = self.get(session_id)
+            if record.state in LIVE:
+                raise WrongState(
+                    f"session {session_id} is {record.state}; stop it first "
+                    f"(POST /sessions/{session_id}/stop), then delete it"
+                )
+            self.storage.delete_session(session_id)
+            self.bus.forget(session_id)
+
+    # --- transitions ------------------------------------------------------------------------
+
+    def start_session(self, session_id: str) -> SessionRecord:
+        """created → running (or queued while all running slots are taken)."""
+        with self._lock:
+            record = self._expect(session_id, ("created",), "start", "only a created session")
+            self._spawn(record, self._lease(record))
+            return self._schedule(session_id)
+
+    def pause(self, session_id: str) -> SessionRecord:
+        """running / queued → paused, after the step in flight."""
+        with self._lock:
+            self._expect(session_id, ("running", "queued"), "pause", "only a running session")
+            self._workers[session_id].send(Hold())
+            self._release(session_id)
+            self._set_state(session_id, "paused", "paused; POST /sessions/{id}/resume continues")
+            self._promote()
+            return self.get(session_id)
+
+    def resume(self, session_id: str) -> SessionRecord:
+        """paused / interrupted → running (or queued)."""
+        with self._lock:
+            record = self._expect(
+                session_id, ("paused", "interrupted"), "resume", "a paused or interrupted session"
+            )
+            if record.state == "interrupted":
+                if record.backend == "rig":
+                    raise WrongState(
+                        f"session {session_id} ran on the rig and cannot continue after a "
+                        "restart (the rig is not reproducible); its steps are kept. Create a "
+                        f"new rig session, or stop this one (POST /sessions/{session_id}/stop)"
+                    )
+                self._spawn(record)
+            return self._schedule(session_id)
+
+    def stop(self, session_id: str) -> SessionRecord:
+        """Any non-final state → stopped, after the step in flight; the steps are kept."""
+        with self._lock:
+            self._expect(
+                session_id, ("created", *LIVE, "interrupted"), "stop", "a session not yet ended"
+            )
+            worker = self._workers.pop(session_id, None)
+            if worker is not None:
+                worker.send(Stop())
+            self._release(session_id)
+            self._set_state(session_id, "stopped", "stopped on request; the steps are kept")
+            self._promote()
+            return self.get(session_id)
+
+    def update_parameters(self, session_id: str, changes: dict[str, Any]) -> SessionRecord:
+        """Change parameters of a session; a running one uses them from its next step.
+
+        The one path for every live change (REST `PATCH`, the viewer's sliders).
+        """
+        with self._lock:
+            record = self.get(session_id)
+            if record.state in TERMINAL:
+                raise WrongState(
+                    f"session {session_id} is {record.state}; parameters of an ended session "
+                    "cannot change. Replay a pattern or create a new session instead"
+                )
+            current = ParametersUpdate.model_validate(changes).changes()
+            try:
+                parameters = SessionParameters.model_validate({**record.parameters, **current})
+            except ValidationError as error:
+                raise InvalidInput(str(error), ("body",)) from None
+            check_parameters(parameters, record.backend)  # type: ignore[arg-type]
+            self._check_steps(parameters.steps)
+            self.storage.update_session(session_id, parameters=parameters.model_dump())
+            worker = self._workers.get(session_id)
+            if worker is not None:
+                worker.send(SetParameters(parameters))
+            return self.get(session_id)
+
+    # --- worker bookkeeping -----------------------------------------------------------------
+
+    def _lease(self, record: SessionRecord) -> RigLease | None:
+        """The rig for a rig session (or `WrongState` saying what to do); None for the sim."""
+        return self.rig.acquire(record.id) if record.backend == "rig" else None
+
+    def _spawn(self, record: SessionRecord, rig: RigLease | None = None) -> None:
+        uploaded = None if rig else self.storage.robot_file(record.robot)
+        worker = SessionWorker(
+            record,
+            self.storage,
+            self.bus,
+            self._worker_ended,
+            uploaded,
+            # the rig paces itself in real time: simulations must not delay its steps
+            nice=0 if rig else self.settings.worker_nice,
+            rig=rig,
+        )
+        self._workers[record.id] = worker
+        worker.start()
+
+    def _schedule(self, session_id: str) -> SessionRecord:
+        if len(self._running) < self.settings.max_running_sessions:
+            self._running.add(session_id)
+            self._set_state(session_id, "running", "running")
+            self._workers[session_id].send(Run())
+        else:
+            self._waiting.append(session_id)
+            self._set_state(
+                session_id,
+                "queued",
+                f"waiting for a free slot ({self.settings.max_running_sessions} sessions run at "
+                "once; VOXPLORE_MAX_RUNNING_SESSIONS sets it)",
+            )
+        return self.get(session_id)
+
+    def _release(self, session_id: str) -> None:
+        self._running.discard(session_id)
+        if session_id in self._waiting:
+            self._waiting.remove(session_id)
+
+    def _promote(self) -> None:
+        while self._waiting and len(self._running) < self.settings.max_running_sessions:
+            session_id = self._waiting.popleft()
+            self._running.add(session_id)
+            self._set_state(session_id, "running", "running")
+            self._workers[session_id].send(Run())
+
+    def _worker_ended(self, session_id: str, state: str, message: str) -> None:
+        """Called by a worker thread, once, when its loop is over."""
+        with self._lock:
+            if self._closed or self._workers.get(session_id) is None:
+                return  # stopped (already recorded) or the server is closing
+            if self._workers[session_id] is not threading.current_thread():
+                return  # a worker of an earlier run of this session
+            del self._workers[session_id]
+            self._release(session_id)
+            self._set_state(session_id, state, message)
+            self._promote()
+
+    # --- helpers ----------------------------------------------------------------------------
+
+    def _expect(
+        self, session_id: str, states: tuple[str, ...], action: str, allowed: str
+    ) -> SessionRecord:
+        record = self.get(session_id)
+        if record.state not in states:
+            raise WrongState(
+                f"cannot {action} session {session_id}: it is {record.state}, and {allowed} "
+                f"can be {'started' if action == 'start' else action + 'd'}"
+                f"{_hint(record.state, session_id)}"
+            )
+        return record
+
+    def _set_state(self, session_id: str, state: str, message: str) -> None:
+        self.storage.update_session(
+            session_id, state=state, message=message.replace("{id}", session_id)
+        )
+
+    def _check_steps(self, steps: int) -> None:
+        if steps > self.settings.max_steps:
+            raise InvalidInput(
+                f"steps = {steps} is above this server's limit of {self.settings.max_steps} "
+                "(VOXPLORE_MAX_STEPS)",
+                ("body", "parameters", "steps"),
+            )
+
+    def _robot(self, name: str, backend: Backend = "sim") -> str:
+        if backend == "rig":
+            if name != RIG_ROBOT:
+                raise InvalidInput(
+                    f"the rig is the pneumatic {RIG_ROBOT}; a rig session's robot is "
+                    f"{RIG_ROBOT!r}, not {name!r}",
+                    ("body", "robot"),
+                )
+            return name
+        if name in ROBOT_NAMES or self.storage.robot_file(name) is not None:
+            return name
+        raise InvalidInput(
+            f"unknown robot {name!r}; the built-in robots are {', '.join(ROBOT_NAMES)}; "
+            "upload a VoxCAD file with POST /robots to use another",
+            ("body", "robot"),
+        )
+
+
+def _hint(state: str, session_id: str) -> str:
+    hints = {
+        "created": f"; start it with POST /sessions/{session_id}/start",
+        "paused": f"; resume it with POST /sessions/{session_id}/resume",
+        "interrupted": f"; resume it with POST /sessions/{session_id}/resume",
+        "running": f"; pause or stop it with POST /sessions/{session_id}/pause or /stop",
+        "queued": "; it will run when a slot frees",
+    }
+    return hints.get(state, "; it has ended: create a new session or replay a pattern")
+
+
+def _channel_tables(
+    description: RobotDescription, parameters: SessionParameters
+) -> tuple[list[list[Any]], list[list[Any]]]:
+    """The sensor and motor channel tables of a body of this robot."""
+    body = make_body(description, parameters)
+    body.close()
+    return _rows(body.sensor_channels, body.motor_channels)
+
+
+def _rows(
+    sensors: tuple[tuple[Any, ...], ...], motors: tuple[tuple[Any, ...], ...]
+) -> tuple[list[list[Any]], list[list[Any]]]:
+    """Channel tables as stored (lists of rows)."""
+    return [list(row) for row in sensors], [list(row) for row in motors]

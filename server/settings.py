@@ -1,0 +1,106 @@
+"""Service settings, read from `VOXPLORE_*` environment variables (pydantic-settings).
+
+VOXPLORE_HOST=127.0.0.1 VOXPLORE_PORT=8000 VOXPLORE_DATA_DIR=data VOXPLORE_API_TOKEN=...
+VOXPLORE_RIG_PORT=/dev/ttyACM0 VOXPLORE_RIG_USB_ID=2341:0043 (the lab rig, see docs/rig.md)
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, SecretStr, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from hardware.driver_types import RigConfig
+from hardware.errors import RigConfigError
+
+
+class Settings(BaseSettings):
+    """Everything the service can be told; each field is also `VOXPLORE_<NAME>`.
+
+    Attributes:
+        host: interface to bind; loopback unless you mean to expose the service.
+        port: TCP port.
+        viewer_enabled: start the browser viewer (viser) with the service.
+        viewer_port: the viewer's TCP port (0 = any free port; a busy one is skipped upwards).
+        data_dir: folder of the SQLite database (sessions, steps, uploaded robots).
+        api_token: when set, every call that changes or moves anything needs
+            `Authorization: Bearer <token>`; read-only calls stay open.
+        max_running_sessions: sessions simulated at once; further started ones queue.
+        max_steps: the most control steps one session may ask for.
+        max_upload_bytes: the largest robot file accepted.
+        cors_origins: origins allowed by CORS (none by default: closed).
+        shutdown_timeout_s: how long shutdown waits for each worker's step in flight (s).
+        worker_nice: niceness added to worker threads (Linux), so that on a machine whose cores
+            the simulations fill, the scheduler still serves API requests first.
+        log_level: uvicorn's log level for `voxplore serve` ("warning" drops the access log).
+        rig_port: serial device of the lab rig that `POST /rig/connect` opens when its body
+            names none (e.g. /dev/ttyACM0, or the pty `voxplore rig emulator` prints).
+        rig_usb_id: "VID:PID" (hex) of the rig's board, e.g. "2341:0043" for an Uno: after an
+            unplug the driver finds the port again by it (it may come back as another node).
+        rig_stream_rate_hz: sensor samples per second the rig streams (10–100).
+        rig_watchdog_s: host silence after which the rig's firmware vents every chamber (s);
+            the driver pings every quarter of it.
+        rig_chamber_max_pressure_kpa: over-pressure limit of each chamber (kPa), one per chamber;
+            the firmware caps them at 45 kPa whatever is set here.
+        rig_settle_s: how long a rig session vents every chamber at its start (s).
+        rig_command_margin_s: how long a valve command outlives its control interval (s), so
+            that a late next step cannot prolong an inflation by more.
+        rig_reconnect_timeout_s: how long the driver tries to win a lost link back (s).
+    """
+
+    model_config = SettingsConfigDict(env_prefix="VOXPLORE_", frozen=True)
+
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    viewer_enabled: bool = True
+    viewer_port: int = Field(8080, ge=0, le=65535)
+    data_dir: Path = Path("data")
+    api_token: SecretStr | None = None
+    max_running_sessions: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
+    max_steps: int = Field(100_000, ge=1)
+    max_upload_bytes: int = Field(10_000_000, ge=1)
+    cors_origins: list[str] = Field(default_factory=list)
+    shutdown_timeout_s: float = Field(10.0, gt=0)
+    worker_nice: int = Field(10, ge=0, le=19)
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
+    rig_port: str | None = Field(None, min_length=1)
+    rig_usb_id: str | None = Field(None, pattern=r"^[0-9A-Fa-f]{4}:[0-9A-Fa-f]{4}$")
+    rig_stream_rate_hz: int = 50
+    rig_watchdog_s: float = 1.0
+    rig_chamber_max_pressure_kpa: tuple[float, ...] = (35.0, 35.0, 35.0)
+    rig_settle_s: float = Field(2.0, gt=0)
+    rig_command_margin_s: float = Field(0.5, gt=0)
+    rig_reconnect_timeout_s: float = Field(30.0, gt=0)
+
+    @field_validator("rig_chamber_max_pressure_kpa")
+    @classmethod
+    def _one_to_four_chambers(cls, value: tuple[float, ...]) -> tuple[float, ...]:
+        if not 1 <= len(value) <= 4:
+            raise ValueError("the rig has 1 to 4 chambers: give one limit per chamber")
+        return value
+
+    @model_validator(mode="after")
+    def _rig_config_is_valid(self) -> Settings:
+        try:
+            self.rig_config()
+        except RigConfigError as error:  # refused when the server starts, not at connect
+            raise ValueError(f"invalid rig settings: {error}") from None
+        return self
+
+    def rig_config(self) -> RigConfig:
+        """The rig driver's configuration these settings ask for."""
+        return RigConfig(
+            stream_rate_hz=self.rig_stream_rate_hz,
+            watchdog_s=self.rig_watchdog_s,
+            heartbeat_s=self.rig_watchdog_s / 4,
+            chamber_max_pressure_kpa=self.rig_chamber_max_pressure_kpa,
+            reconnect_timeout_s=self.rig_reconnect_timeout_s,
+        )
+
+    @property
+    def database_path(self) -> Path:
+        """The SQLite file inside `data_dir`."""
+        return self.data_dir / "voxplore.sqlite3"

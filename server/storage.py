@@ -1,0 +1,362 @@
+"""Durable storage of sessions, their recorded steps and uploaded robots: SQLite in WAL mode.
+
+Each thread gets its own connection (WAL lets readers go on while a worker writes). A step and
+the controller state after it are committed in one transaction before the worker starts the next
+step (`synchronous=FULL`), so a crash loses at most the step in flight, and a restarted server
+can resume from the last committed step.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, fields
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS sessions (
+    id TEXT PRIMARY KEY,
+    robot TEXT NOT NULL,
+    backend TEXT NOT NULL,
+    controller TEXT NOT NULL,
+    state TEXT NOT NULL,
+    message TEXT NOT NULL,
+    parameters TEXT NOT NULL,
+    seed INTEGER NOT NULL,
+    steps_done INTEGER NOT NULL DEFAULT 0,
+    created_at TEXT NOT NULL,
+    updated_at TEXT NOT NULL,
+    replay_of TEXT,
+    pattern TEXT,
+    sensor_channels TEXT NOT NULL,
+    motor_channels TEXT NOT NULL,
+    start_com_m TEXT,
+    controller_state TEXT
+);
+CREATE TABLE IF NOT EXISTS steps (
+    session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    step INTEGER NOT NULL,
+    time_s REAL NOT NULL,
+    motors BLOB NOT NULL,
+    sensors BLOB NOT NULL,
+    controller_input BLOB NOT NULL,
+    stats TEXT NOT NULL,
+    com_x_m REAL,
+    com_y_m REAL,
+    com_z_m REAL,
+    body_params TEXT NOT NULL,
+    PRIMARY KEY (session_id, step)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS robots (
+    name TEXT PRIMARY KEY,
+    filename TEXT NOT NULL,
+    data BLOB NOT NULL,
+    created_at TEXT NOT NULL
+);
+"""
+
+COM_COLUMNS = ("com_x_m", "com_y_m", "com_z_m")
+JSON_COLUMNS = {"parameters", "replay_of", "pattern", "sensor_channels", "motor_channels"}
+JSON_COLUMNS |= {"start_com_m", "controller_state"}
+
+
+def now_utc() -> str:
+    """The current time as ISO 8601 (UTC, seconds)."""
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+@dataclass(frozen=True)
+class SessionRecord:
+    """A stored session (JSON columns decoded)."""
+
+    id: str
+    robot: str
+    backend: str
+    controller: str
+    state: str
+    message: str
+    parameters: dict[str, Any]
+    seed: int
+    steps_done: int
+    created_at: str
+    updated_at: str
+    replay_of: dict[str, str] | None
+    pattern: list[list[float]] | None
+    sensor_channels: list[list[Any]]
+    motor_channels: list[list[Any]]
+    start_com_m: list[float] | None = None
+
+
+SESSION_COLUMNS = tuple(item.name for item in fields(SessionRecord))
+
+
+@dataclass(frozen=True, eq=False)
+class StoredStep:
+    """One recorded control step.
+
+    Attributes:
+        body_params: the body's settings during the step (replayed on resume).
+    """
+
+    step: int
+    time_s: float
+    motors: np.ndarray
+    sensors: np.ndarray
+    controller_input: np.ndarray
+    stats: dict[str, float]
+    com_position_m: np.ndarray
+    body_params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class StepArrays:
+    """A session's recorded steps as arrays, one row per step."""
+
+    step: np.ndarray
+    time_s: np.ndarray
+    motors: np.ndarray
+    sensors: np.ndarray
+    controller_input: np.ndarray
+    com_position_m: np.ndarray
+    stats: list[dict[str, float]]
+
+
+def _encode(column: str, value: Any) -> Any:
+    if column in JSON_COLUMNS and value is not None:
+        return json.dumps(value)
+    return value
+
+
+def _session(row: sqlite3.Row) -> SessionRecord:
+    values = {
+        name: json.loads(row[name]) if name in JSON_COLUMNS and row[name] is not None else row[name]
+        for name in SESSION_COLUMNS
+    }
+    return SessionRecord(**values)
+
+
+def _blob(array: np.ndarray) -> bytes:
+    return np.ascontiguousarray(array, dtype=np.float64).tobytes()
+
+
+def _array(blob: bytes) -> np.ndarray:
+    return np.frombuffer(blob, dtype=np.float64).copy()
+
+
+class Storage:
+    """The service's database; safe to use from any thread."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._local = threading.local()
+        self._connections: list[sqlite3.Connection] = []
+        self._lock = threading.Lock()
+        self._closed = False
+        self._connection().executescript(SCHEMA)
+
+    def _connection(self) -> sqlite3.Connection:
+        connection = getattr(self._local, "connection", None)
+        if connection is None:
+            if self._closed:
+                raise RuntimeError("the storage is closed")
+            connection = sqlite3.connect(
+                self.path, timeout=30.0, isolation_level=None, check_same_thread=False
+            )
+            connection.row_factory = sqlite3.Row
+            connection.execute("PRAGMA journal_mode=WAL")
+            # Commits of the API's threads survive a crash of the process (WAL, NORMAL); the
+            # workers' step commits also survive power loss (FULL, set in `append_step`), and
+            # each of those syncs every earlier commit in the WAL with it.
+            connection.execute("PRAGMA synchronous=NORMAL")
+            connection.execute("PRAGMA foreign_keys=ON")
+            self._local.connection = connection
+            with self._lock:
+                self._connections.append(connection)
+        return connection
+
+    @contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        connection = self._connection()
+        connection.execute("BEGIN IMMEDIATE")
+        try:
+            yield connection
+        except BaseException:
+            connection.execute("ROLLBACK")
+            raise
+        connection.execute("COMMIT")
+
+    def close(self) -> None:
+        """Close every connection; later calls raise."""
+        self._closed = True
+        with self._lock:
+            for connection in self._connections:
+                connection.close()
+            self._connections.clear()
+
+    # --- sessions ---------------------------------------------------------------------------
+
+    def add_session(self, record: SessionRecord) -> None:
+        """Store a new session."""
+        names = ", ".join(SESSION_COLUMNS)
+        marks = ", ".join("?" for _ in SESSION_COLUMNS)
+        values = [_encode(name, getattr(record, name)) for name in SESSION_COLUMNS]
+        with self._transaction() as connection:
+            connection.execute(f"INSERT INTO sessions ({names}) VALUES ({marks})", values)
+
+    def session(self, session_id: str) -> SessionRecord | None:
+        """A session, or None."""
+        columns = ", ".join(SESSION_COLUMNS)
+        row = (
+            self._connection()
+            .execute(f"SELECT {columns} FROM sessions WHERE id = ?", (session_id,))
+            .fetchone()
+        )
+        return None if row is None else _session(row)
+
+    def sessions(self, offset: int = 0, limit: int = 100) -> tuple[list[SessionRecord], int]:
+        """A page of sessions, newest first, and the total count."""
+        connection = self._connection()
+        columns = ", ".join(SESSION_COLUMNS)
+        rows = connection.execute(
+            f"SELECT {columns} FROM sessions ORDER BY created_at DESC, rowid DESC LIMIT ? OFFSET ?",
+            (limit, offset),
+        ).fetchall()
+        count = connection.execute("SELECT COUNT(*) FROM sessions").fetchone()[0]
+        return [_session(row) for row in rows], count
+
+    def session_ids_in(self, states: tuple[str, ...]) -> list[str]:
+        """Ids of the sessions in any of `states`."""
+        marks = ", ".join("?" for _ in states)
+        rows = self._connection().execute(
+            f"SELECT id FROM sessions WHERE state IN ({marks})", states
+        )
+        return [row[0] for row in rows]
+
+    def update_session(self, session_id: str, **values: Any) -> None:
+        """Change some columns of a session (and its `updated_at`)."""
+        values["updated_at"] = now_utc()
+        assignments = ", ".join(f"{name} = ?" for name in values)
+        encoded = [_encode(name, value) for name, value in values.items()]
+        with self._transaction() as connection:
+            connection.execute(
+                f"UPDATE sessions SET {assignments} WHERE id = ?", [*encoded, session_id]
+            )
+
+    def delete_session(self, session_id: str) -> None:
+        """Remove a session and its steps."""
+        with self._transaction() as connection:
+            connection.execute("DELETE FROM sessions WHERE id = ?", (session_id,))
+
+    def controller_state(self, session_id: str) -> dict[str, Any] | None:
+        """The controller state saved with the last committed step, or None."""
+        row = (
+            self._connection()
+            .execute("SELECT controller_state FROM sessions WHERE id = ?", (session_id,))
+            .fetchone()
+        )
+        return None if row is None or row[0] is None else json.loads(row[0])
+
+    # --- steps ------------------------------------------------------------------------------
+
+    def append_step(
+        self, session_id: str, step: StoredStep, controller_state: dict[str, Any]
+    ) -> None:
+        """Commit one step and the controller state after it, atomically and durably."""
+        com = [None if not np.isfinite(v) else float(v) for v in step.com_position_m]
+        if not getattr(self._local, "durable", False):
+            self._connection().execute("PRAGMA synchronous=FULL")
+            self._local.durable = True
+        with self._transaction() as connection:
+            connection.execute(
+                "INSERT INTO steps VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    step.step,
+                    step.time_s,
+                    _blob(step.motors),
+                    _blob(step.sensors),
+                    _blob(step.controller_input),
+                    json.dumps(step.stats),
+                    *com,
+                    json.dumps(step.body_params),
+                ),
+            )
+            connection.execute(
+                "UPDATE sessions SET steps_done = ?, controller_state = ?, updated_at = ? "
+                "WHERE id = ?",
+                (step.step, json.dumps(controller_state), now_utc(), session_id),
+            )
+
+    def step_count(self, session_id: str) -> int:
+        """How many steps a session has recorded."""
+        query = "SELECT COUNT(*) FROM steps WHERE session_id = ?"
+        return self._connection().execute(query, (session_id,)).fetchone()[0]
+
+    def steps(self, session_id: str, offset: int = 0, limit: int = -1) -> list[StoredStep]:
+        """Recorded steps in order (`limit` -1: all from `offset`)."""
+        rows = self._connection().execute(
+            "SELECT * FROM steps WHERE session_id = ? ORDER BY step LIMIT ? OFFSET ?",
+            (session_id, limit, offset),
+        )
+        return [
+            StoredStep(
+                step=row["step"],
+                time_s=row["time_s"],
+                motors=_array(row["motors"]),
+                sensors=_array(row["sensors"]),
+                controller_input=_array(row["controller_input"]),
+                stats=json.loads(row["stats"]),
+                com_position_m=np.array(
+                    [np.nan if row[c] is None else row[c] for c in COM_COLUMNS], dtype=np.float64
+                ),
+                body_params=json.loads(row["body_params"]),
+            )
+            for row in rows
+        ]
+
+    def step_arrays(self, session_id: str) -> StepArrays:
+        """Every recorded step of a session as arrays."""
+        steps = self.steps(session_id)
+
+        def stacked(name: str) -> np.ndarray:
+            rows = [getattr(step, name) for step in steps]
+            return np.array(rows, dtype=np.float64) if rows else np.zeros((0, 0))
+
+        return StepArrays(
+            step=np.array([s.step for s in steps], dtype=np.int64),
+            time_s=np.array([s.time_s for s in steps], dtype=np.float64),
+            motors=stacked("motors"),
+            sensors=stacked("sensors"),
+            controller_input=stacked("controller_input"),
+            com_position_m=stacked("com_position_m").reshape(-1, 3),
+            stats=[s.stats for s in steps],
+        )
+
+    # --- uploaded robots --------------------------------------------------------------------
+
+    def add_robot(self, name: str, filename: str, data: bytes) -> None:
+        """Store an uploaded robot file (replacing one of the same name)."""
+        with self._transaction() as connection:
+            connection.execute(
+                "INSERT OR REPLACE INTO robots VALUES (?, ?, ?, ?)",
+                (name, filename, data, now_utc()),
+            )
+
+    def robot_file(self, name: str) -> bytes | None:
+        """The bytes of an uploaded robot, or None."""
+        query = "SELECT data FROM robots WHERE name = ?"
+        row = self._connection().execute(query, (name,)).fetchone()
+        return None if row is None else bytes(row[0])
+
+    def robot_names(self) -> list[str]:
+        """Names of the uploaded robots, oldest first."""
+        rows = self._connection().execute("SELECT name FROM robots ORDER BY created_at, name")
+        return [row[0] for row in rows]

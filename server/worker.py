@@ -1,0 +1,256 @@
+"""The session worker: one thread per started session, owning its body and controller.
+
+Only queued commands come in (`Run`, `Hold`, `Stop`, `Shutdown`, `SetParameters`) and only
+immutable frames and committed rows go out. Before each step the worker applies every queued
+command; after it, the step and the controller state are committed to storage (before the next
+step starts), then a `Frame` is published. The numba kernels release the GIL, so the API's
+threads stay responsive while a step runs.
+
+A rig session's worker holds the rig's lease: its body is a `RigBody` on the shared driver. A rig
+fault (unplugged cable, garbled link, device reset, e-stop) ends it as `failed` with the fault in
+the message; every step committed before stays, and the body is closed (vented) before the lease
+is given back.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import sys
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hardware.errors import RigError
+from server.assembly import (
+    apply_parameters,
+    build_exploration,
+    live_body_params,
+    make_rig_body,
+    robot_description,
+    wire_exploration,
+)
+from server.exploration import Exploration, StepRecord
+from server.frames import Frame, FrameBus
+from server.rig import RigLease
+from server.schemas import SessionParameters
+from server.storage import SessionRecord, Storage, StoredStep
+from sim.errors import SimulationDiverged
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Run:
+    """Take steps (the session holds a running slot)."""
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Stop taking steps until the next `Run` (paused, or queued for a slot)."""
+
+
+@dataclass(frozen=True)
+class Stop:
+    """End the session for good."""
+
+
+@dataclass(frozen=True)
+class Shutdown:
+    """The server is going down: end so the session can be resumed later."""
+
+
+@dataclass(frozen=True)
+class SetParameters:
+    """Use these parameters from the next step on."""
+
+    parameters: SessionParameters
+
+
+Command = Run | Hold | Stop | Shutdown | SetParameters
+Outcome = tuple[str, str]
+"""(final state, message) a worker ends with."""
+
+
+def plain(value: Any) -> Any:
+    """A controller state with numpy values turned into JSON values (exact for float64)."""
+    if isinstance(value, dict):
+        return {key: plain(item) for key, item in value.items()}
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    return value
+
+
+def _lower_priority(nice: int) -> None:
+    """Make the calling thread nicer (Linux applies the niceness of a thread id to that thread
+    alone); elsewhere, or if refused, leave it as it is."""
+    if nice <= 0 or not sys.platform.startswith("linux"):
+        return
+    thread = threading.get_native_id()
+    try:
+        os.setpriority(os.PRIO_PROCESS, thread, os.getpriority(os.PRIO_PROCESS, thread) + nice)
+    except OSError:
+        logger.info("could not lower the priority of worker thread %s", thread)
+
+
+class SessionWorker(threading.Thread):
+    """Runs one session's loop on its own thread until it finishes, stops or fails."""
+
+    def __init__(
+        self,
+        session: SessionRecord,
+        storage: Storage,
+        bus: FrameBus,
+        on_end: Callable[[str, str, str], None],
+        uploaded_robot: bytes | None = None,
+        nice: int = 0,
+        rig: RigLease | None = None,
+    ) -> None:
+        super().__init__(name=f"session-{session.id}", daemon=True)
+        self.session = session
+        self._storage = storage
+        self._bus = bus
+        self._on_end = on_end
+        self._uploaded_robot = uploaded_robot
+        self._nice = nice
+        self._rig = rig
+        self._commands: queue.SimpleQueue[Command] = queue.SimpleQueue()
+        self._parameters = SessionParameters.model_validate(session.parameters)
+        self._exploration: Exploration | None = None
+
+    def send(self, command: Command) -> None:
+        """Queue a command; it is applied before the worker's next step."""
+        self._commands.put(command)
+
+    def run(self) -> None:
+        """The thread's body: loop, then report the outcome once."""
+        outcome: Outcome = ("failed", "the worker ended unexpectedly")
+        _lower_priority(self._nice)
+        try:
+            outcome = self._loop()
+        except SimulationDiverged as error:
+            outcome = (
+                "diverged",
+                f"{error} The recorded steps are kept; try a smaller actuation_amplitude or a "
+                "new session with another seed",
+            )
+        except RigError as error:
+            logger.warning("rig session %s failed: %s", self.session.id, error)
+            outcome = ("failed", self._rig_fault(error))
+        except Exception as error:
+            logger.exception("session %s failed", self.session.id)
+            outcome = ("failed", f"{type(error).__name__}: {error}; the recorded steps are kept")
+        finally:
+            try:
+                if self._exploration is not None:
+                    self._exploration.body.close()
+            finally:
+                if self._rig is not None:  # vented above: only now may another session drive it
+                    self._rig.release(outcome[1] if outcome[0] == "failed" else None)
+            self._on_end(self.session.id, *outcome)
+
+    def _rig_fault(self, error: RigError) -> str:
+        done = self._exploration.steps_done if self._exploration is not None else 0
+        return (
+            f"rig fault ({type(error).__name__}) at step {done + 1}: {error}. The rig is vented "
+            f"and the {done} steps recorded before are kept; create a new rig session once "
+            "GET /rig shows it connected"
+        )
+
+    def _loop(self) -> Outcome:
+        running = False
+        while True:
+            for command in self._pending(block=not running):
+                match command:
+                    case Run():
+                        running = True
+                    case Hold():
+                        running = False
+                    case Stop():
+                        return "stopped", "stopped on request; the recorded steps are kept"
+                    case Shutdown():
+                        return "interrupted", "the server shut down; resume to continue"
+                    case SetParameters(parameters):
+                        self._parameters = parameters
+                        if self._exploration is not None:
+                            apply_parameters(self._exploration, parameters)
+            if not running:
+                continue
+            if self._exploration is None:
+                self._exploration = self._prepare()
+            if self._exploration.steps_done >= self._parameters.steps:
+                return "finished", f"all {self._exploration.steps_done} steps done"
+            self._record(self._exploration, self._exploration.step())
+
+    def _pending(self, block: bool) -> list[Command]:
+        commands = [self._commands.get()] if block else []
+        while True:
+            try:
+                commands.append(self._commands.get_nowait())
+            except queue.Empty:
+                return commands
+
+    def _prepare(self) -> Exploration:
+        """Build and reset the exploration; after a restart, bring it back to the last step."""
+        session = self.session
+        exploration = self._build()
+        self._exploration = exploration  # closed (the rig vented) even if the reset fails
+        exploration.reset(session.seed)
+        if session.start_com_m is None:
+            com = exploration.start_info.get("com_position_m", np.full(3, np.nan))
+            self._storage.update_session(session.id, start_com_m=np.asarray(com).tolist())
+        saved = self._storage.controller_state(session.id)
+        if saved is not None:
+            self._fast_forward(exploration, saved)
+        return exploration
+
+    def _build(self) -> Exploration:
+        session, parameters = self.session, self._parameters
+        if self._rig is not None:
+            body = make_rig_body(self._rig.driver, parameters, self._rig.settings)
+            return wire_exploration(
+                body, session.controller, parameters, session.seed, session.pattern
+            )
+        description = robot_description(session.robot, self._uploaded_robot)
+        return build_exploration(
+            session.controller, description, parameters, session.seed, session.pattern
+        )
+
+    def _fast_forward(self, exploration: Exploration, controller_state: dict[str, Any]) -> None:
+        body: Any = exploration.body
+        for stored in self._storage.steps(self.session.id):
+            body.params = body.params.replace(**stored.body_params)
+            exploration.replay_step(stored.motors)
+        exploration.controller.load_state_dict(controller_state)
+        apply_parameters(exploration, self._parameters)
+
+    def _record(self, exploration: Exploration, record: StepRecord) -> None:
+        stored = StoredStep(
+            step=record.step,
+            time_s=record.time_s,
+            motors=record.motors,
+            sensors=record.sensors,
+            controller_input=record.controller_input,
+            stats=record.stats,
+            com_position_m=record.com_position_m,
+            body_params=live_body_params(exploration.body),
+        )
+        state = plain(exploration.controller.state_dict())
+        self._storage.append_step(self.session.id, stored, state)
+        self._bus.publish(
+            Frame.of(
+                self.session.id,
+                record.step,
+                record.time_s,
+                sensors=record.sensors,
+                motors=record.motors,
+                stats=record.stats,
+                com_position_m=record.com_position_m,
+                voxel_position_m=record.info.get("voxel_position_m", np.zeros((0, 3))),
+                voxel_orientation=record.info.get("voxel_orientation", np.zeros((0, 4))),
+            )
+        )

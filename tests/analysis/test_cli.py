@@ -1,0 +1,78 @@
+"""`voxplore explore | analyse | reproduce` on tiny runs, and their answers to bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from server.cli import main
+from server.runs import read_run, write_run
+from tests.analysis.conftest import WAVE, motor_run
+
+TINY = ["--steps", "22", "--interval", "0.1"]
+QUICK_REPLAY_ARGS = [
+    "--replays", "1", "--measured-cycles", "2", "--warmup-cycles", "0", "--mi-steps", "4",
+    "--mi-surrogates", "5", "--replay-interval", "0.5", "--workers", "1",
+]  # fmt: skip
+FIGURES = ("tipi.png", "mi_vs_distance.png", "pattern_counts.png")
+
+
+def test_explore_writes_a_run_directory(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["explore", "--seed", "2", "--out", str(out), "--eps-c", "3", *TINY]) == 0
+    run = read_run(out)
+    assert run.n_steps == 22 and run.motors.shape == (22, 3)
+    assert run.params["eps_c"] == 3.0 and run.params["seed"] == 2
+    assert np.all(np.isfinite(run.tipi))
+    captured = capsys.readouterr()
+    assert "step 22/22" in captured.err and "TiPI" in captured.err and "distance" in captured.err
+
+
+def test_analyse_writes_figures_and_reports(tmp_path, capsys):
+    motors = np.vstack([np.zeros((2, 3)), np.tile(WAVE, (3, 1))])
+    write_run(tmp_path / "run", motor_run(motors))
+    assert main(["analyse", str(tmp_path / "run"), *QUICK_REPLAY_ARGS]) == 0
+    out = tmp_path / "run" / "analysis"
+    report = json.loads((out / "report.json").read_text())
+    assert report["runs"][0]["patterns_found"] == 1
+    assert report["runs"][0]["cycle_lengths"] == [3]
+    assert "claims, checked" in (out / "report.md").read_text()
+    for name in (*FIGURES, "patterns_seed1.png"):
+        assert (out / name).stat().st_size < 200_000
+    assert "seed 1: 1 patterns" in capsys.readouterr().out
+
+
+def test_reproduce_runs_the_whole_experiment(tmp_path):
+    out = tmp_path / "repro"
+    args = ["reproduce", "--seeds", "2", "--out", str(out), *TINY, *QUICK_REPLAY_ARGS]
+    assert main(args) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert [run["seed"] for run in report["runs"]] == [1, 2]
+    assert report["wall_time_s"] > 0
+    assert (out / "run-seed2" / "steps.parquet").is_file()
+    for name in (*FIGURES, "patterns_seed1.png", "patterns_seed2.png", "report.md"):
+        assert (out / name).is_file()
+
+
+@pytest.mark.parametrize(
+    ("args", "status", "message"),
+    [
+        (["analyse", "/no/such/run"], 1, "no run directory"),
+        (["explore", "--robot", "blob", *TINY], 1, "unknown robot"),
+        (["explore", "--steps", "-3"], 1, "steps must be a positive integer"),
+        (["explore", "--noise", "nan"], 2, "not a finite number"),
+        (["explore", "--eps-c", "fast"], 2, "not a float"),
+        (["reproduce", "--seeds", "0"], 1, "--seeds must be at least 1"),
+        (["reproduce", "--workers", "0", "--seeds", "1"], 1, "--workers must be at least 1"),
+    ],
+)
+def test_bad_input_ends_with_a_clear_message(args, status, message, capsys):
+    try:
+        result = main(args)
+    except SystemExit as exit_:  # argparse refuses its own arguments this way
+        result = exit_.code
+    assert result == status
+    error = capsys.readouterr().err
+    assert message in error and "Traceback" not in error

@@ -1,0 +1,70 @@
+"""The analysis of a run: patterns, chance level, replays, and the MI-vs-travel verdict."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from server.replay import Replay, ReplayInformation
+from server.run_analysis import PatternResult, analyse_runs, information_vs_travel
+from tests.analysis.conftest import QUICK_REPLAY, motor_run, wave_run_motors
+
+
+@pytest.fixture(scope="module")
+def analysis():
+    return analyse_runs([motor_run(wave_run_motors())], QUICK_REPLAY)[0]
+
+
+def test_the_injected_gait_is_the_only_pattern_and_it_travels(analysis):
+    (result,) = analysis.patterns
+    # Wave symbols 4, 2, 1 (rear cell = most significant bit); smallest rotation 1, 4, 2.
+    assert result.pattern.key == (1, 4, 2)
+    assert result.pattern.period == 3 and result.pattern.total_cycles == 4
+    assert len(result.replays) == QUICK_REPLAY.replays
+    assert result.travels and result.sign_consistent
+
+
+def test_the_report_states_counts_against_surrogates(analysis):
+    report = analysis.as_dict()
+    assert report["patterns_found"] == 1 and report["cycle_lengths"] == [3]
+    assert report["travelling_patterns"] == 1
+    surrogates = report["surrogates"]
+    assert surrogates["observed_patterns"] == 1
+    assert 0.0 <= surrogates["shuffled_patterns_mean"] < 1.0
+    assert 0.0 < surrogates["markov_p_value"] <= 1.0
+    # The in-situ distance comes from the run's own straight COM path: 1 mm over 17 steps.
+    per_step = 1e-3 / (len(analysis.run.step) - 1)
+    assert report["patterns"][0]["in_situ_distance_per_cycle_mm"] == pytest.approx(
+        3 * per_step * 1e3, rel=0.2
+    )
+
+
+def pattern_result(mi_bits: float, distance_m: float) -> PatternResult:
+    replays = tuple(
+        Replay(
+            distance_m,
+            0.0,
+            np.zeros((1, 3)),
+            np.array([1.0, 0, 0]),
+            6.0,
+            np.ones((1, 3)),
+            np.ones((1, 1, 1)),
+        )
+        for _ in range(3)
+    )
+    information = ReplayInformation(mi_bits, 0.0, 0.1, mi_bits, 0.01, 1.6, 24)
+    return PatternResult(None, replays, information, 0.0)  # type: ignore[arg-type]
+
+
+def test_information_vs_travel_sees_a_monotone_relation():
+    results = [
+        pattern_result(mi, d) for mi, d in [(0.2, 0.0), (0.5, 1e-4), (1.0, 3e-4), (1.5, 6e-4)]
+    ]
+    summary = information_vs_travel(results)
+    assert summary["spearman_rho"] == pytest.approx(1.0)
+    assert summary["high_mi_mean_abs_distance_mm"] > summary["low_mi_mean_abs_distance_mm"]
+
+
+def test_information_vs_travel_with_too_few_patterns_has_no_correlation():
+    summary = information_vs_travel([pattern_result(1.0, 1e-4), pattern_result(0.5, 0.0)])
+    assert summary["spearman_rho"] is None and summary["n_patterns"] == 2

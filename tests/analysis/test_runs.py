@@ -1,0 +1,80 @@
+"""Run directories: what is written is read back exactly; broken ones are refused clearly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from server.explore import ExploreSettings
+from server.runs import STEPS_FILE, RunDirError, read_run, write_run
+from tests.analysis.conftest import motor_run
+
+
+def test_a_run_directory_round_trips(tmp_path):
+    rng = np.random.default_rng(1)
+    record = motor_run(rng.uniform(-1, 1, (17, 3)), seed=9)
+    record.sensors[:] = rng.normal(size=record.sensors.shape)
+    record.controller_input[:] = rng.normal(size=record.sensors.shape)
+    record.start_com_position_m[:] = [0.01, -0.02, 0.005]
+
+    write_run(tmp_path / "run", record)
+    back = read_run(tmp_path / "run")
+
+    assert back.params | {"start_com_position_m": None} == record.params | {
+        "start_com_position_m": None
+    }
+    for name in ("step", "time_s", "motors", "sensors", "controller_input", "com_position_m"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(record, name))
+    np.testing.assert_array_equal(back.tipi, record.tipi)
+    np.testing.assert_array_equal(back.start_com_position_m, record.start_com_position_m)
+
+
+def test_explore_settings_round_trip_through_their_dict():
+    settings = ExploreSettings(robot="legged", steps=7, seed=3, eps_c=2.5, noise=0.2)
+    assert ExploreSettings.from_dict(settings.as_dict() | {"wall_time_s": 1.0}) == settings
+
+
+def test_a_missing_run_directory_says_what_to_do(tmp_path):
+    with pytest.raises(RunDirError, match="voxplore explore"):
+        read_run(tmp_path / "nothing-here")
+
+
+def test_an_incomplete_run_directory_names_the_missing_file(tmp_path):
+    write_run(tmp_path / "run", motor_run(np.ones((4, 3))))
+    (tmp_path / "run" / STEPS_FILE).unlink()
+    with pytest.raises(RunDirError, match=STEPS_FILE):
+        read_run(tmp_path / "run")
+
+
+def test_a_corrupt_steps_file_is_refused(tmp_path):
+    write_run(tmp_path / "run", motor_run(np.ones((4, 3))))
+    (tmp_path / "run" / STEPS_FILE).write_bytes(b"not parquet")
+    with pytest.raises(RunDirError, match="cannot read"):
+        read_run(tmp_path / "run")
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"robot": "blob"}, "unknown robot"),
+        ({"steps": 0}, "steps"),
+        ({"eps_c": -1.0}, "eps_c"),
+        ({"noise": float("nan")}, "noise"),
+        ({"strain_scale": 0.0}, "strain_scale"),
+        ({"actuation_amplitude": 1.5}, "actuation_amplitude"),
+    ],
+)
+def test_bad_explore_settings_are_refused_before_running(change, message):
+    with pytest.raises(ValueError, match=message):
+        ExploreSettings(**change)
+
+
+def test_the_initial_controller_feeds_each_cells_strain_to_that_cell():
+    from server.explore import build_exploration, initial_controller_matrix
+
+    body = build_exploration(ExploreSettings(steps=1)).body
+    matrix = initial_controller_matrix(body.sensor_channels, len(body.motor_channels), 1.5)
+    for motor, (motor_name, *_) in enumerate(body.motor_channels):
+        (column,) = np.flatnonzero(matrix[motor])
+        assert body.sensor_channels[column][0] == f"strain {motor_name}"
+        assert matrix[motor, column] == 1.5

@@ -1,0 +1,36 @@
+"""Independent reference runs: the sensorimotor loop composed by hand from sim and controller,
+without the service, to compare the service's records against."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.baselines import SineController, SineParams
+from controller.noise import ColouredUniformNoise, NoiseParams, NoisyController
+from controller.tipi import TipiController, TipiParams
+from server.exploration import Exploration, SensorScaling, StepRecord
+from sim.body import BodyParams, SimBody
+
+
+def tipi_run(robot: str, seed: int, steps: int, control_interval_s: float) -> list[StepRecord]:
+    """`steps` steps of TiPI with the documented default parameters."""
+    body = SimBody(robot, BodyParams(control_interval_s=control_interval_s))
+    n_sensors, n_motors = len(body.sensor_channels), len(body.motor_channels)
+    controller = NoisyController(
+        TipiController(n_sensors, n_motors, TipiParams(eps_c=0.1, eps_a=0.05, tau=2)),
+        ColouredUniformNoise(n_sensors, NoiseParams(strength=0.01, tau=0.1), seed=seed),
+    )
+    exploration = Exploration(body, controller, SensorScaling(0.05, 0.05))
+    exploration.reset(seed)
+    return [exploration.step() for _ in range(steps)]
+
+
+def sine_motors(n_motors: int, steps: int, amplitude: float, period: float, lag: float):
+    """The motor commands of the sine baseline, from its formula."""
+    t = np.arange(steps)[:, None]
+    return amplitude * np.sin(2 * np.pi * (t / period - lag * np.arange(n_motors)[None, :]))
+
+
+def sine_controller(n_sensors: int, n_motors: int) -> SineController:
+    """A sine baseline with default parameters (for shape checks)."""
+    return SineController(n_sensors, n_motors, SineParams())

@@ -1,0 +1,177 @@
+"""The service's parts on their own: frame bus, storage, settings, command line."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from server import analysis
+from server.cli import build_parser
+from server.frames import Frame, FrameBus
+from server.settings import Settings
+from server.storage import SessionRecord, StepArrays, Storage, StoredStep
+
+
+def frame(session_id: str, step: int) -> Frame:
+    return Frame.of(
+        session_id,
+        step,
+        0.1 * step,
+        sensors=np.full(4, float(step)),
+        motors=np.zeros(2),
+        stats={"tipi": float("nan")},
+        com_position_m=np.zeros(3),
+        voxel_position_m=np.zeros((5, 3)),
+        voxel_orientation=np.zeros((5, 4)),
+    )
+
+
+def test_a_subscriber_gets_the_newest_frame_never_a_backlog():
+    bus = FrameBus()
+    subscription = bus.subscribe("a")
+    for step in range(1, 1001):
+        bus.publish(frame("a", step))
+    bus.publish(frame("b", 1))
+
+    frames = subscription.wait(0)
+
+    assert [f.step for f in frames] == [1000]
+    assert subscription.wait(0) == []
+    assert bus.latest("a").step == 1000
+
+
+def test_a_subscriber_of_all_sessions_gets_one_frame_per_session():
+    bus = FrameBus()
+    bus.publish(frame("a", 1))
+    bus.publish(frame("a", 2))
+    bus.publish(frame("b", 7))
+
+    frames = bus.subscribe().wait(0)
+
+    assert sorted((f.session_id, f.step) for f in frames) == [("a", 2), ("b", 7)]
+
+
+def test_wait_wakes_on_publish_and_times_out_without_one():
+    bus = FrameBus()
+    subscription = bus.subscribe("a")
+    publisher = threading.Timer(0.05, bus.publish, args=(frame("a", 1),))
+    publisher.start()
+
+    assert [f.step for f in subscription.wait(10.0)] == [1]
+    started = time.monotonic()
+    assert subscription.wait(0.05) == []
+    assert time.monotonic() - started >= 0.05
+
+
+def test_frames_are_read_only_copies_and_json_has_no_nan():
+    sensors = np.ones(4)
+    made = Frame.of(
+        "a",
+        1,
+        0.1,
+        sensors=sensors,
+        motors=np.zeros(2),
+        stats={"tipi": np.nan},
+        com_position_m=np.zeros(3),
+        voxel_position_m=np.zeros((2, 3)),
+        voxel_orientation=np.zeros((2, 4)),
+    )
+    sensors[0] = 5.0
+
+    assert made.sensors[0] == 1.0
+    with pytest.raises(ValueError):
+        made.sensors[0] = 2.0
+    message = made.to_json(voxels=True)
+    assert message["stats"] == {"tipi": None}
+    assert message["voxel_position_m"] == [[0.0, 0.0, 0.0]] * 2
+    assert "voxel_position_m" not in made.to_json()
+
+
+def test_storage_keeps_steps_exactly_and_in_order(tmp_path):
+    storage = Storage(tmp_path / "db.sqlite3")
+    storage.add_session(
+        SessionRecord(
+            "s", "inchworm", "sim", "tipi", "created", "", {}, 1, 0, "t", "t", None, None, [], []
+        )
+    )
+    rng = np.random.default_rng(0)
+    written = [
+        StoredStep(
+            k,
+            0.1 * k,
+            rng.normal(size=3),
+            rng.normal(size=6),
+            rng.normal(size=6),
+            {"tipi": float(k)},
+            rng.normal(size=3),
+            {"actuation_amplitude": 0.2},
+        )
+        for k in range(1, 6)
+    ]
+    for step in written:
+        storage.append_step("s", step, {"calls": step.step})
+
+    read = Storage(tmp_path / "db.sqlite3").steps("s")
+
+    assert [s.step for s in read] == [1, 2, 3, 4, 5]
+    for got, expected in zip(read, written, strict=True):
+        assert np.array_equal(got.motors, expected.motors)
+        assert np.array_equal(got.sensors, expected.sensors)
+        assert np.array_equal(got.com_position_m, expected.com_position_m)
+        assert got.body_params == expected.body_params
+    assert storage.controller_state("s") == {"calls": 5}
+    assert storage.session("s").steps_done == 5
+    storage.close()
+
+
+def test_settings_come_from_voxplore_environment_variables(monkeypatch, tmp_path):
+    monkeypatch.setenv("VOXPLORE_PORT", "9123")
+    monkeypatch.setenv("VOXPLORE_DATA_DIR", str(tmp_path))
+    monkeypatch.setenv("VOXPLORE_API_TOKEN", "t")
+    monkeypatch.setenv("VOXPLORE_MAX_RUNNING_SESSIONS", "3")
+
+    settings = Settings()
+
+    assert settings.host == "127.0.0.1"
+    assert (settings.port, settings.data_dir, settings.max_running_sessions) == (9123, tmp_path, 3)
+    assert settings.api_token.get_secret_value() == "t"
+    assert settings.cors_origins == []
+
+
+def test_the_command_line_has_serve_beside_simulate():
+    parser = build_parser()
+
+    serve = parser.parse_args(["serve", "--port", "8001", "--data-dir", "runs"])
+
+    assert (serve.port, serve.data_dir, serve.host) == (8001, "runs", None)
+    assert parser.parse_args(["simulate"]).command == "simulate"
+
+
+def test_pattern_travel_is_the_com_distance_per_whole_cycle():
+    # A period-4 motor cycle repeated 5 times while the COM moves 1 cm per step along x.
+    cycle = np.array([[1, -1], [1, 1], [-1, 1], [-1, -1]], dtype=float) * 0.5
+    motors = np.tile(cycle, (5, 1))
+    n_steps = len(motors)
+    com = np.column_stack([0.01 * np.arange(1, n_steps + 1), np.zeros(n_steps), np.zeros(n_steps)])
+    rng = np.random.default_rng(1)
+    steps = StepArrays(
+        step=np.arange(1, n_steps + 1),
+        time_s=0.1 * np.arange(1, n_steps + 1),
+        motors=motors,
+        sensors=rng.normal(size=(n_steps, 3)),
+        controller_input=np.zeros((n_steps, 3)),
+        com_position_m=com,
+        stats=[{"tipi": 0.5}] * n_steps,
+    )
+
+    report = analysis.analyse(steps, start_com_m=[0.0, 0.0, 0.0])
+
+    assert report.travel_distance_m == pytest.approx(0.01 * n_steps)
+    assert report.pattern_count == 1
+    pattern = report.patterns[0]
+    assert pattern.period == 4 and pattern.total_cycles == 5
+    assert pattern.occurrences[0].start_step == 1 and pattern.occurrences[0].end_step == 21
+    assert pattern.travel_per_cycle_m == pytest.approx(0.04)

@@ -1,0 +1,192 @@
+"""The viewer without a browser: it follows the newest session, takes frames into bounded
+buffers, sends the frame's voxels to the scene, and its sliders use the REST PATCH code path
+(`SessionManager.update_parameters`) in both directions."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from server.frames import Frame, FrameBus
+from server.schemas import SessionCreate
+from server.sessions import SessionManager
+from server.settings import Settings
+from server.storage import SessionRecord, Storage, StoredStep
+from tests.web.browser import wait_for
+from web.scene import voxel_colours
+from web.viewer import Viewer
+
+TIMEOUT_S = 15.0
+
+
+@pytest.fixture
+def manager(tmp_path: Path) -> Iterator[SessionManager]:
+    settings = Settings(data_dir=tmp_path)
+    storage = Storage(settings.database_path)
+    manager = SessionManager(storage, FrameBus(), settings)
+    manager.start()
+    yield manager
+    manager.close()
+    storage.close()
+
+
+@pytest.fixture
+def session(manager: SessionManager) -> SessionRecord:
+    return manager.create(SessionCreate(robot="inchworm", seed=1))
+
+
+def start_viewer(manager: SessionManager, **options: object) -> Viewer:
+    return Viewer(manager, manager.bus, port=0, **options).start()
+
+
+def inchworm_frame(session_id: str, step: int, look_positions: np.ndarray) -> Frame:
+    shift = np.array([0.001 * step, 0.0, 0.0])
+    return Frame.of(
+        session_id,
+        step,
+        2.0 * step,
+        sensors=np.zeros(6),
+        motors=np.array([np.sin(step), 0.5, -0.5]),
+        stats={"tipi": 0.1 * step},
+        com_position_m=look_positions.mean(axis=0) + shift,
+        voxel_position_m=look_positions + shift,
+        voxel_orientation=np.tile([1.0, 0.0, 0.0, 0.0], (len(look_positions), 1)),
+    )
+
+
+def test_the_viewer_binds_loopback_and_reports_its_port(manager: SessionManager) -> None:
+    viewer = start_viewer(manager)
+    try:
+        assert viewer.port > 0
+        assert viewer.url == f"http://127.0.0.1:{viewer.port}/"
+    finally:
+        viewer.stop()
+    viewer.stop()  # idempotent
+
+
+def test_with_no_browser_frames_are_taken_into_bounded_buffers_and_nothing_is_sent(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    viewer = start_viewer(manager)
+    try:
+        wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
+        view = viewer._view
+        positions = view.look.voxel_initial_position_m
+        for step in range(1, 1001):
+            manager.bus.publish(inchworm_frame(session.id, step, positions))
+        wait_for(lambda: view.playback.latest.step == 1000, TIMEOUT_S, "the last frame")
+        assert view.playback.frame_count <= 256
+        assert len(viewer._dashboard._plots._steps) <= 300
+        assert viewer.frames_rendered == 0
+    finally:
+        viewer.stop()
+
+
+def test_the_scene_shows_the_frame_voxels_and_their_actuation(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    viewer = start_viewer(manager, render_without_browser=True)
+    try:
+        wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
+        view = viewer._view
+        frame = inchworm_frame(session.id, 1, view.look.voxel_initial_position_m)
+        manager.bus.publish(frame)
+        voxels = view.scene.voxels
+        wait_for(
+            lambda: np.allclose(voxels.batched_positions, frame.voxel_position_m, atol=1e-7),
+            TIMEOUT_S,
+            "the frame's voxel positions in the scene",
+        )
+        np.testing.assert_array_equal(voxels.batched_colors, voxel_colours(view.look, frame.motors))
+        assert viewer.frames_rendered >= 1
+    finally:
+        viewer.stop()
+
+
+def test_a_slider_and_a_patch_go_through_the_same_update(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    viewer = start_viewer(manager)
+    try:
+        wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
+        gui = viewer._dashboard
+        noise = gui.sliders["noise"]
+        wait_for(lambda: noise.value == pytest.approx(0.01), TIMEOUT_S, "the stored noise")
+        # A browser moving the slider: viser sets the value, then calls back with a client.
+        noise.value = 0.3
+        gui._slid(SimpleNamespace(client=object()), "noise")
+        assert manager.get(session.id).parameters["noise"] == pytest.approx(0.3)
+        # A PATCH (manager.update_parameters) shows on the slider.
+        gui._touched_at.clear()
+        manager.update_parameters(session.id, {"eps_c": 0.42})
+        eps_c = gui.sliders["eps_c"]
+        wait_for(lambda: eps_c.value == pytest.approx(0.42), TIMEOUT_S, "eps_c on its slider")
+    finally:
+        viewer.stop()
+
+
+def test_an_invalid_slider_value_is_refused_with_the_managers_message(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    viewer = start_viewer(manager)
+    try:
+        wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
+        manager.stop(session.id)
+        gui = viewer._dashboard
+        gui.sliders["noise"].value = 0.5
+        gui._slid(SimpleNamespace(client=object()), "noise")
+        assert "cannot change" in gui.notice.content
+        assert manager.get(session.id).parameters["noise"] == pytest.approx(0.01)
+    finally:
+        viewer.stop()
+
+
+def test_the_viewer_shows_the_session_picked_and_the_newest_otherwise(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    viewer = start_viewer(manager)
+    try:
+        wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the first session")
+        newer = manager.create(SessionCreate(robot="legged", seed=2))
+        wait_for(lambda: viewer.session_id == newer.id, TIMEOUT_S, "the newest session")
+        assert viewer._view.look.voxel_count == 73
+        viewer.select(session.id)
+        wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the picked session")
+    finally:
+        viewer.stop()
+
+
+def test_the_patterns_table_lists_a_recorded_cycle_and_its_replay_button_starts_it(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    cycle = [[1.0, -1.0, 1.0], [-1.0, 1.0, 1.0], [1.0, 1.0, -1.0]]
+    for step in range(1, 13):
+        recorded = StoredStep(
+            step=step,
+            time_s=2.0 * step,
+            motors=np.array(cycle[(step - 1) % 3]),
+            sensors=np.random.default_rng(step).normal(size=6),
+            controller_input=np.zeros(6),
+            stats={"tipi": 0.0},
+            com_position_m=np.array([0.01 * step, 0.0, 0.005]),
+        )
+        manager.storage.append_step(session.id, recorded, {})
+    viewer = start_viewer(manager)
+    try:
+        wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
+        gui = viewer._dashboard
+        wait_for(lambda: len(gui._pattern_buttons) == 1, TIMEOUT_S, "one replay button")
+        assert "| 3 | 4 | 3.00 cm |" in gui._patterns_text.content
+        key = gui._pattern_keys[0]
+        gui._replay(key, cycle)
+        replay = wait_for(lambda: viewer._requested, TIMEOUT_S, "the replay to be picked")
+        record = manager.get(replay)
+        assert record.replay_of == {"session_id": session.id, "pattern_key": key}
+        assert record.controller == "pattern" and record.state in ("running", "queued")
+        wait_for(lambda: viewer.session_id == replay, TIMEOUT_S, "the replay on view")
+    finally:
+        viewer.stop()

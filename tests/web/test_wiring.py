@@ -1,0 +1,51 @@
+"""The glue the service uses: the viewer started on the service's interface, and the session
+`voxplore serve` gets ready."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from server.frames import FrameBus
+from server.schemas import SessionCreate
+from server.sessions import SessionManager
+from server.settings import Settings
+from server.storage import Storage
+from server.viewer_wiring import ready_session, start_viewer, stop_viewer
+
+
+@pytest.fixture
+def manager(tmp_path: Path) -> Iterator[SessionManager]:
+    settings = Settings(data_dir=tmp_path)
+    storage = Storage(settings.database_path)
+    manager = SessionManager(storage, FrameBus(), settings)
+    manager.start()
+    yield manager
+    manager.close()
+    storage.close()
+
+
+def test_serve_gets_one_inchworm_exploration_ready(manager: SessionManager) -> None:
+    ready = ready_session(manager)
+    assert (ready.robot, ready.controller, ready.state) == ("inchworm", "tipi", "created")
+    assert ready_session(manager).id == ready.id  # a restart does not pile up new ones
+
+
+def test_serve_reuses_a_live_session(manager: SessionManager) -> None:
+    older = manager.create(SessionCreate(robot="legged", seed=1))
+    assert ready_session(manager).id == older.id
+
+
+def test_the_viewer_starts_on_the_services_interface_and_says_where(
+    manager: SessionManager, capsys: pytest.CaptureFixture[str]
+) -> None:
+    settings = SimpleNamespace(host="127.0.0.1", viewer_port=0)
+    viewer = start_viewer(manager, settings)  # type: ignore[arg-type]
+    try:
+        assert f"voxplore viewer on http://127.0.0.1:{viewer.port}/" in capsys.readouterr().out
+    finally:
+        stop_viewer(viewer)
+    stop_viewer(None)

@@ -1,0 +1,421 @@
+"""The viewer's GUI: session picker and controls, parameter sliders, live plots, patterns.
+
+Every control goes through the `SessionManager`, the same calls the REST API makes: the sliders
+call `update_parameters` (what `PATCH /sessions/{id}/parameters` calls), so a slider and a
+`PATCH` always agree, and the viewer shows a change made over REST within `SYNC_PERIOD_S`.
+
+GUI callbacks run on viser's thread pool; they only call the manager and ask the viewer to show
+a session. Everything else (plots, status, slider values) is written by the viewer's thread.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import viser
+import viser.uplot
+
+from server.errors import ServiceError
+from server.frames import Frame
+from server.schemas import SessionCreate
+from server.sessions import TERMINAL, SessionManager
+from server.storage import SessionRecord, StoredStep
+from sim.robots import ROBOT_NAMES
+from web.patterns import PatternRow, pattern_rows
+from web.playback import PLAYBACK_MODES, PlaybackMode
+
+logger = logging.getLogger(__name__)
+
+ParameterName = Literal["noise", "eps_c", "eps_a", "actuation_amplitude"]
+ControllerChoice = Literal["tipi", "sine", "babbling"]
+CONTROLLERS: tuple[ControllerChoice, ...] = ("tipi", "sine", "babbling")
+
+PLOT_STEPS = 300
+"""Control steps shown in the live plots (a rolling window)."""
+SLIDER_QUIET_S = 1.5
+"""After a browser moved a slider, the viewer leaves its value alone this long (no flicker)."""
+REPLAY_CYCLES = 5
+MAX_PATTERN_ROWS = 12
+NO_SESSION = "(no session)"
+SERIES_COLOURS = ("#d9480f", "#1971c2", "#2f9e44", "#ae3ec9", "#f59f00", "#0c8599", "#e64980")
+
+
+@dataclass(frozen=True)
+class SliderSpec:
+    """A parameter slider: the `SessionParameters` field it sets and its range."""
+
+    field: ParameterName
+    label: str
+    low: float
+    high: float
+    step: float
+    hint: str
+
+
+SLIDERS: tuple[SliderSpec, ...] = (
+    SliderSpec("noise", "noise", 0.0, 1.0, 0.005, "strength of the sensor noise TiPI explores by"),
+    SliderSpec("eps_c", "epsC", 0.0, 1.0, 0.01, "learning rate of the controller matrix C"),
+    SliderSpec("actuation_amplitude", "amplitude", 0.0, 0.5, 0.01, "cell size change at |m| = 1"),
+)
+ADVANCED_SLIDERS: tuple[SliderSpec, ...] = (
+    SliderSpec("eps_a", "epsA", 0.0, 1.0, 0.01, "learning rate of the forward model A"),
+)
+
+
+def session_label(record: SessionRecord) -> str:
+    """How a session is named in the picker (stable while its state changes)."""
+    return f"{record.robot} · {record.controller} · {record.id}"
+
+
+class Dashboard:
+    """The GUI of the viewer. `select` asks the viewer to show a session."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        manager: SessionManager,
+        select: Callable[[str], None],
+    ) -> None:
+        self._server = server
+        self._manager = manager
+        self._select = select
+        self._session_id: str | None = None
+        self._labels: dict[str, str] = {}
+        self._touched_at: dict[str, float] = {}
+        self._shown_text: dict[str, str] = {}
+        self._patterns_wanted = False
+        self._pattern_buttons: list[viser.GuiButtonHandle] = []
+        self._pattern_keys: tuple[str, ...] = ()
+        self._plots: PlotSet | None = None
+        gui = server.gui
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Session"):
+            self._build_session_tab(gui)
+        self._plots_tab = tabs.add_tab("Plots")
+        with self._plots_tab:
+            self._plots_note = gui.add_markdown("Plots appear once a session is on view.")
+        with tabs.add_tab("Patterns"):
+            self._patterns_text = gui.add_markdown("No patterns yet.")
+            find = gui.add_button("find patterns", hint="analyse the recorded motors now")
+            find.on_click(lambda _: self._want_patterns())
+            self._patterns_folder = gui.add_folder("replay")
+
+    # --- building ---------------------------------------------------------------------------
+
+    def _build_session_tab(self, gui: viser.GuiApi) -> None:
+        self.picker = gui.add_dropdown("session", (NO_SESSION,), initial_value=NO_SESSION)
+        self.picker.on_update(self._picked)
+        self.status = gui.add_markdown("No session yet: create one below.")
+        self.start_button = gui.add_button("start", color="green", icon=viser.Icon.PLAYER_PLAY)
+        self.pause_button = gui.add_button("pause", icon=viser.Icon.PLAYER_PAUSE)
+        self.stop_button = gui.add_button("stop", color="red", icon=viser.Icon.PLAYER_STOP)
+        self.start_button.on_click(lambda _: self._for_session(self._start))
+        self.pause_button.on_click(lambda _: self._for_session(self._manager.pause))
+        self.stop_button.on_click(lambda _: self._for_session(self._manager.stop))
+        self.notice = gui.add_markdown("")
+        self.sliders: dict[ParameterName, viser.GuiSliderHandle] = {}
+        with gui.add_folder("parameters"):
+            for spec in SLIDERS:
+                self._add_slider(gui, spec)
+            with gui.add_folder("advanced", expand_by_default=False):
+                for spec in ADVANCED_SLIDERS:
+                    self._add_slider(gui, spec)
+        with gui.add_folder("view"):
+            self.playback = gui.add_dropdown("playback", PLAYBACK_MODES, initial_value="live")
+            self.follow = gui.add_checkbox("follow robot", True)
+        with gui.add_folder("new session", expand_by_default=False):
+            self.robot = gui.add_dropdown("robot", ROBOT_NAMES, initial_value=ROBOT_NAMES[0])
+            self.controller = gui.add_dropdown("controller", CONTROLLERS, initial_value="tipi")
+            create = gui.add_button("create session", icon=viser.Icon.PLUS)
+            create.on_click(lambda _: self._run(self._create))
+
+    def _add_slider(self, gui: viser.GuiApi, spec: SliderSpec) -> None:
+        slider = gui.add_slider(
+            spec.label, spec.low, spec.high, spec.step, spec.low, hint=spec.hint, disabled=True
+        )
+        slider.on_update(lambda event: self._slid(event, spec.field))
+        self.sliders[spec.field] = slider
+
+    # --- reading the GUI (any thread) -------------------------------------------------------
+
+    @property
+    def playback_mode(self) -> PlaybackMode:
+        """The playback mode the dropdown asks for."""
+        value = self.playback.value
+        return value if value in PLAYBACK_MODES else "live"  # type: ignore[return-value]
+
+    @property
+    def following(self) -> bool:
+        """Whether the cameras follow the robot."""
+        return bool(self.follow.value)
+
+    # --- callbacks (viser's thread pool) ----------------------------------------------------
+
+    def _picked(self, event: viser.GuiEvent) -> None:
+        if event.client is None:
+            return  # the viewer set it
+        session_id = self._labels.get(self.picker.value)
+        if session_id is not None:
+            self._select(session_id)
+
+    def _slid(self, event: viser.GuiEvent, field: ParameterName) -> None:
+        if event.client is None:
+            return  # the viewer synced it from the stored parameters
+        session_id = self._session_id
+        if session_id is None:
+            return
+        self._touched_at[field] = time.monotonic()
+        value = float(self.sliders[field].value)
+        self._run(lambda: self._manager.update_parameters(session_id, {field: value}))
+
+    def _for_session(self, action: Callable[[str], Any]) -> None:
+        session_id = self._session_id
+        if session_id is not None:
+            self._run(lambda: action(session_id))
+
+    def _start(self, session_id: str) -> SessionRecord:
+        record = self._manager.get(session_id)
+        if record.state == "created":
+            return self._manager.start_session(session_id)
+        return self._manager.resume(session_id)
+
+    def _create(self) -> None:
+        request = SessionCreate(robot=self.robot.value, controller=self.controller.value)
+        record = self._manager.create(request)
+        self._select(record.id)
+
+    def _replay(self, key: str, prototype: list[list[float]]) -> None:
+        session_id = self._session_id
+        if session_id is None:
+            return
+
+        def replay() -> None:
+            record = self._manager.create_replay(session_id, key, prototype, REPLAY_CYCLES, None)
+            self._manager.start_session(record.id)
+            self._select(record.id)
+
+        self._run(replay)
+
+    def _want_patterns(self) -> None:
+        self._patterns_wanted = True
+
+    def _run(self, action: Callable[[], Any]) -> None:
+        """Do what a control asked; a refusal is shown, not raised into viser's pool."""
+        try:
+            action()
+        except ServiceError as error:
+            self.notice.content = f"⚠ {error.message}"
+        else:
+            self.notice.content = ""
+
+    # --- the viewer's thread ----------------------------------------------------------------
+
+    def show_session(self, record: SessionRecord | None, recent: list[StoredStep]) -> None:
+        """Put a session on view: controls, sliders and plots follow it from now on."""
+        self._session_id = record.id if record else None
+        self._patterns_wanted = True
+        if self._plots is not None:
+            self._plots.remove()
+            self._plots = None
+        if record is None:
+            return
+        with self._plots_tab:
+            self._plots = PlotSet(self._server.gui, record)
+        self._plots_note.visible = False
+        for step in recent:
+            self._plots.add(step.step, step.stats, step.sensors, step.motors)
+        self._plots.draw()
+
+    def add_frame(self, frame: Frame) -> None:
+        """A new frame of the session on view: extend the plots."""
+        if self._plots is not None and frame.session_id == self._session_id:
+            self._plots.add(frame.step, frame.stats, frame.sensors, frame.motors)
+            self._plots.draw()
+
+    def sync(self, sessions: list[SessionRecord], current: SessionRecord | None) -> None:
+        """Show the sessions and the state and parameters of the one on view."""
+        self._labels = {session_label(r): r.id for r in sessions}
+        if current is not None and session_label(current) not in self._labels:
+            self._labels[session_label(current)] = current.id
+        options = tuple(self._labels) or (NO_SESSION,)
+        if tuple(self.picker.options) != options:
+            self.picker.options = options
+        wanted = session_label(current) if current is not None else NO_SESSION
+        if self.picker.value != wanted and wanted in options:
+            self.picker.value = wanted
+        self._show_state(current)
+        self._sync_sliders(current)
+        robots = (*ROBOT_NAMES, *self._manager.storage.robot_names())
+        if tuple(self.robot.options) != robots:
+            self.robot.options = robots
+
+    def _show_state(self, record: SessionRecord | None) -> None:
+        buttons = (self.start_button, self.pause_button, self.stop_button)
+        if record is None:
+            self._set_text("status", self.status, "No session yet: create one below.")
+            enabled = (False, False, False)
+        else:
+            steps = record.parameters.get("steps", "?")
+            text = (
+                f"**{record.state}** · step {record.steps_done} of {steps} · "
+                f"`{record.id}`  \n{record.message}"
+            )
+            self._set_text("status", self.status, text)
+            enabled = (
+                record.state in ("created", "paused", "interrupted"),
+                record.state in ("running", "queued"),
+                record.state not in TERMINAL,
+            )
+        for button, on in zip(buttons, enabled, strict=True):
+            if button.disabled == on:
+                button.disabled = not on
+
+    def _sync_sliders(self, record: SessionRecord | None) -> None:
+        editable = record is not None and record.state not in TERMINAL
+        now = time.monotonic()
+        for field, slider in self.sliders.items():
+            if slider.disabled == editable:
+                slider.disabled = not editable
+            if record is None or now - self._touched_at.get(field, -math.inf) < SLIDER_QUIET_S:
+                continue
+            value = float(record.parameters.get(field, slider.value))
+            if not math.isclose(float(slider.value), value, rel_tol=1e-9, abs_tol=1e-12):
+                slider.value = value
+
+    def _set_text(self, key: str, handle: viser.GuiMarkdownHandle, text: str) -> None:
+        if self._shown_text.get(key) != text:
+            self._shown_text[key] = text
+            handle.content = text
+
+    @property
+    def patterns_wanted(self) -> bool:
+        """Whether someone asked for the patterns (or the session on view changed)."""
+        return self._patterns_wanted
+
+    def patterns_requested(self) -> None:
+        """A search for the patterns has begun (a new request waits for the next one)."""
+        self._patterns_wanted = False
+
+    def show_patterns(self, patterns: list[PatternRow]) -> None:
+        """Fill the patterns table, with one replay button per pattern."""
+        self._set_text("patterns", self._patterns_text, patterns_markdown(patterns))
+        shown = patterns[:MAX_PATTERN_ROWS]
+        keys = tuple(p.key for p in shown)
+        if keys == self._pattern_keys:
+            return
+        for button in self._pattern_buttons:
+            button.remove()
+        self._pattern_keys = keys
+        self._pattern_buttons = []
+        with self._patterns_folder:
+            for pattern in shown:
+                button = self._server.gui.add_button(
+                    f"replay {pattern.key}", hint=f"play it {REPLAY_CYCLES} cycles open-loop"
+                )
+                button.on_click(
+                    lambda _, p=pattern: self._replay(p.key, [list(r) for r in p.motor_prototype])
+                )
+                self._pattern_buttons.append(button)
+
+
+def find_patterns(manager: SessionManager, session_id: str) -> list[PatternRow]:
+    """The session's patterns, from its recorded steps."""
+    return pattern_rows(manager.storage.step_arrays(session_id))
+
+
+def patterns_markdown(patterns: list[PatternRow]) -> str:
+    """The patterns table: key, period, cycles, travel per cycle and sensor-motor MI."""
+    if not patterns:
+        return "No patterns yet (cycles of 3–11 steps repeated at least twice)."
+    rows = [
+        "| pattern | period | cycles | travel / cycle | MI |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for p in patterns[:MAX_PATTERN_ROWS]:
+        travel = "–" if p.travel_per_cycle_m is None else f"{p.travel_per_cycle_m * 100:.2f} cm"
+        mi = "–" if p.sensor_motor_mi_nats is None else f"{p.sensor_motor_mi_nats:.2f} nats"
+        rows.append(f"| `{p.key}` | {p.period} | {p.total_cycles} | {travel} | {mi} |")
+    if len(patterns) > MAX_PATTERN_ROWS:
+        rows.append(f"\n{len(patterns) - MAX_PATTERN_ROWS} more: GET /sessions/{{id}}/patterns")
+    return "\n".join(rows)
+
+
+class PlotSet:
+    """The live plots of one session: TiPI, accelerometer, strains and motors over steps."""
+
+    def __init__(self, gui: viser.GuiApi, record: SessionRecord) -> None:
+        units = [row[1] for row in record.sensor_channels]
+        names = [row[0] for row in record.sensor_channels]
+        self._acceleration = [i for i, unit in enumerate(units) if unit == "g"]
+        self._strain = [i for i, unit in enumerate(units) if unit != "g"]
+        motor_names = [row[0] for row in record.motor_channels]
+        self._steps: deque[float] = deque(maxlen=PLOT_STEPS)
+        self._tipi: deque[float] = deque(maxlen=PLOT_STEPS)
+        self._sensors: deque[np.ndarray] = deque(maxlen=PLOT_STEPS)
+        self._motors: deque[np.ndarray] = deque(maxlen=PLOT_STEPS)
+        self._n_sensors = len(names)
+        self._n_motors = len(motor_names)
+        self.tipi = _plot(gui, "TiPI (nats)", ["TiPI"])
+        self.acceleration = _plot(gui, "accelerometer (g)", [names[i] for i in self._acceleration])
+        self.strain = _plot(gui, "cell strain", [names[i] for i in self._strain])
+        self.motors = _plot(gui, "motors", motor_names)
+
+    def add(
+        self, step: int, stats: dict[str, float], sensors: np.ndarray, motors: np.ndarray
+    ) -> None:
+        """Append one step (an older step than the last starts the window over)."""
+        if self._steps and step <= self._steps[-1]:
+            for history in (self._steps, self._tipi, self._sensors, self._motors):
+                history.clear()
+        self._steps.append(float(step))
+        tipi = stats.get("tipi", math.nan)
+        self._tipi.append(float(tipi) if tipi is not None else math.nan)
+        self._sensors.append(_fit(sensors, self._n_sensors))
+        self._motors.append(_fit(motors, self._n_motors))
+
+    def draw(self) -> None:
+        """Send the windows to the browsers."""
+        if not self._steps:
+            return
+        steps = np.array(self._steps)
+        sensors = np.array(self._sensors)
+        motors = np.array(self._motors)
+        self.tipi.data = (steps, np.array(self._tipi))
+        self.acceleration.data = (steps, *(sensors[:, i] for i in self._acceleration))
+        self.strain.data = (steps, *(sensors[:, i] for i in self._strain))
+        self.motors.data = (steps, *motors.T)
+
+    def remove(self) -> None:
+        """Take the plots out of the GUI."""
+        for plot in (self.tipi, self.acceleration, self.strain, self.motors):
+            plot.remove()
+
+
+def _fit(values: np.ndarray, size: int) -> np.ndarray:
+    out = np.full(size, np.nan)
+    values = np.asarray(values, dtype=np.float64)[:size]
+    out[: values.size] = values
+    return out
+
+
+def _plot(gui: viser.GuiApi, title: str, labels: list[str]) -> viser.GuiUplotHandle:
+    series = [viser.uplot.Series(label="step")]
+    series += [
+        viser.uplot.Series(label=label, stroke=SERIES_COLOURS[i % len(SERIES_COLOURS)], width=2)
+        for i, label in enumerate(labels)
+    ]
+    empty = np.zeros(1)
+    return gui.add_uplot(
+        data=tuple(empty for _ in series),
+        series=tuple(series),
+        title=title,
+        scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
+        aspect=2.0,
+    )
