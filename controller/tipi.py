@@ -118,12 +118,24 @@ class TipiController:
         n_motors: int,
         params: TipiParams | None = None,
         init_feedback_strength: float = 1.0,
+        initial_C: np.ndarray | None = None,
     ) -> None:
         self._n_sensors = checks.channel_count("n_sensors", n_sensors)
         self._n_motors = checks.channel_count("n_motors", n_motors)
         self._init_feedback_strength = checks.real_in_range(
             "init_feedback_strength", init_feedback_strength
         )
+        self._initial_C = None
+        if initial_C is not None:
+            initial = np.array(initial_C, dtype=np.float64)
+            if initial.shape != (self._n_motors, self._n_sensors):
+                raise ParameterError(
+                    f"initial_C must have shape (n_motors, n_sensors) = "
+                    f"({self._n_motors}, {self._n_sensors}), got {initial.shape}"
+                )
+            if not np.all(np.isfinite(initial)):
+                raise ParameterError("initial_C must be finite")
+            self._initial_C = initial
         self.params = TipiParams() if params is None else params
         self.reset()
 
@@ -158,8 +170,12 @@ class TipiController:
         return int(self._state.calls[0])
 
     def reset(self) -> None:
-        """Back to the initial state (C = init_feedback_strength·I, A = I, ...); params kept."""
-        self._use(initial_state(self._n_sensors, self._n_motors, self._init_feedback_strength))
+        """Back to the initial state (C = initial_C or init_feedback_strength·I, A = I, ...);
+        params kept. The damping targets stay the reference's whatever the initial C."""
+        flat = initial_state(self._n_sensors, self._n_motors, self._init_feedback_strength)
+        if self._initial_C is not None:
+            state_views(flat, self._n_sensors, self._n_motors).C[:] = self._initial_C
+        self._use(flat)
 
     def _use(self, flat_state: np.ndarray) -> None:
         # Two flat states: each step advances a copy in the spare one and swaps only on success.

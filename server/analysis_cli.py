@@ -45,6 +45,7 @@ EXPLORE_OPTIONS: tuple[tuple[str, str, type, str], ...] = (
     ("--acceleration-scale", "acceleration_scale_g", float, "g per controller unit"),
     ("--strain-scale", "strain_scale", float, "strain per controller unit"),
     ("--initial-feedback", "initial_feedback", float, "initial gain strain -> own cell"),
+    ("--initial-rotation", "initial_rotation", float, "initial ring gain strain -> next cell"),
 )
 ALIASES = {"--eps-c": ("--epsC",), "--eps-a": ("--epsA",)}
 

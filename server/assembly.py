@@ -33,7 +33,7 @@ from hardware.body import RigBody
 from hardware.driver import RigDriver
 from hardware.driver_types import RigConfig
 from server.errors import InvalidInput, NotFound, Unavailable
-from server.exploration import Body, Exploration, SensorScaling
+from server.exploration import Body, Exploration, SensorScaling, initial_controller_matrix
 from server.schemas import Backend, SessionParameters
 from server.settings import Settings
 from sim.body import BodyParams, SimBody
@@ -132,7 +132,12 @@ def make_controller(
 ) -> Controller:
     """A fresh controller of `kind` ("tipi", "sine", "babbling" or "pattern")."""
     if kind == "tipi":
-        tipi = TipiController(n_sensors, n_motors, _tipi_params(TipiParams(), parameters))
+        initial = initial_controller_matrix(
+            n_sensors, n_motors, parameters.initial_feedback, parameters.initial_rotation
+        )
+        tipi = TipiController(
+            n_sensors, n_motors, _tipi_params(TipiParams(), parameters), initial_C=initial
+        )
         noise = ColouredUniformNoise(n_sensors, _noise_params(parameters), seed=seed)
         return NoisyController(tipi, noise)
     if kind == "sine":

@@ -63,6 +63,27 @@ class SensorScaling:
         return np.array([by_unit.get(unit, self.strain_scale) for _, unit, _, _ in channels])
 
 
+def initial_controller_matrix(
+    n_sensors: int, n_motors: int, feedback: float, rotation: float = 0.0
+) -> np.ndarray:
+    """(n_motors, n_sensors) initial C of TiPI: each cell's strain to its own motor with
+    `feedback`, and to the next cell's motor with `rotation` (to the previous one's with
+    −`rotation`); the accelerometer starts unconnected.
+
+    Both bodies list the accelerometer first and then one strain (bend) per cell in motor
+    order, so the strains are the last `n_motors` channels. (TiPI's default C = I would wire
+    accelerometer x, y, z to the cells instead.) The ring coupling is antisymmetric, so its
+    eigenvalues are imaginary: the loop turns a cell's swelling into its neighbour's, a
+    travelling wave, where positive self-feedback alone gives bistable holds.
+    """
+    if n_sensors < n_motors:
+        raise ValueError(f"need a strain channel per motor: {n_sensors} sensors, {n_motors} motors")
+    ring = np.roll(np.eye(n_motors), 1, axis=0) - np.roll(np.eye(n_motors), -1, axis=0)
+    matrix = np.zeros((n_motors, n_sensors))
+    matrix[:, n_sensors - n_motors :] = feedback * np.eye(n_motors) + rotation * ring
+    return matrix
+
+
 @dataclass(frozen=True)
 class StepRecord:
     """What one control step did (physical units).

@@ -20,7 +20,12 @@ import numpy as np
 
 from controller.noise import ColouredUniformNoise, NoiseParams, NoisyController
 from controller.tipi import TipiController, TipiParams
-from server.exploration import Channel, Exploration, SensorScaling, StepRecord
+from server.exploration import (
+    Exploration,
+    SensorScaling,
+    StepRecord,
+    initial_controller_matrix,
+)
 from server.runs import RunRecord
 from sim.body import BodyParams, SimBody
 from sim.robots import ROBOT_NAMES
@@ -52,6 +57,10 @@ class ExploreSettings:
         initial_feedback: initial C: each cell's own strain to its motor with this gain, the
             accelerometer unconnected (TiPI's default C0 = I would wire accelerometer x, y, z
             to the three cells instead; see `initial_controller_matrix`).
+        initial_rotation: initial C also couples the cells in a ring: cell i's strain excites
+            the next cell's motor and inhibits the previous one's with this gain. 0 leaves TiPI
+            in the bistable holds of the identity start; about 1 starts it on a travelling
+            wave that it keeps and reshapes (docs/reproduce.md).
     """
 
     robot: str = "inchworm"
@@ -69,6 +78,7 @@ class ExploreSettings:
     strain_scale: float = 0.15
     initial_jitter_m: float = 0.0
     initial_feedback: float = 1.0
+    initial_rotation: float = 1.0
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOT_NAMES:
@@ -126,37 +136,21 @@ class ExploreSettings:
         )
 
 
-def initial_controller_matrix(
-    sensor_channels: tuple[Channel, ...], n_motors: int, gain: float
-) -> np.ndarray:
-    """(n_motors, n_sensors) C that feeds each cell's strain to its own motor with `gain`.
-
-    The simulated body lists the accelerometer first and then one strain per cell in motor
-    order, so the strains are the last `n_motors` channels.
-    """
-    matrix = np.zeros((n_motors, len(sensor_channels)))
-    matrix[:, len(sensor_channels) - n_motors :] = gain * np.eye(n_motors)
-    return matrix
-
-
 def build_exploration(settings: ExploreSettings) -> Exploration:
     """A simulated body and a noisy TiPI controller wired together (not yet reset)."""
     body = SimBody(settings.robot, settings.body_params())
     n_sensors, n_motors = len(body.sensor_channels), len(body.motor_channels)
-    tipi = TipiController(n_sensors, n_motors, settings.tipi_params())
+    initial = initial_controller_matrix(
+        n_sensors, n_motors, settings.initial_feedback, settings.initial_rotation
+    )
+    tipi = TipiController(n_sensors, n_motors, settings.tipi_params(), initial_C=initial)
     noise = ColouredUniformNoise(n_sensors, settings.noise_params(), seed=settings.seed)
     return Exploration(body, NoisyController(tipi, noise), settings.scaling())
 
 
 def reset_exploration(exploration: Exploration, settings: ExploreSettings) -> None:
-    """Reset body, noise and controller, then set the controller's initial C."""
+    """Reset body, noise and controller (to its initial C)."""
     exploration.reset(seed=settings.seed)
-    controller = exploration.controller
-    tipi = controller.controller if isinstance(controller, NoisyController) else controller
-    if isinstance(tipi, TipiController):
-        tipi.C = initial_controller_matrix(
-            exploration.body.sensor_channels, tipi.n_motors, settings.initial_feedback
-        )
 
 
 def run_exploration(settings: ExploreSettings, progress: Progress | None = None) -> RunRecord:

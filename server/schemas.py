@@ -50,6 +50,10 @@ Period = Annotated[float, Field(ge=2.0, le=10_000.0, description="steps per sine
 PhaseLag = Annotated[float, Field(ge=-1.0, le=1.0, description="lag between motors (cycles)")]
 HoldSteps = Annotated[int, Field(ge=1, le=10_000, description="steps each random command holds")]
 Scale = Annotated[float, Field(gt=0.0, le=1000.0, description="sensor scale seen as 1 by TiPI")]
+Coupling = Annotated[
+    float,
+    Field(ge=-10.0, le=10.0, description="initial TiPI gain, used when the controller starts"),
+]
 
 _PARAMETERS_CONFIG = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -63,10 +67,10 @@ class SessionParameters(BaseModel):
     control_interval_s: ControlInterval = 2.0
     actuation_amplitude: Amplitude = 0.2
     sensor_reduction: Reduction = "mean"
-    noise: NoiseStrength = 0.01
+    noise: NoiseStrength = 0.1
     noise_tau: NoiseTau = 0.1
-    eps_c: Rate = 0.1
-    eps_a: Rate = 0.05
+    eps_c: Rate = 10.0
+    eps_a: Rate = 0.2
     tipi_tau: TipiWindow = 2
     sine_amplitude: UnitInterval = 1.0
     sine_period_steps: Period = 8.0
@@ -74,7 +78,9 @@ class SessionParameters(BaseModel):
     babbling_amplitude: UnitInterval = 1.0
     babbling_hold_steps: HoldSteps = 1
     acceleration_scale_g: Scale = 0.05
-    strain_scale: Scale = 0.05
+    strain_scale: Scale = 0.15
+    initial_feedback: Coupling = 1.0
+    initial_rotation: Coupling = 1.0
 
 
 class ParametersUpdate(BaseModel):

@@ -61,7 +61,7 @@ class SliderSpec:
 
 SLIDERS: tuple[SliderSpec, ...] = (
     SliderSpec("noise", "noise", 0.0, 1.0, 0.005, "strength of the sensor noise TiPI explores by"),
-    SliderSpec("eps_c", "epsC", 0.0, 1.0, 0.01, "learning rate of the controller matrix C"),
+    SliderSpec("eps_c", "epsC", 0.0, 20.0, 0.1, "learning rate of the controller matrix C"),
     SliderSpec("actuation_amplitude", "amplitude", 0.0, 0.5, 0.01, "cell size change at |m| = 1"),
 )
 ADVANCED_SLIDERS: tuple[SliderSpec, ...] = (

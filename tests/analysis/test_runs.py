@@ -70,11 +70,38 @@ def test_bad_explore_settings_are_refused_before_running(change, message):
 
 
 def test_the_initial_controller_feeds_each_cells_strain_to_that_cell():
-    from server.explore import build_exploration, initial_controller_matrix
+    from server.exploration import initial_controller_matrix
+    from server.explore import build_exploration
 
     body = build_exploration(ExploreSettings(steps=1)).body
-    matrix = initial_controller_matrix(body.sensor_channels, len(body.motor_channels), 1.5)
+    n_sensors, n_motors = len(body.sensor_channels), len(body.motor_channels)
+    matrix = initial_controller_matrix(n_sensors, n_motors, 1.5)
     for motor, (motor_name, *_) in enumerate(body.motor_channels):
         (column,) = np.flatnonzero(matrix[motor])
         assert body.sensor_channels[column][0] == f"strain {motor_name}"
         assert matrix[motor, column] == 1.5
+
+
+def test_the_ring_coupling_excites_the_next_cell_and_inhibits_the_previous():
+    from server.exploration import initial_controller_matrix
+
+    ring = initial_controller_matrix(6, 3, 0.0, 1.0)[:, 3:]  # motor x strain
+    np.testing.assert_array_equal(ring, [[0, -1, 1], [1, 0, -1], [-1, 1, 0]])
+    eigenvalues = np.linalg.eigvals(ring)
+    np.testing.assert_allclose(np.sort(np.abs(eigenvalues.imag)), [0, np.sqrt(3), np.sqrt(3)])
+    np.testing.assert_allclose(eigenvalues.real, 0, atol=1e-12)
+
+
+def test_tipi_from_the_ring_start_crawls_and_from_the_identity_start_holds():
+    """The finding of docs/reproduce.md, at 0.5 s steps (the crawl is quasi-static)."""
+    from server.explore import run_exploration
+
+    def travel_mm(rotation):
+        settings = ExploreSettings(
+            steps=60, seed=1, control_interval_s=0.5, initial_rotation=rotation
+        )
+        record = run_exploration(settings)
+        return 1000 * (record.com_position_m[-1, 0] - record.start_com_position_m[0])
+
+    assert abs(travel_mm(1.0)) > 5.0  # ten travelling-wave cycles' worth: ~0.5 mm per cycle
+    assert abs(travel_mm(0.0)) < 1.5

@@ -119,3 +119,16 @@ def test_parameters_changed_between_steps_act_from_the_next_step():
     with pytest.raises(ParameterError):
         switched.params = switched.params.replace(tau=0)
     assert switched.params.eps_c == 0.03
+
+
+def test_an_initial_c_is_the_start_of_every_reset():
+    initial = np.arange(6.0).reshape(2, 3) / 10
+    ctrl = TipiController(3, 2, initial_C=initial)
+    np.testing.assert_array_equal(ctrl.C, initial)
+    for _ in range(30):
+        ctrl.step(np.array([0.3, -0.2, 0.1]))
+    assert not np.array_equal(ctrl.C, initial)  # it learned
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.C, initial)
+    with pytest.raises(ParameterError, match="shape"):
+        TipiController(3, 2, initial_C=np.zeros((3, 2)))

@@ -13,14 +13,24 @@ from sim.body import BodyParams, SimBody
 
 
 def tipi_run(robot: str, seed: int, steps: int, control_interval_s: float) -> list[StepRecord]:
-    """`steps` steps of TiPI with the documented default parameters."""
+    """`steps` steps of TiPI with the documented default parameters (docs/api.md): eps_c 10,
+    eps_a 0.2, noise 0.1 (τ 0.1), scales 0.05 g and 0.15, and the initial C that feeds each
+    cell's strain to its own motor (+1) and in a ring to the next (+1) and previous (−1) one."""
     body = SimBody(robot, BodyParams(control_interval_s=control_interval_s))
     n_sensors, n_motors = len(body.sensor_channels), len(body.motor_channels)
+    initial_c = np.zeros((n_motors, n_sensors))
+    for cell in range(n_motors):
+        strain = n_sensors - n_motors + cell
+        initial_c[cell, strain] += 1.0
+        initial_c[(cell + 1) % n_motors, strain] += 1.0
+        initial_c[(cell - 1) % n_motors, strain] -= 1.0
     controller = NoisyController(
-        TipiController(n_sensors, n_motors, TipiParams(eps_c=0.1, eps_a=0.05, tau=2)),
-        ColouredUniformNoise(n_sensors, NoiseParams(strength=0.01, tau=0.1), seed=seed),
+        TipiController(
+            n_sensors, n_motors, TipiParams(eps_c=10.0, eps_a=0.2, tau=2), initial_C=initial_c
+        ),
+        ColouredUniformNoise(n_sensors, NoiseParams(strength=0.1, tau=0.1), seed=seed),
     )
-    exploration = Exploration(body, controller, SensorScaling(0.05, 0.05))
+    exploration = Exploration(body, controller, SensorScaling(0.05, 0.15))
     exploration.reset(seed)
     return [exploration.step() for _ in range(steps)]
 

@@ -115,7 +115,8 @@ def test_a_slider_and_a_patch_go_through_the_same_update(
         wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
         gui = viewer._dashboard
         noise = gui.sliders["noise"]
-        wait_for(lambda: noise.value == pytest.approx(0.01), TIMEOUT_S, "the stored noise")
+        stored = manager.get(session.id).parameters["noise"]
+        wait_for(lambda: noise.value == pytest.approx(stored), TIMEOUT_S, "the stored noise")
         # A browser moving the slider: viser sets the value, then calls back with a client.
         noise.value = 0.3
         gui._slid(SimpleNamespace(client=object()), "noise")
@@ -136,11 +137,12 @@ def test_an_invalid_slider_value_is_refused_with_the_managers_message(
     try:
         wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
         manager.stop(session.id)
+        stored = manager.get(session.id).parameters["noise"]
         gui = viewer._dashboard
         gui.sliders["noise"].value = 0.5
         gui._slid(SimpleNamespace(client=object()), "noise")
         assert "cannot change" in gui.notice.content
-        assert manager.get(session.id).parameters["noise"] == pytest.approx(0.01)
+        assert manager.get(session.id).parameters["noise"] == pytest.approx(stored)
     finally:
         viewer.stop()
 
