@@ -7,6 +7,9 @@ Kernels take arrays, scalars and the model / state NamedTuples of arrays, and ra
 `sim.advance` is the Python shell that validates, allocates and checks the result.
 """
 
+import types
+from collections.abc import Callable
+
 from numba import njit
 
 KERNEL_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
@@ -16,3 +19,20 @@ kernel = njit(**KERNEL_OPTIONS)
 
 parallel_kernel = njit(parallel=True, **KERNEL_OPTIONS)
 """Decorator of a kernel whose `prange` loops run on all numba threads."""
+
+
+def parallel_variant(function: Callable) -> Callable:
+    """`function` compiled with its `prange` loops on all numba threads, as a copy of its own
+    name. numba's on-disk cache keys a function by its name and source, not by `parallel=True`:
+    compiling the same function both ways would make one variant load the other's code."""
+    clone = types.FunctionType(
+        function.__code__,
+        function.__globals__,
+        function.__name__ + "_parallel",
+        function.__defaults__,
+        function.__closure__,
+    )
+    clone.__qualname__ = function.__qualname__ + "_parallel"
+    clone.__module__ = function.__module__
+    clone.__doc__ = function.__doc__
+    return parallel_kernel(clone)

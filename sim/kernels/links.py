@@ -15,7 +15,7 @@ import math
 
 from numba import prange
 
-from sim.kernels import kernel, parallel_kernel
+from sim.kernels import kernel, parallel_variant
 from sim.kernels.quaternion import atan_ratio, multiply, rotate, to_matrix, to_rotation_vector
 
 # Link strain beyond which the state counts as exploded (specs/physics.md §1.3).
@@ -122,4 +122,4 @@ def _link_forces(model, state, buffers):
 
 
 link_forces = kernel(_link_forces)
-link_forces_parallel = parallel_kernel(_link_forces)
+link_forces_parallel = parallel_variant(_link_forces)

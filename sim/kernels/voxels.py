@@ -7,7 +7,7 @@ import math
 
 from numba import prange
 
-from sim.kernels import kernel, parallel_kernel
+from sim.kernels import kernel, parallel_variant
 from sim.kernels.quaternion import from_rotation_vector, multiply
 
 FIX_X, FIX_Y, FIX_Z, FIX_ROTATION = 0x01, 0x02, 0x04, 0x38
@@ -141,4 +141,4 @@ def _integrate_voxels(model, state, buffers, dt):
 
 
 integrate_voxels = kernel(_integrate_voxels)
-integrate_voxels_parallel = parallel_kernel(_integrate_voxels)
+integrate_voxels_parallel = parallel_variant(_integrate_voxels)
