@@ -1,6 +1,6 @@
 """Take the documentation's screenshots of the viewer with an inchworm mid-exploration.
 
-    uv run python -m tests.web.screenshot [--steps 100] [--noise 0.01] [--out docs]
+    uv run python -m tests.web.screenshot [--steps 100] [--noise 0.1] [--out docs]
 
 Starts the service with its viewer on free ports (a temporary data folder), starts a TiPI
 exploration of the inchworm with the default parameters (seed 3), opens the viewer in headless
