@@ -149,7 +149,7 @@ class SimBody:
         self._time_origin_s = 0.0
         samples = self._run(self._cell_scale, max(self._params.settle_s, self._sample_period()))
         self._time_origin_s = state.time
-        return self._sensors(samples), self._info(samples, np.zeros(self.n_motors))
+        return self._result(samples, np.zeros(self.n_motors))
 
     def step(self, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """Drive the cells with `motors` for one control interval; return the sensors then."""
@@ -157,7 +157,7 @@ class SimBody:
         motors = self._validated_motors(motors)
         target = 1.0 + self._params.actuation_amplitude * motors
         samples = self._run(target, self._params.control_interval_s)
-        return self._sensors(samples), self._info(samples, motors)
+        return self._result(samples, motors)
 
     def close(self) -> None:
         """Release the body; further steps raise. Idempotent."""
@@ -185,13 +185,13 @@ class SimBody:
         acceleration_g = samples.acceleration_m_s2 / STANDARD_GRAVITY_M_S2
         return np.hstack([acceleration_g, samples.cell_strain])
 
-    def _sensors(self, samples: Samples) -> np.ndarray:
+    def _result(self, samples: Samples, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """The step's sensor vector (the reduction of its samples) and its info dict."""
         vectors = self._sample_vectors(samples)
-        if self._params.reduction == "last":
-            return vectors[-1].copy()
-        return vectors.mean(axis=0)
+        sensors = vectors[-1].copy() if self._params.reduction == "last" else vectors.mean(axis=0)
+        return sensors, self._info(samples, vectors, motors)
 
-    def _info(self, samples: Samples, motors: np.ndarray) -> dict[str, Any]:
+    def _info(self, samples: Samples, vectors: np.ndarray, motors: np.ndarray) -> dict[str, Any]:
         state = self._live_state()
         return {
             "time_s": state.time - self._time_origin_s,
@@ -200,7 +200,7 @@ class SimBody:
             "voxel_orientation": state.voxel_orientation.copy(),
             "cell_rest_scale": self._cell_scale.copy(),
             "motors": motors.copy(),
-            "sensor_samples": self._sample_vectors(samples),
+            "sensor_samples": vectors,
             "sample_time_s": samples.time_s - self._time_origin_s,
             "com_samples_m": samples.com_position_m.copy(),
         }

@@ -18,7 +18,8 @@ from sim.description import (
     RobotDescription,
 )
 from sim.model import STANDARD_GRAVITY_M_S2, build_model
-from sim.state import initial_state
+from sim.state import initial_state, kinetic_energy
+from tests.sim.reference import elastic_energy
 
 NO_GRAVITY = Environment(gravity_g=0.0, floor_enabled=False)
 E, RHO = 1e6, 1000.0
@@ -251,9 +252,6 @@ def test_momentum_is_conserved_without_floor_or_damping():
 
 
 def total_energy(model, state):
-    from sim.state import kinetic_energy
-    from tests.sim.reference import elastic_energy
-
     return kinetic_energy(model, state) + elastic_energy(model, state)
 
 
