@@ -18,14 +18,26 @@ from sim.control import Control
 from sim.errors import SimulationDiverged
 from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
-from sim.kernels.links import STRAIN_LIMIT, link_forces, link_forces_parallel
+from sim.kernels.links import (
+    INPUT_ROWS,
+    LOAD_ROWS,
+    STRAIN_LIMIT,
+    link_forces,
+    link_forces_parallel,
+)
+from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD
 from sim.kernels.sensors import record_sample, total_momentum
-from sim.kernels.voxels import integrate_voxels, integrate_voxels_parallel
+from sim.kernels.voxels import (
+    integrate_voxels,
+    integrate_voxels_parallel,
+    turn_voxels,
+    turn_voxels_parallel,
+)
 from sim.model import VoxelModel
 from sim.state import VoxelState
 
 # Kernel status codes.
-OK, STRAIN_EXCEEDED = 0, 1
+OK, STRAIN_EXCEEDED, SPIN_EXCEEDED = 0, 1, 2
 
 # Position magnitude (in voxel sizes) beyond which a state counts as exploded.
 POSITION_LIMIT_VOXELS = 1e6
@@ -49,14 +61,14 @@ class Samples(NamedTuple):
 
 
 class _Buffers(NamedTuple):
-    link_force_neg: np.ndarray
-    link_moment_neg: np.ndarray
-    link_moment_pos: np.ndarray
-    link_strain: np.ndarray
-    cell_scale: np.ndarray
+    link_inputs: np.ndarray  # (INPUT_ROWS, k), see sim.kernels.links
+    link_loads: np.ndarray  # (LOAD_ROWS, k)
+    cell_scale: np.ndarray  # (c,)
+    flat_angular_momentum: np.ndarray  # (3n,) view of the state's (n, 3)
+    flat_orientation: np.ndarray  # (4n,) view of the state's (n, 4)
 
 
-def _interval_kernel(link_stage, voxel_stage):
+def _interval_kernel(link_stage, voxel_stage, turn_stage):
     """The kernel of one interval, built on serial or parallel stage functions (compiled lazily:
     a serial run never pays for compiling the parallel variant)."""
 
@@ -70,10 +82,18 @@ def _interval_kernel(link_stage, voxel_stage):
             update_rest_scale(
                 model, control, now - start, now, buffers.cell_scale, state.voxel_rest_scale
             )
-            if link_stage(model, state, buffers):
+            if link_stage(model, state, buffers.link_inputs, buffers.link_loads):
                 state.time_s[0] = now
                 return STRAIN_EXCEEDED
             voxel_stage(model, state, buffers, dt)
+            if turn_stage(
+                model.voxel_inverse_inertia,
+                buffers.flat_angular_momentum,
+                buffers.flat_orientation,
+                dt,
+            ):
+                state.time_s[0] = now
+                return SPIN_EXCEEDED
             state.time_s[0] = start + (step + 1) * dt
             if every > 0 and (step + 1) % every == 0 and row < samples[0].shape[0]:
                 momentum = record_sample(model, state, row, momentum, every * dt, samples)
@@ -83,8 +103,18 @@ def _interval_kernel(link_stage, voxel_stage):
     return kernel(substeps)
 
 
-_substeps_serial = _interval_kernel(link_forces, integrate_voxels)
-_substeps_parallel = _interval_kernel(link_forces_parallel, integrate_voxels_parallel)
+_substeps_serial = _interval_kernel(link_forces, integrate_voxels, turn_voxels)
+_substeps_parallel = _interval_kernel(
+    link_forces_parallel, integrate_voxels_parallel, turn_voxels_parallel
+)
+
+
+def flat_view(array: np.ndarray) -> np.ndarray:
+    """A 1-D view of a C-contiguous state array (the kernels write through it)."""
+    flat = array.reshape(-1)
+    if not np.shares_memory(flat, array):
+        raise ValueError("state arrays must be C-contiguous")
+    return flat
 
 
 def kernel_control(control: Control, cell_count: int) -> Control:
@@ -159,11 +189,11 @@ def advance(
     )
     links = model.link_count
     buffers = _Buffers(
-        np.zeros((links, 3)),
-        np.zeros((links, 3)),
-        np.zeros((links, 3)),
-        np.zeros(links),
+        np.zeros((INPUT_ROWS, links)),
+        np.zeros((LOAD_ROWS, links)),
         np.zeros(cells),
+        flat_view(state.voxel_angular_momentum),
+        flat_view(state.voxel_orientation),
     )
     kernel = _substeps_parallel if parallel else _substeps_serial
     status = kernel(
@@ -182,6 +212,13 @@ def check_state(model: VoxelModel, state: VoxelState, status: int = OK) -> None:
     if status == STRAIN_EXCEEDED:
         raise SimulationDiverged(
             f"a link strain exceeded {STRAIN_LIMIT:g} or became non-finite", state.time, hint
+        )
+    if status == SPIN_EXCEEDED:
+        raise SimulationDiverged(
+            f"a voxel turned more than {MAX_SERIES_ANGLE_RAD:g} rad in one time step, or its "
+            "spin became non-finite",
+            state.time,
+            hint,
         )
     for name in (
         "voxel_position",

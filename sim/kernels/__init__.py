@@ -10,9 +10,15 @@ Kernels take arrays, scalars and the model / state NamedTuples of arrays, and ra
 import types
 from collections.abc import Callable
 
+import llvmlite.binding
 from numba import njit
 
-KERNEL_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+# The link kernel's vectorised loop reads and writes ~40 table rows whose separation LLVM only
+# knows at run time, so it needs a few hundred overlap checks before the loop (done once per call,
+# not per link); LLVM's default limit of 128 would leave the loop scalar, 2-3× slower.
+llvmlite.binding.set_option("voxplore", "-vectorize-memory-check-threshold=1024")
+
+KERNEL_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
 
 kernel = njit(**KERNEL_OPTIONS)
 """Decorator of a serial kernel."""

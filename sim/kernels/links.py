@@ -7,6 +7,16 @@ the stretch, and bending shows as the two ends' rotations θ relative to the cho
 geometrically exact large-rotation form (specs/physics.md §1.3) used at every angle: it equals the
 small-angle form to first order and needs no mode switch. Transverse forces follow from moment
 balance, so a link conserves linear and angular momentum exactly.
+
+A substep evaluates the links in two passes, because the arithmetic (about 300 flops a link)
+only runs at SIMD width over contiguous rows:
+1. `gather_link_inputs` copies what each link needs from its two voxels into the rows of one
+   table, `link_inputs` (`INPUT_ROWS`, k), already in the link's permuted axes;
+2. `evaluate_links` runs branch-free over those rows and `model.link_parameters`, writing the
+   rows of `link_loads` (`LOAD_ROWS`, k). One table in and one out keeps the overlap checks the
+   compiler needs before vectorising the loop to a few hundred, done once per call.
+Loads stay in the link's permuted axes: the voxel stage, which knows the axis of each of its six
+link slots, turns them back to world axes as it sums them.
 """
 
 from __future__ import annotations
@@ -17,48 +27,115 @@ from numba import prange
 
 from sim.kernels import kernel, parallel_variant
 from sim.kernels.quaternion import atan_ratio, multiply, rotate, to_matrix, to_rotation_vector
+from sim.model import (
+    PARAMETER_AXIAL_DAMPING,
+    PARAMETER_AXIAL_STIFFNESS,
+    PARAMETER_BENDING_DAMPING,
+    PARAMETER_BENDING_STIFFNESS,
+    PARAMETER_TORSION_DAMPING,
+    PARAMETER_TORSION_STIFFNESS,
+)
 
 # Link strain beyond which the state counts as exploded (specs/physics.md §1.3).
 STRAIN_LIMIT = 100.0
 
+# Rows of `link_inputs` (the link's permuted axes: its rest axis first).
+INPUT_OFFSET = 0  # 3 rows: x_pos − x_neg (m)
+INPUT_ORIENTATION_NEG = 3  # 4 rows: quaternion (w, x, y, z) of the negative voxel
+INPUT_ORIENTATION_POS = 7  # 4 rows: quaternion of the positive voxel
+INPUT_VELOCITY = 11  # 3 rows: v_pos − v_neg (m/s)
+INPUT_SPIN_NEG = 14  # 3 rows: angular velocity of the negative voxel (rad/s)
+INPUT_SPIN_POS = 17  # 3 rows: angular velocity of the positive voxel (rad/s)
+INPUT_REST_LENGTH = 20  # rest length (m)
+INPUT_ROWS = 21
 
-def _link_forces(model, state, buffers):
-    """Evaluate every link; write its loads into `buffers`; return how many links exploded.
+# Rows of `link_loads` (the link's permuted axes).
+LOAD_FORCE_NEG = 0  # 3 rows: force on the negative voxel (N); the positive one gets −it
+LOAD_MOMENT_NEG = 3  # 3 rows: moment on the negative voxel (N·m)
+LOAD_MOMENT_POS = 6  # 3 rows: moment on the positive voxel (N·m)
+LOAD_STRAIN = 9  # (length − rest length) / rest length
+LOAD_ROWS = 10
 
-    Outputs per link (world frame): `link_force_neg`, the force on the negative voxel (the
-    positive one gets the opposite); `link_moment_neg` and `link_moment_pos`, the moments on each
-    end; `link_strain`, (length − rest length) / rest length.
-    """
+
+def _gather_link_inputs(model, state, inputs):
+    """Fill `inputs` (`INPUT_ROWS`, k) from the voxels at the two ends of every link."""
     a = model.voxel_size_m
     x, q = state.voxel_position, state.voxel_orientation
     mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
-    force_neg, moment_neg = buffers.link_force_neg, buffers.link_moment_neg
-    moment_pos, strain_out = buffers.link_moment_pos, buffers.link_strain
-    exploded = 0
     for link in prange(model.link_voxel_neg.shape[0]):
         n = model.link_voxel_neg[link]
         p = model.link_voxel_pos[link]
+        mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
+        jn, jp = model.voxel_inverse_inertia[n], model.voxel_inverse_inertia[p]
+        # World axes of the link's permuted axes (a cyclic shift of x, y, z).
         i0 = model.link_axis[link]
-        i1 = (i0 + 1) % 3
-        i2 = (i0 + 2) % 3
+        i1 = i0 + 1 if i0 < 2 else 0
+        i2 = i0 - 1 if i0 > 0 else 2
+        inputs[INPUT_OFFSET, link] = x[p, i0] - x[n, i0]
+        inputs[INPUT_OFFSET + 1, link] = x[p, i1] - x[n, i1]
+        inputs[INPUT_OFFSET + 2, link] = x[p, i2] - x[n, i2]
+        inputs[INPUT_ORIENTATION_NEG, link] = q[n, 0]
+        inputs[INPUT_ORIENTATION_NEG + 1, link] = q[n, 1 + i0]
+        inputs[INPUT_ORIENTATION_NEG + 2, link] = q[n, 1 + i1]
+        inputs[INPUT_ORIENTATION_NEG + 3, link] = q[n, 1 + i2]
+        inputs[INPUT_ORIENTATION_POS, link] = q[p, 0]
+        inputs[INPUT_ORIENTATION_POS + 1, link] = q[p, 1 + i0]
+        inputs[INPUT_ORIENTATION_POS + 2, link] = q[p, 1 + i1]
+        inputs[INPUT_ORIENTATION_POS + 3, link] = q[p, 1 + i2]
+        inputs[INPUT_VELOCITY, link] = mom[p, i0] * mp - mom[n, i0] * mn
+        inputs[INPUT_VELOCITY + 1, link] = mom[p, i1] * mp - mom[n, i1] * mn
+        inputs[INPUT_VELOCITY + 2, link] = mom[p, i2] * mp - mom[n, i2] * mn
+        inputs[INPUT_SPIN_NEG, link] = ang[n, i0] * jn
+        inputs[INPUT_SPIN_NEG + 1, link] = ang[n, i1] * jn
+        inputs[INPUT_SPIN_NEG + 2, link] = ang[n, i2] * jn
+        inputs[INPUT_SPIN_POS, link] = ang[p, i0] * jp
+        inputs[INPUT_SPIN_POS + 1, link] = ang[p, i1] * jp
+        inputs[INPUT_SPIN_POS + 2, link] = ang[p, i2] * jp
+        inputs[INPUT_REST_LENGTH, link] = (
+            0.5 * a * (state.voxel_rest_scale[n] + state.voxel_rest_scale[p])
+        )
 
-        # Everything below is in permuted coordinates (link rest axis = first component).
-        rx, ry, rz = x[p, i0] - x[n, i0], x[p, i1] - x[n, i1], x[p, i2] - x[n, i2]
-        nw, nx, ny, nz = q[n, 0], q[n, 1 + i0], q[n, 1 + i1], q[n, 1 + i2]
-        pw, px, py, pz = q[p, 0], q[p, 1 + i0], q[p, 1 + i1], q[p, 1 + i2]
 
-        # Positive voxel's centre seen from the negative voxel's frame.
+def _evaluate_links(inputs, parameters, loads):
+    """Write every link's loads into `loads` (`LOAD_ROWS`, k); return how many links exploded.
+
+    `parameters` is `model.link_parameters`. Branch-free, so that it vectorises.
+    """
+    exploded = 0
+    for link in prange(inputs.shape[1]):
+        rx = inputs[INPUT_OFFSET, link]
+        ry = inputs[INPUT_OFFSET + 1, link]
+        rz = inputs[INPUT_OFFSET + 2, link]
+        nw = inputs[INPUT_ORIENTATION_NEG, link]
+        nx = inputs[INPUT_ORIENTATION_NEG + 1, link]
+        ny = inputs[INPUT_ORIENTATION_NEG + 2, link]
+        nz = inputs[INPUT_ORIENTATION_NEG + 3, link]
+        pw = inputs[INPUT_ORIENTATION_POS, link]
+        px = inputs[INPUT_ORIENTATION_POS + 1, link]
+        py = inputs[INPUT_ORIENTATION_POS + 2, link]
+        pz = inputs[INPUT_ORIENTATION_POS + 3, link]
+
+        # Positive voxel's centre seen from the negative voxel's frame; one division gives both
+        # 1 / length and 1 / rest length.
         ux, uy, uz = rotate(nw, -nx, -ny, -nz, rx, ry, rz)
         length = math.sqrt(ux * ux + uy * uy + uz * uz)
-        inverse_length = 1.0 / length
-        ux, uy, uz = ux * inverse_length, uy * inverse_length, uz * inverse_length
+        rest_length = inputs[INPUT_REST_LENGTH, link]
+        inverse_product = 1.0 / (length * rest_length)
+        inverse_length = rest_length * inverse_product
+        strain = length * length * inverse_product - 1.0
+        exploded += 0 if abs(strain) < STRAIN_LIMIT else 1
 
-        # Smallest rotation e_x → û, and the negative voxel's rotation relative to the chord (−it).
-        inverse_half_norm = 1.0 / math.sqrt(2.0 * (1.0 + ux))
-        cw = (1.0 + ux) * inverse_half_norm
-        cy, cz = -uz * inverse_half_norm, uy * inverse_half_norm
-        # Rotation angle of the chord, 2·atan(|û_yz| / (1 + û_x)), over |û_yz|.
-        chord_factor = 2.0 / (1.0 + ux) * atan_ratio(math.sqrt(uy * uy + uz * uz) / (1.0 + ux))
+        # The smallest rotation e_x → u is the quaternion (|u| + u_x, 0, −u_z, u_y) / √D with
+        # D = 2|u|(|u| + u_x). For its angle φ, t = tan(φ/4) = |u_yz| / (√D + |u| + u_x) lies in
+        # [0, 1), and φ / |u_yz| = 4·atan_ratio(t²) / (√D + |u| + u_x). The negative voxel's
+        # rotation relative to the chord is minus the chord's rotation vector. (Written so that
+        # no division waits on another: this is the loop's longest dependency chain.)
+        along = length + ux
+        root = math.sqrt(2.0 * length * along)
+        inverse_root = 1.0 / root
+        cw, cy, cz = along * inverse_root, -uz * inverse_root, uy * inverse_root
+        quarter = 1.0 / (root + along)
+        chord_factor = 4.0 * atan_ratio((uy * uy + uz * uz) * quarter * quarter) * quarter
         theta_n_y = uz * chord_factor
         theta_n_z = -uy * chord_factor
 
@@ -66,28 +143,24 @@ def _link_forces(model, state, buffers):
         rel_w, rel_x, rel_y, rel_z = multiply(lw, -lx, -ly, -lz, pw, px, py, pz)
         theta_p_x, theta_p_y, theta_p_z = to_rotation_vector(rel_w, rel_x, rel_y, rel_z)
 
-        rest_length = 0.5 * a * (state.voxel_rest_scale[n] + state.voxel_rest_scale[p])
-        strain = (length - rest_length) / rest_length
-        strain_out[link] = strain
-        if not abs(strain) < STRAIN_LIMIT:
-            exploded += 1
-
-        # Deformation rates from the momenta, in the link frame (its matrix transposed).
+        # Deformation rates in the link frame (its matrix transposed).
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = to_matrix(lw, lx, ly, lz)
-        mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
-        jn, jp = model.voxel_inverse_inertia[n], model.voxel_inverse_inertia[p]
-        dvx = mom[p, i0] * mp - mom[n, i0] * mn
-        dvy = mom[p, i1] * mp - mom[n, i1] * mn
-        dvz = mom[p, i2] * mp - mom[n, i2] * mn
+        dvx = inputs[INPUT_VELOCITY, link]
+        dvy = inputs[INPUT_VELOCITY + 1, link]
+        dvz = inputs[INPUT_VELOCITY + 2, link]
         vx = r00 * dvx + r10 * dvy + r20 * dvz
         vy = r01 * dvx + r11 * dvy + r21 * dvz
         vz = r02 * dvx + r12 * dvy + r22 * dvz
-        wnx0, wny0, wnz0 = ang[n, i0] * jn, ang[n, i1] * jn, ang[n, i2] * jn
-        wpx0, wpy0, wpz0 = ang[p, i0] * jp, ang[p, i1] * jp, ang[p, i2] * jp
-        wnx = r00 * wnx0 + r10 * wny0 + r20 * wnz0
+        # Only the twist rate needs the spins' x components, and only as a difference.
+        wnx0 = inputs[INPUT_SPIN_NEG, link]
+        wny0 = inputs[INPUT_SPIN_NEG + 1, link]
+        wnz0 = inputs[INPUT_SPIN_NEG + 2, link]
+        wpx0 = inputs[INPUT_SPIN_POS, link]
+        wpy0 = inputs[INPUT_SPIN_POS + 1, link]
+        wpz0 = inputs[INPUT_SPIN_POS + 2, link]
+        twist_rate = r00 * (wpx0 - wnx0) + r10 * (wpy0 - wny0) + r20 * (wpz0 - wnz0)
         wny = r01 * wnx0 + r11 * wny0 + r21 * wnz0
         wnz = r02 * wnx0 + r12 * wny0 + r22 * wnz0
-        wpx = r00 * wpx0 + r10 * wpy0 + r20 * wpz0
         wpy = r01 * wpx0 + r11 * wpy0 + r21 * wpz0
         wpz = r02 * wpx0 + r12 * wpy0 + r22 * wpz0
         # The chord turns at e_x × v / length; end rotation rates are relative to it.
@@ -95,12 +168,12 @@ def _link_forces(model, state, buffers):
         rate_n_y, rate_n_z = wny - chord_y, wnz - chord_z
         rate_p_y, rate_p_z = wpy - chord_y, wpz - chord_z
 
-        bend = model.link_bending_stiffness[link]
-        bend_damp = model.link_bending_damping[link]
-        axial = model.link_youngs_modulus[link] * model.link_area[link] * strain
-        axial += model.link_axial_damping[link] * vx
-        twist = model.link_torsion_stiffness[link] * theta_p_x
-        twist += model.link_torsion_damping[link] * (wpx - wnx)
+        bend = parameters[PARAMETER_BENDING_STIFFNESS, link]
+        bend_damp = parameters[PARAMETER_BENDING_DAMPING, link]
+        axial = parameters[PARAMETER_AXIAL_STIFFNESS, link] * strain
+        axial += parameters[PARAMETER_AXIAL_DAMPING, link] * vx
+        twist = parameters[PARAMETER_TORSION_STIFFNESS, link] * theta_p_x
+        twist += parameters[PARAMETER_TORSION_DAMPING, link] * twist_rate
         m_n_y = -bend * (2.0 * theta_n_y + theta_p_y) - bend_damp * (2.0 * rate_n_y + rate_p_y)
         m_p_y = -bend * (theta_n_y + 2.0 * theta_p_y) - bend_damp * (rate_n_y + 2.0 * rate_p_y)
         m_n_z = -bend * (2.0 * theta_n_z + theta_p_z) - bend_damp * (2.0 * rate_n_z + rate_p_z)
@@ -108,18 +181,42 @@ def _link_forces(model, state, buffers):
         shear_y = (m_n_z + m_p_z) * inverse_length
         shear_z = -(m_n_y + m_p_y) * inverse_length
 
-        # Back to permuted world coordinates, then un-permute.
-        force_neg[link, i0] = r00 * axial + r01 * shear_y + r02 * shear_z
-        force_neg[link, i1] = r10 * axial + r11 * shear_y + r12 * shear_z
-        force_neg[link, i2] = r20 * axial + r21 * shear_y + r22 * shear_z
-        moment_neg[link, i0] = r00 * twist + r01 * m_n_y + r02 * m_n_z
-        moment_neg[link, i1] = r10 * twist + r11 * m_n_y + r12 * m_n_z
-        moment_neg[link, i2] = r20 * twist + r21 * m_n_y + r22 * m_n_z
-        moment_pos[link, i0] = -r00 * twist + r01 * m_p_y + r02 * m_p_z
-        moment_pos[link, i1] = -r10 * twist + r11 * m_p_y + r12 * m_p_z
-        moment_pos[link, i2] = -r20 * twist + r21 * m_p_y + r22 * m_p_z
+        # Back to the permuted world axes. The positive end's moment follows from the balance
+        # of moments about the negative voxel, M_pos = r × F − M_neg (cheaper than rotating it).
+        fx = r00 * axial + r01 * shear_y + r02 * shear_z
+        fy = r10 * axial + r11 * shear_y + r12 * shear_z
+        fz = r20 * axial + r21 * shear_y + r22 * shear_z
+        mx = r00 * twist + r01 * m_n_y + r02 * m_n_z
+        my = r10 * twist + r11 * m_n_y + r12 * m_n_z
+        mz = r20 * twist + r21 * m_n_y + r22 * m_n_z
+        loads[LOAD_FORCE_NEG, link] = fx
+        loads[LOAD_FORCE_NEG + 1, link] = fy
+        loads[LOAD_FORCE_NEG + 2, link] = fz
+        loads[LOAD_MOMENT_NEG, link] = mx
+        loads[LOAD_MOMENT_NEG + 1, link] = my
+        loads[LOAD_MOMENT_NEG + 2, link] = mz
+        loads[LOAD_MOMENT_POS, link] = ry * fz - rz * fy - mx
+        loads[LOAD_MOMENT_POS + 1, link] = rz * fx - rx * fz - my
+        loads[LOAD_MOMENT_POS + 2, link] = rx * fy - ry * fx - mz
+        loads[LOAD_STRAIN, link] = strain
     return exploded
 
 
-link_forces = kernel(_link_forces)
-link_forces_parallel = parallel_variant(_link_forces)
+gather_link_inputs = kernel(_gather_link_inputs)
+gather_link_inputs_parallel = parallel_variant(_gather_link_inputs)
+evaluate_links = kernel(_evaluate_links)
+evaluate_links_parallel = parallel_variant(_evaluate_links)
+
+
+@kernel
+def link_forces(model, state, inputs, loads):
+    """Both passes, serially; return how many links exploded."""
+    gather_link_inputs(model, state, inputs)
+    return evaluate_links(inputs, model.link_parameters, loads)
+
+
+@kernel
+def link_forces_parallel(model, state, inputs, loads):
+    """Both passes on all numba threads; return how many links exploded."""
+    gather_link_inputs_parallel(model, state, inputs)
+    return evaluate_links_parallel(inputs, model.link_parameters, loads)

@@ -7,13 +7,35 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.polynomial import Chebyshev, Polynomial
+
 from sim.kernels import kernel
 
-# Below this rotation angle (rad) the series forms are exact to double precision.
-SMALL_ANGLE_RAD = 1e-6
+# Largest rotation (rad) `from_small_rotation_vector` takes; its series coefficients.
+MAX_SERIES_ANGLE_RAD = 1.0
+COS_SERIES = tuple((-1) ** k / math.factorial(2 * k) for k in range(8))
+SINC_SERIES = tuple((-1) ** k / math.factorial(2 * k + 1) for k in range(8))
 
-# Below this tangent of a half angle, atan(t)/t is a series (next term t⁸/9 < 1e-11).
-SERIES_TANGENT = 0.05
+
+def _atan_ratio_coefficients(degree: int = 17) -> tuple[float, ...]:
+    """Power-series coefficients c of h(z) = (atan(√z)/√z − 1)/z ≈ Σ c_k z^k on 0 ≤ z ≤ 1.
+
+    They come from the Chebyshev interpolant of h (nearly minimax), so that atan(t)/t =
+    1 + z·h(z), z = t², holds to 1.4e-15 relative for 0 ≤ t ≤ 1 (2e-16 below t = 0.3) with
+    neither a division nor a square root: see `atan_ratio`.
+    """
+
+    def h(z: np.ndarray) -> np.ndarray:
+        root = np.sqrt(z)
+        return (np.arctan(root) / root - 1.0) / z
+
+    interpolant = Chebyshev.interpolate(h, degree, domain=[0.0, 1.0])
+    power = interpolant.convert(kind=Polynomial, domain=[0.0, 1.0], window=[0.0, 1.0])
+    return tuple(float(c) for c in power.coef)
+
+
+ATAN_RATIO_COEFFICIENTS = _atan_ratio_coefficients()
 
 
 @kernel
@@ -54,34 +76,56 @@ def to_matrix(qw, qx, qy, qz):
 
 
 @kernel
-def atan_ratio(tangent):
-    """atan(t) / t, by its series below `SERIES_TANGENT` (relative error < 1e-10) to spare the
-    atan2 of the hot path, exactly above."""
-    if tangent < SERIES_TANGENT:
-        t2 = tangent * tangent
-        return 1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 / 7.0))
-    return math.atan(tangent) / tangent
+def atan_ratio(z):
+    """atan(t)/t of t = √z, for 0 ≤ z ≤ 1, without a branch, division or square root, so that
+    a loop calling it vectorises (relative error below 1.4e-15).
+
+    Evaluates 1 + z·h(z) by Estrin's scheme: pairs of coefficients, then pairs of pairs with
+    z², z⁴, z⁸, z¹⁶, a dependency chain of 6 steps instead of Horner's 18.
+    """
+    c = ATAN_RATIO_COEFFICIENTS
+    z2 = z * z
+    z4 = z2 * z2
+    z8 = z4 * z4
+    z16 = z8 * z8
+    pair_0, pair_1, pair_2 = c[0] + c[1] * z, c[2] + c[3] * z, c[4] + c[5] * z
+    pair_3, pair_4, pair_5 = c[6] + c[7] * z, c[8] + c[9] * z, c[10] + c[11] * z
+    pair_6, pair_7, pair_8 = c[12] + c[13] * z, c[14] + c[15] * z, c[16] + c[17] * z
+    quad_0, quad_1 = pair_0 + pair_1 * z2, pair_2 + pair_3 * z2
+    quad_2, quad_3 = pair_4 + pair_5 * z2, pair_6 + pair_7 * z2
+    octet_0, octet_1 = quad_0 + quad_1 * z4, quad_2 + quad_3 * z4
+    h = octet_0 + octet_1 * z8 + pair_8 * z16
+    return 1.0 + z * h
 
 
 @kernel
 def to_rotation_vector(qw, qx, qy, qz):
-    """The rotation vector (axis × angle, rad) of a unit quaternion, angle in [0, π]."""
-    if qw < 0.0:
-        qw, qx, qy, qz = -qw, -qx, -qy, -qz
-    sin_half = math.sqrt(qx * qx + qy * qy + qz * qz)
-    if qw < SMALL_ANGLE_RAD:  # a half turn: the tangent is unbounded
-        factor = math.pi / max(sin_half, SMALL_ANGLE_RAD)
-    else:
-        factor = 2.0 / qw * atan_ratio(sin_half / qw)
+    """The rotation vector (axis × angle, rad) of a unit quaternion, angle in [0, π].
+
+    With s = |(qx, qy, qz)| = sin(angle/2) and |qw| = cos(angle/2), the quarter-angle tangent
+    t = s / (1 + |qw|) lies in [0, 1] and angle = 4·atan(t), so angle / s = 4·atan_ratio(t) /
+    (1 + |qw|): no division by s, no singularity at the identity or at a half turn.
+    """
+    sign = -1.0 if qw < 0.0 else 1.0
+    inverse = 1.0 / (1.0 + sign * qw)
+    quarter_tangent_sq = (qx * qx + qy * qy + qz * qz) * inverse * inverse
+    factor = sign * 4.0 * atan_ratio(quarter_tangent_sq) * inverse
     return qx * factor, qy * factor, qz * factor
 
 
 @kernel
-def from_rotation_vector(rx, ry, rz):
-    """The unit quaternion of a rotation vector (rad)."""
-    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if angle < SMALL_ANGLE_RAD:
-        half = 0.5 - angle * angle / 48.0
-        return 1.0 - angle * angle / 8.0, rx * half, ry * half, rz * half
-    half = math.sin(0.5 * angle) / angle
-    return math.cos(0.5 * angle), rx * half, ry * half, rz * half
+def from_small_rotation_vector(rx, ry, rz):
+    """The unit quaternion of a rotation vector (rad) of at most `MAX_SERIES_ANGLE_RAD`, by the
+    Taylor series of cos(h) and sin(h)/h in h² (h = angle/2) to h¹⁴: no branch, so a loop over
+    voxels vectorises; the first term left out is below 1e-18."""
+    c = COS_SERIES
+    s = SINC_SERIES
+    z = 0.25 * (rx * rx + ry * ry + rz * rz)
+    cos_half = c[0] + z * (
+        c[1] + z * (c[2] + z * (c[3] + z * (c[4] + z * (c[5] + z * (c[6] + z * c[7])))))
+    )
+    sinc_half = s[0] + z * (
+        s[1] + z * (s[2] + z * (s[3] + z * (s[4] + z * (s[5] + z * (s[6] + z * s[7])))))
+    )
+    half = 0.5 * sinc_half
+    return cos_half, rx * half, ry * half, rz * half

@@ -1,5 +1,6 @@
 """Per-voxel stage: gather link loads, add gravity, drag, floor contact and Coulomb friction,
-then integrate one semi-implicit (symplectic) Euler step (specs/physics.md §1.4, §1.5, §1.8)."""
+then integrate one semi-implicit (symplectic) Euler step (specs/physics.md §1.4, §1.5, §1.8):
+momenta and positions in `integrate_voxels`, orientations in `turn_voxels`."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import math
 from numba import prange
 
 from sim.kernels import kernel, parallel_variant
-from sim.kernels.quaternion import from_rotation_vector, multiply
+from sim.kernels.links import LOAD_FORCE_NEG, LOAD_MOMENT_NEG, LOAD_MOMENT_POS
+from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD, from_small_rotation_vector, multiply
 
 FIX_X, FIX_Y, FIX_Z, FIX_ROTATION = 0x01, 0x02, 0x04, 0x38
 
@@ -39,13 +41,38 @@ def coulomb_friction(px, py, fx, fy, normal_force, static_mu, kinetic_mu, stuck,
     return free_x * keep, free_y * keep, False
 
 
+@kernel
+def to_world_axes(axis, loads, row, link):
+    """Rows row..row+2 of a link's loads (its permuted axes, rest axis first) in world axes."""
+    first, second, third = loads[row, link], loads[row + 1, link], loads[row + 2, link]
+    if axis == 0:
+        return first, second, third
+    if axis == 1:
+        return third, first, second
+    return second, third, first
+
+
+@kernel
+def add_end_loads(fx, fy, fz, mx, my, mz, loads, link, axis, negative_end):
+    """The force and moment sums (N, N·m, world axes) plus what `link` puts on one of its end
+    voxels; unchanged for no link (−1)."""
+    if link < 0:
+        return fx, fy, fz, mx, my, mz
+    dfx, dfy, dfz = to_world_axes(axis, loads, LOAD_FORCE_NEG, link)
+    if negative_end:
+        dmx, dmy, dmz = to_world_axes(axis, loads, LOAD_MOMENT_NEG, link)
+        return fx + dfx, fy + dfy, fz + dfz, mx + dmx, my + dmy, mz + dmz
+    dmx, dmy, dmz = to_world_axes(axis, loads, LOAD_MOMENT_POS, link)
+    return fx - dfx, fy - dfy, fz - dfz, mx + dmx, my + dmy, mz + dmz
+
+
 def _integrate_voxels(model, state, buffers, dt):
-    """Sum the loads on every voxel and advance its momenta, position and orientation by `dt`."""
+    """Sum the loads on every voxel and advance its momenta and position by `dt` (the
+    orientation follows in `turn_voxels`)."""
     a = model.voxel_size_m
     mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
-    x, q = state.voxel_position, state.voxel_orientation
-    force_neg, moment_neg = buffers.link_force_neg, buffers.link_moment_neg
-    moment_pos = buffers.link_moment_pos
+    x = state.voxel_position
+    loads = buffers.link_loads
     for i in prange(model.voxel_mass.shape[0]):
         mass = model.voxel_mass[i]
         inverse_mass = model.voxel_inverse_mass[i]
@@ -56,24 +83,15 @@ def _integrate_voxels(model, state, buffers, dt):
         mx = model.voxel_external_moment[i, 0]
         my = model.voxel_external_moment[i, 1]
         mz = model.voxel_external_moment[i, 2]
-        for slot in range(6):
-            link = model.voxel_link[i, slot]
-            if link < 0:
-                continue
-            if slot % 2 == 1:  # this voxel is the link's negative end
-                fx += force_neg[link, 0]
-                fy += force_neg[link, 1]
-                fz += force_neg[link, 2]
-                mx += moment_neg[link, 0]
-                my += moment_neg[link, 1]
-                mz += moment_neg[link, 2]
-            else:
-                fx -= force_neg[link, 0]
-                fy -= force_neg[link, 1]
-                fz -= force_neg[link, 2]
-                mx += moment_pos[link, 0]
-                my += moment_pos[link, 1]
-                mz += moment_pos[link, 2]
+        # Slots (−x, +x, −y, +y, −z, +z): the voxel is the positive end of the first link of each
+        # pair and the negative end of the second. Written out so that every axis is a constant.
+        slots = model.voxel_link[i]
+        fx, fy, fz, mx, my, mz = add_end_loads(fx, fy, fz, mx, my, mz, loads, slots[0], 0, False)
+        fx, fy, fz, mx, my, mz = add_end_loads(fx, fy, fz, mx, my, mz, loads, slots[1], 0, True)
+        fx, fy, fz, mx, my, mz = add_end_loads(fx, fy, fz, mx, my, mz, loads, slots[2], 1, False)
+        fx, fy, fz, mx, my, mz = add_end_loads(fx, fy, fz, mx, my, mz, loads, slots[3], 1, True)
+        fx, fy, fz, mx, my, mz = add_end_loads(fx, fy, fz, mx, my, mz, loads, slots[4], 2, False)
+        fx, fy, fz, mx, my, mz = add_end_loads(fx, fy, fz, mx, my, mz, loads, slots[5], 2, True)
 
         drag = model.voxel_global_damping[i] * inverse_mass
         fx -= drag * mom[i, 0]
@@ -127,18 +145,35 @@ def _integrate_voxels(model, state, buffers, dt):
             ang[i, 0] = 0.0
             ang[i, 1] = 0.0
             ang[i, 2] = 0.0
-            continue
-        turn = inverse_inertia * dt
-        step_w, step_x, step_y, step_z = from_rotation_vector(
-            ang[i, 0] * turn, ang[i, 1] * turn, ang[i, 2] * turn
+
+
+def _turn_voxels(voxel_inverse_inertia, angular_momentum, orientation, dt):
+    """Advance every orientation by its angular velocity over `dt`; return how many voxels
+    turned further than `MAX_SERIES_ANGLE_RAD` in the step (an exploded state).
+
+    A separate pass from `integrate_voxels` because it is branch-free and vectorises. It takes
+    the state's momentum (n, 3) and orientation (n, 4) as flat C-order views (3n,) and (4n,):
+    with the row lengths known at compile time the compiler sees that voxels do not overlap.
+    """
+    ang, q = angular_momentum, orientation
+    too_fast = 0
+    for i in prange(voxel_inverse_inertia.shape[0]):
+        turn = voxel_inverse_inertia[i] * dt
+        rx, ry, rz = ang[3 * i] * turn, ang[3 * i + 1] * turn, ang[3 * i + 2] * turn
+        too_fast += 0 if rx * rx + ry * ry + rz * rz <= MAX_SERIES_ANGLE_RAD**2 else 1
+        step_w, step_x, step_y, step_z = from_small_rotation_vector(rx, ry, rz)
+        w, qx, qy, qz = multiply(
+            step_w, step_x, step_y, step_z, q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]
         )
-        w, qx, qy, qz = multiply(step_w, step_x, step_y, step_z, q[i, 0], q[i, 1], q[i, 2], q[i, 3])
         norm = 1.0 / math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
-        q[i, 0] = w * norm
-        q[i, 1] = qx * norm
-        q[i, 2] = qy * norm
-        q[i, 3] = qz * norm
+        q[4 * i] = w * norm
+        q[4 * i + 1] = qx * norm
+        q[4 * i + 2] = qy * norm
+        q[4 * i + 3] = qz * norm
+    return too_fast
 
 
 integrate_voxels = kernel(_integrate_voxels)
 integrate_voxels_parallel = parallel_variant(_integrate_voxels)
+turn_voxels = kernel(_turn_voxels)
+turn_voxels_parallel = parallel_variant(_turn_voxels)

@@ -6,9 +6,17 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sim.advance import _Buffers
 from sim.description import Material, RobotDescription
-from sim.kernels.links import link_forces, link_forces_parallel
+from sim.kernels.links import (
+    INPUT_ROWS,
+    LOAD_FORCE_NEG,
+    LOAD_MOMENT_NEG,
+    LOAD_MOMENT_POS,
+    LOAD_ROWS,
+    LOAD_STRAIN,
+    link_forces,
+    link_forces_parallel,
+)
 from sim.model import build_model
 from sim.state import initial_state
 from tests.sim.reference import link_loads
@@ -36,12 +44,23 @@ def random_robot(seed: int):
 
 
 def kernel_loads(model, state, parallel=False):
+    """(force on neg, moment on neg, moment on pos, strain) from the kernel, in world axes."""
     k = model.link_count
-    buffers = _Buffers(
-        np.zeros((k, 3)), np.zeros((k, 3)), np.zeros((k, 3)), np.zeros(k), np.zeros(0)
+    inputs, loads = np.zeros((INPUT_ROWS, k)), np.zeros((LOAD_ROWS, k))
+    (link_forces_parallel if parallel else link_forces)(model, state, inputs, loads)
+    # The kernel writes each link's loads in its permuted axes (rest axis first).
+    row_of_world_axis = (np.arange(3)[None, :] - model.link_axis[:, None]) % 3  # (k, 3)
+    links = np.arange(k)[:, None]
+
+    def to_world(first_row):
+        return loads[first_row + row_of_world_axis, links]
+
+    return (
+        to_world(LOAD_FORCE_NEG),
+        to_world(LOAD_MOMENT_NEG),
+        to_world(LOAD_MOMENT_POS),
+        loads[LOAD_STRAIN],
     )
-    (link_forces_parallel if parallel else link_forces)(model, state, buffers)
-    return buffers[:4]
 
 
 @pytest.mark.parametrize("seed", range(5))
