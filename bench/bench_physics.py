@@ -28,7 +28,9 @@ def measure(shape: tuple[int, int, int], wall_s: float, parallel: bool) -> tuple
     state = initial_state(model)
     control = benchmark_wave()
     advance(model, state, control, 20 * model.dt_s, parallel=parallel)  # compile + warm up
-    chunk_s = 0.01
+    # Long enough calls that the per-call set-up (dispatch, checks) stays below 1 %, as in
+    # SimBody, which advances 2 s per call.
+    chunk_s = 0.1
     steps = 0
     started = time.perf_counter()
     while time.perf_counter() - started < wall_s:

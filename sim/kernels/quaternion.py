@@ -18,12 +18,14 @@ COS_SERIES = tuple((-1) ** k / math.factorial(2 * k) for k in range(8))
 SINC_SERIES = tuple((-1) ** k / math.factorial(2 * k + 1) for k in range(8))
 
 
-def _atan_ratio_coefficients(degree: int = 17) -> tuple[float, ...]:
+def _atan_ratio_coefficients(degree: int = 13) -> tuple[float, ...]:
     """Power-series coefficients c of h(z) = (atan(√z)/√z − 1)/z ≈ Σ c_k z^k on 0 ≤ z ≤ 1.
 
     They come from the Chebyshev interpolant of h (nearly minimax), so that atan(t)/t =
-    1 + z·h(z), z = t², holds to 1.4e-15 relative for 0 ≤ t ≤ 1 (2e-16 below t = 0.3) with
-    neither a division nor a square root: see `atan_ratio`.
+    1 + z·h(z), z = t², holds with neither a division nor a square root: see `atan_ratio`.
+    The degree trades flops in the link kernel's hottest line for accuracy: the relative error
+    is below 2e-14 for t ≤ 0.1 (a link end turned up to 23°), 1e-13 for t ≤ 0.26 (60°) and
+    1.2e-12 up to t = 1 (a full half turn).
     """
 
     def h(z: np.ndarray) -> np.ndarray:
@@ -78,23 +80,21 @@ def to_matrix(qw, qx, qy, qz):
 @kernel
 def atan_ratio(z):
     """atan(t)/t of t = √z, for 0 ≤ z ≤ 1, without a branch, division or square root, so that
-    a loop calling it vectorises (relative error below 1.4e-15).
+    a loop calling it vectorises (accuracy: see `_atan_ratio_coefficients`).
 
     Evaluates 1 + z·h(z) by Estrin's scheme: pairs of coefficients, then pairs of pairs with
-    z², z⁴, z⁸, z¹⁶, a dependency chain of 6 steps instead of Horner's 18.
+    z², z⁴, z⁸, a dependency chain of 5 steps instead of Horner's 14.
     """
     c = ATAN_RATIO_COEFFICIENTS
     z2 = z * z
     z4 = z2 * z2
     z8 = z4 * z4
-    z16 = z8 * z8
     pair_0, pair_1, pair_2 = c[0] + c[1] * z, c[2] + c[3] * z, c[4] + c[5] * z
     pair_3, pair_4, pair_5 = c[6] + c[7] * z, c[8] + c[9] * z, c[10] + c[11] * z
-    pair_6, pair_7, pair_8 = c[12] + c[13] * z, c[14] + c[15] * z, c[16] + c[17] * z
+    pair_6 = c[12] + c[13] * z
     quad_0, quad_1 = pair_0 + pair_1 * z2, pair_2 + pair_3 * z2
-    quad_2, quad_3 = pair_4 + pair_5 * z2, pair_6 + pair_7 * z2
-    octet_0, octet_1 = quad_0 + quad_1 * z4, quad_2 + quad_3 * z4
-    h = octet_0 + octet_1 * z8 + pair_8 * z16
+    quad_2, quad_3 = pair_4 + pair_5 * z2, pair_6
+    h = quad_0 + quad_1 * z4 + (quad_2 + quad_3 * z4) * z8
     return 1.0 + z * h
 
 
