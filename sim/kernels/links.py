@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import prange
 
 from sim.kernels import kernel, parallel_variant
@@ -38,6 +39,8 @@ from sim.model import (
 
 # Link strain beyond which the state counts as exploded (specs/physics.md §1.3).
 STRAIN_LIMIT = 100.0
+
+ZERO, ONE, TWO = np.uint64(0), np.uint64(1), np.uint64(2)
 
 # Rows of `link_inputs` (the link's permuted axes: its rest axis first).
 INPUT_OFFSET = 0  # 3 rows: x_pos − x_neg (m)
@@ -63,25 +66,27 @@ def _gather_link_inputs(model, state, inputs):
     x, q = state.voxel_position, state.voxel_orientation
     mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
     for link in prange(model.link_voxel_neg.shape[0]):
-        n = model.link_voxel_neg[link]
-        p = model.link_voxel_pos[link]
+        # Unsigned indices spare numba's negative-index wrap-around on each of the 35 loads.
+        n = np.uint64(model.link_voxel_neg[link])
+        p = np.uint64(model.link_voxel_pos[link])
         mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
         jn, jp = model.voxel_inverse_inertia[n], model.voxel_inverse_inertia[p]
         # World axes of the link's permuted axes (a cyclic shift of x, y, z).
-        i0 = model.link_axis[link]
-        i1 = i0 + 1 if i0 < 2 else 0
-        i2 = i0 - 1 if i0 > 0 else 2
+        i0 = np.uint64(model.link_axis[link])
+        i1 = i0 + ONE if i0 < TWO else ZERO
+        i2 = i0 - ONE if i0 > ZERO else TWO
+        j0, j1, j2 = i0 + ONE, i1 + ONE, i2 + ONE  # the same in quaternion (w, x, y, z) rows
         inputs[INPUT_OFFSET, link] = x[p, i0] - x[n, i0]
         inputs[INPUT_OFFSET + 1, link] = x[p, i1] - x[n, i1]
         inputs[INPUT_OFFSET + 2, link] = x[p, i2] - x[n, i2]
         inputs[INPUT_ORIENTATION_NEG, link] = q[n, 0]
-        inputs[INPUT_ORIENTATION_NEG + 1, link] = q[n, 1 + i0]
-        inputs[INPUT_ORIENTATION_NEG + 2, link] = q[n, 1 + i1]
-        inputs[INPUT_ORIENTATION_NEG + 3, link] = q[n, 1 + i2]
+        inputs[INPUT_ORIENTATION_NEG + 1, link] = q[n, j0]
+        inputs[INPUT_ORIENTATION_NEG + 2, link] = q[n, j1]
+        inputs[INPUT_ORIENTATION_NEG + 3, link] = q[n, j2]
         inputs[INPUT_ORIENTATION_POS, link] = q[p, 0]
-        inputs[INPUT_ORIENTATION_POS + 1, link] = q[p, 1 + i0]
-        inputs[INPUT_ORIENTATION_POS + 2, link] = q[p, 1 + i1]
-        inputs[INPUT_ORIENTATION_POS + 3, link] = q[p, 1 + i2]
+        inputs[INPUT_ORIENTATION_POS + 1, link] = q[p, j0]
+        inputs[INPUT_ORIENTATION_POS + 2, link] = q[p, j1]
+        inputs[INPUT_ORIENTATION_POS + 3, link] = q[p, j2]
         inputs[INPUT_VELOCITY, link] = mom[p, i0] * mp - mom[n, i0] * mn
         inputs[INPUT_VELOCITY + 1, link] = mom[p, i1] * mp - mom[n, i1] * mn
         inputs[INPUT_VELOCITY + 2, link] = mom[p, i2] * mp - mom[n, i2] * mn
