@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from sim.advance import advance
 from sim.control import hold
+from sim.description import Environment, Material, RobotDescription
 from sim.errors import SimulationDiverged
 from sim.model import build_model, recommended_time_step
 from sim.scenes import benchmark_block, benchmark_wave
@@ -45,3 +47,36 @@ def test_bad_control_is_a_value_error():
         advance(model, state, hold(2), 0.01)
     with pytest.raises(ValueError, match="duration_s"):
         advance(model, state, hold(3), -1.0)
+
+
+def free_voxel():
+    """One voxel with no links, no gravity and no floor: its spin stays as set."""
+    weightless = Environment(gravity_g=0.0, floor_enabled=False)
+    grid = np.ones((1, 1, 1), dtype=np.int64)
+    description = RobotDescription("voxel", 0.01, (Material(),), grid, environment=weightless)
+    model = build_model(description)
+    return model, initial_state(model)
+
+
+def test_a_voxel_spinning_beyond_the_series_range_is_reported():
+    """More than 1 rad in one time step is outside `from_small_rotation_vector`'s series (and
+    far outside what explicit integration resolves): an exploded state, not a wrong turn."""
+    model, state = free_voxel()
+    state.voxel_angular_momentum[0, 2] = 1.5 * model.voxel_inertia[0] / model.dt_s
+    with pytest.raises(SimulationDiverged, match="turned more than 1 rad") as caught:
+        advance(model, state, hold(model.cell_count), 0.01)
+    assert caught.value.time_s < 2 * model.dt_s
+
+
+def test_a_fast_but_resolved_spin_turns_the_voxel_by_its_angle():
+    """A free voxel spinning at 0.9 rad per step (inside the series range) turns by exactly
+    ω·t about its axis: the orientation update against the closed form."""
+    model, state = free_voxel()
+    axis = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
+    omega_rad_s = 0.9 / model.dt_s
+    state.voxel_angular_momentum[0] = axis * omega_rad_s * model.voxel_inertia[0]
+    steps = 7
+    advance(model, state, hold(model.cell_count), steps * model.dt_s)
+    want = Rotation.from_rotvec(axis * omega_rad_s * steps * model.dt_s).as_quat()  # x, y, z, w
+    got = np.roll(state.voxel_orientation[0], -1)
+    assert abs(np.dot(got, want)) == pytest.approx(1.0, abs=1e-13)
