@@ -1,8 +1,10 @@
 """Numba kernels of the voxel engine: one concept per module, no Python objects inside.
 
-Each function here is compiled with `KERNEL_OPTIONS` (`@njit(cache=True, nogil=True)` plus
-NumPy's error model, so a float division is a plain IEEE division: a zero divisor gives inf/NaN,
-which the divergence check catches, instead of a per-division branch raising ZeroDivisionError).
+Each function here is compiled with `KERNEL_OPTIONS`: `@njit(cache=True, nogil=True)` plus
+NumPy's error model, so a float division is a plain IEEE division (a zero divisor gives inf/NaN,
+which the divergence check catches, instead of a per-division branch raising ZeroDivisionError),
+and LLVM's `contract` fast-math flag alone, which fuses a multiply and an add into one FMA (one
+rounding instead of two) but keeps IEEE semantics otherwise: NaN and inf still propagate.
 Kernels take arrays, scalars and the model / state NamedTuples of arrays, and raise nothing;
 `sim.advance` is the Python shell that validates, allocates and checks the result.
 """
