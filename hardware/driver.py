@@ -124,6 +124,9 @@ class RigDriver:
         self._armed = False
         self._estop_latched = False
         self._latched_reason: str | None = None
+        # True while an arm(clear_estop=True) is in flight: samples sent before the device
+        # cleared its latch still carry the ESTOP flag and must not latch the host again.
+        self._clearing_estop = False
         self._last_fault: str | None = None
         self._replies: dict[tuple[Ref, int], Ack | Nak] = {}
         self._pending_hi: dict[int, Hi] = {}
@@ -235,7 +238,12 @@ class RigDriver:
                     "ESTOP",
                 )
             epoch = self._require_ready()
-        reply = self._request(Arm(), Ref.ARM, 0, epoch)
+            self._clearing_estop = clear_estop
+        try:
+            reply = self._request(Arm(), Ref.ARM, 0, epoch)
+        finally:
+            with self._lock:
+                self._clearing_estop = False
         if isinstance(reply, Nak):
             raise _nak_error(reply)
         with self._lock:
@@ -618,6 +626,10 @@ class RigDriver:
         self._last_seq, self._last_device_ms = sample.seq, sample.device_time_ms
         self._samples.append(ReceivedSample(sample, now_s, self._boot_id or 0, self._epoch))
         self._sample_total += 1
+        if sample.flags & DeviceFlag.ESTOP and not self._clearing_estop:
+            # The device is latched, perhaps since before we connected (another host, the
+            # button): mirror it, or our next arm() would silently clear it.
+            self._latch("the device reports its e-stop latched")
 
     def _on_device_event(self, event: Event, now_s: float) -> None:
         self._add_event(event.code, event.detail, "device", _event_message(event))

@@ -40,6 +40,8 @@ from sim.model import (
 # Link strain beyond which the state counts as exploded (specs/physics.md §1.3).
 STRAIN_LIMIT = 100.0
 
+# Unsigned index constants: numba types int64 ± uint64 as float64, and unsigned indices skip
+# its negative-index wrap-around.
 ZERO, ONE, TWO = np.uint64(0), np.uint64(1), np.uint64(2)
 
 # Rows of `link_inputs` (the link's permuted axes: its rest axis first).

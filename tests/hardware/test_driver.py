@@ -313,6 +313,34 @@ def test_estop_from_another_thread(rig: EmulatedRig, driver: RigDriver) -> None:
     assert rig.snapshot().actions == INFLATE
 
 
+def test_a_new_driver_mirrors_an_estop_latched_before_it_connected(
+    rig: EmulatedRig, make_driver: MakeDriver
+) -> None:
+    """The device stays latched across hosts: a later host must not clear it by a plain arm()."""
+    first = make_driver()
+    first.connect()
+    first.arm()
+    first.estop()
+    assert rig.wait_for(lambda s: s.estop_latched, 0.5)
+    first.disconnect()
+
+    second = make_driver()
+    second.connect()
+    assert poll_until(lambda: second.status().estop_latched, 1.0)
+    assert "device" in (second.status().latched_reason or "")
+    with pytest.raises(EStopActiveError, match="clear_estop=True"):
+        second.arm()
+    assert rig.snapshot().estop_latched, "a refused arm() leaves the device latched"
+    second.arm(clear_estop=True)
+    assert not rig.snapshot().estop_latched
+    # Samples from before the clear must not latch the host again.
+    first_after_clear = second.sample_count
+    assert poll_until(lambda: second.sample_count >= first_after_clear + 5, 1.0)
+    assert not second.status().estop_latched
+    second.command(INFLATE, 1.0)
+    assert rig.snapshot().actions == INFLATE
+
+
 def test_disconnect_vents(rig: EmulatedRig, driver: RigDriver) -> None:
     driver.arm()
     driver.command(INFLATE, 5.0)
