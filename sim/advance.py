@@ -27,12 +27,7 @@ from sim.kernels.links import (
 )
 from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD
 from sim.kernels.sensors import record_sample, total_momentum
-from sim.kernels.voxels import (
-    integrate_voxels,
-    integrate_voxels_parallel,
-    turn_voxels,
-    turn_voxels_parallel,
-)
+from sim.kernels.voxels import advance_voxels, advance_voxels_parallel
 from sim.model import VoxelModel
 from sim.state import VoxelState
 
@@ -68,7 +63,7 @@ class _Buffers(NamedTuple):
     flat_orientation: np.ndarray  # (4n,) view of the state's (n, 4)
 
 
-def _interval_kernel(link_stage, voxel_stage, turn_stage):
+def _interval_kernel(link_stage, voxel_stage):
     """The kernel of one interval, built on serial or parallel stage functions (compiled lazily:
     a serial run never pays for compiling the parallel variant)."""
 
@@ -85,9 +80,10 @@ def _interval_kernel(link_stage, voxel_stage, turn_stage):
             if link_stage(model, state, buffers.link_inputs, buffers.link_loads):
                 state.time_s[0] = now
                 return STRAIN_EXCEEDED
-            voxel_stage(model, state, buffers, dt)
-            if turn_stage(
-                model.voxel_inverse_inertia,
+            if voxel_stage(
+                model,
+                state,
+                buffers.link_loads,
                 buffers.flat_angular_momentum,
                 buffers.flat_orientation,
                 dt,
@@ -103,10 +99,8 @@ def _interval_kernel(link_stage, voxel_stage, turn_stage):
     return kernel(substeps)
 
 
-_substeps_serial = _interval_kernel(link_forces, integrate_voxels, turn_voxels)
-_substeps_parallel = _interval_kernel(
-    link_forces_parallel, integrate_voxels_parallel, turn_voxels_parallel
-)
+_substeps_serial = _interval_kernel(link_forces, advance_voxels)
+_substeps_parallel = _interval_kernel(link_forces_parallel, advance_voxels_parallel)
 
 
 def flat_view(array: np.ndarray) -> np.ndarray:

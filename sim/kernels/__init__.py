@@ -9,9 +9,6 @@ Kernels take arrays, scalars and the model / state NamedTuples of arrays, and ra
 `sim.advance` is the Python shell that validates, allocates and checks the result.
 """
 
-import types
-from collections.abc import Callable
-
 import llvmlite.binding
 from numba import njit
 
@@ -22,25 +19,14 @@ llvmlite.binding.set_option("voxplore", "-vectorize-memory-check-threshold=1024"
 
 KERNEL_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
 
+# Links or voxels per task of a parallel kernel: small enough to balance two threads on a
+# 1,000-voxel robot, large enough that the vectorised inner loops run long.
+PARALLEL_BLOCK = 128
+
 kernel = njit(**KERNEL_OPTIONS)
 """Decorator of a serial kernel."""
 
 parallel_kernel = njit(parallel=True, **KERNEL_OPTIONS)
-"""Decorator of a kernel whose `prange` loops run on all numba threads."""
-
-
-def parallel_variant(function: Callable) -> Callable:
-    """`function` compiled with its `prange` loops on all numba threads, as a copy of its own
-    name. numba's on-disk cache keys a function by its name and source, not by `parallel=True`:
-    compiling the same function both ways would make one variant load the other's code."""
-    clone = types.FunctionType(
-        function.__code__,
-        function.__globals__,
-        function.__name__ + "_parallel",
-        function.__defaults__,
-        function.__closure__,
-    )
-    clone.__qualname__ = function.__qualname__ + "_parallel"
-    clone.__module__ = function.__module__
-    clone.__doc__ = function.__doc__
-    return parallel_kernel(clone)
+"""Decorator of a kernel whose `prange` loops run on all numba threads. It must be a function
+of its own name: numba's on-disk cache keys a function by its name and source, not by
+`parallel=True`, so one function compiled both ways would load one variant's code for both."""

@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numba import prange
 
-from sim.kernels import kernel, parallel_variant
+from sim.kernels import PARALLEL_BLOCK, kernel, parallel_kernel
 from sim.kernels.quaternion import atan_ratio, multiply, rotate, to_matrix, to_rotation_vector
 from sim.model import (
     PARAMETER_AXIAL_DAMPING,
@@ -62,13 +62,16 @@ LOAD_STRAIN = 9  # (length − rest length) / rest length
 LOAD_ROWS = 10
 
 
-def _gather_link_inputs(model, state, inputs):
-    """Fill `inputs` (`INPUT_ROWS`, k) from the voxels at the two ends of every link."""
+@kernel
+def gather_link_inputs(model, state, inputs, start, stop):
+    """Fill columns start..stop of `inputs` (`INPUT_ROWS`, k) from the voxels at the two ends
+    of those links."""
     a = model.voxel_size_m
     x, q = state.voxel_position, state.voxel_orientation
     mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
-    for link in prange(model.link_voxel_neg.shape[0]):
-        # Unsigned indices spare numba's negative-index wrap-around on each of the 35 loads.
+    for link in range(np.uint64(start), np.uint64(stop)):
+        # Unsigned indices (here and in the loop) spare numba's negative-index wrap-around on
+        # each of the 35 loads.
         n = np.uint64(model.link_voxel_neg[link])
         p = np.uint64(model.link_voxel_pos[link])
         mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
@@ -103,13 +106,16 @@ def _gather_link_inputs(model, state, inputs):
         )
 
 
-def _evaluate_links(inputs, parameters, loads):
-    """Write every link's loads into `loads` (`LOAD_ROWS`, k); return how many links exploded.
+@kernel
+def evaluate_links(inputs, parameters, loads, start, stop):
+    """Write the loads of links start..stop into `loads` (`LOAD_ROWS`, k); return how many of
+    them exploded.
 
-    `parameters` is `model.link_parameters`. Branch-free, so that it vectorises.
+    `parameters` is `model.link_parameters`. Branch-free, so that it vectorises; the unsigned
+    loop index lets LLVM see every access as contiguous.
     """
     exploded = 0
-    for link in prange(inputs.shape[1]):
+    for link in range(np.uint64(start), np.uint64(stop)):
         rx = inputs[INPUT_OFFSET, link]
         ry = inputs[INPUT_OFFSET + 1, link]
         rz = inputs[INPUT_OFFSET + 2, link]
@@ -209,21 +215,24 @@ def _evaluate_links(inputs, parameters, loads):
     return exploded
 
 
-gather_link_inputs = kernel(_gather_link_inputs)
-gather_link_inputs_parallel = parallel_variant(_gather_link_inputs)
-evaluate_links = kernel(_evaluate_links)
-evaluate_links_parallel = parallel_variant(_evaluate_links)
-
-
 @kernel
 def link_forces(model, state, inputs, loads):
-    """Both passes, serially; return how many links exploded."""
-    gather_link_inputs(model, state, inputs)
-    return evaluate_links(inputs, model.link_parameters, loads)
+    """Both passes over all links; return how many links exploded."""
+    links = model.link_voxel_neg.shape[0]
+    gather_link_inputs(model, state, inputs, 0, links)
+    return evaluate_links(inputs, model.link_parameters, loads, 0, links)
 
 
-@kernel
+@parallel_kernel
 def link_forces_parallel(model, state, inputs, loads):
-    """Both passes on all numba threads; return how many links exploded."""
-    gather_link_inputs_parallel(model, state, inputs)
-    return evaluate_links_parallel(inputs, model.link_parameters, loads)
+    """Both passes on all numba threads, a block of `PARALLEL_BLOCK` links at a time, so that
+    a step opens one parallel region for its links, not two (each costs several µs). Every link
+    writes only its own column: deterministic."""
+    links = model.link_voxel_neg.shape[0]
+    exploded = 0
+    for block in prange((links + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
+        start = block * PARALLEL_BLOCK
+        stop = min(start + PARALLEL_BLOCK, links)
+        gather_link_inputs(model, state, inputs, start, stop)
+        exploded += evaluate_links(inputs, model.link_parameters, loads, start, stop)
+    return exploded

@@ -6,13 +6,18 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import prange
 
-from sim.kernels import kernel, parallel_variant
+from sim.kernels import PARALLEL_BLOCK, kernel, parallel_kernel
 from sim.kernels.links import LOAD_FORCE_NEG, LOAD_MOMENT_NEG, LOAD_MOMENT_POS
 from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD, from_small_rotation_vector, multiply
 
 FIX_X, FIX_Y, FIX_Z, FIX_ROTATION = 0x01, 0x02, 0x04, 0x38
+
+# Unsigned index constants (numba types int64 ± uint64 as float64); unsigned loop indices spare
+# its negative-index wrap-around and keep the flat accesses affine, so the turn pass vectorises.
+ONE, TWO, THREE, FOUR = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
 
 
 @kernel
@@ -66,14 +71,14 @@ def add_end_loads(fx, fy, fz, mx, my, mz, loads, link, axis, negative_end):
     return fx - dfx, fy - dfy, fz - dfz, mx + dmx, my + dmy, mz + dmz
 
 
-def _integrate_voxels(model, state, buffers, dt):
-    """Sum the loads on every voxel and advance its momenta and position by `dt` (the
-    orientation follows in `turn_voxels`)."""
+@kernel
+def integrate_voxels(model, state, loads, dt, start, stop):
+    """Sum the loads on voxels start..stop and advance their momenta and positions by `dt`
+    (the orientations follow in `turn_voxels`)."""
     a = model.voxel_size_m
     mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
     x = state.voxel_position
-    loads = buffers.link_loads
-    for i in prange(model.voxel_mass.shape[0]):
+    for i in range(start, stop):
         mass = model.voxel_mass[i]
         inverse_mass = model.voxel_inverse_mass[i]
         inverse_inertia = model.voxel_inverse_inertia[i]
@@ -147,9 +152,10 @@ def _integrate_voxels(model, state, buffers, dt):
             ang[i, 2] = 0.0
 
 
-def _turn_voxels(voxel_inverse_inertia, angular_momentum, orientation, dt):
-    """Advance every orientation by its angular velocity over `dt`; return how many voxels
-    turned further than `MAX_SERIES_ANGLE_RAD` in the step (an exploded state).
+@kernel
+def turn_voxels(voxel_inverse_inertia, angular_momentum, orientation, dt, start, stop):
+    """Advance the orientations of voxels start..stop by their angular velocities over `dt`;
+    return how many turned further than `MAX_SERIES_ANGLE_RAD` in the step (an exploded state).
 
     A separate pass from `integrate_voxels` because it is branch-free and vectorises. It takes
     the state's momentum (n, 3) and orientation (n, 4) as flat C-order views (3n,) and (4n,):
@@ -157,23 +163,44 @@ def _turn_voxels(voxel_inverse_inertia, angular_momentum, orientation, dt):
     """
     ang, q = angular_momentum, orientation
     too_fast = 0
-    for i in prange(voxel_inverse_inertia.shape[0]):
+    for i in range(np.uint64(start), np.uint64(stop)):
         turn = voxel_inverse_inertia[i] * dt
-        rx, ry, rz = ang[3 * i] * turn, ang[3 * i + 1] * turn, ang[3 * i + 2] * turn
+        a, b = THREE * i, FOUR * i  # first entries of voxel i in the flat views
+        rx, ry, rz = ang[a] * turn, ang[a + ONE] * turn, ang[a + TWO] * turn
         too_fast += 0 if rx * rx + ry * ry + rz * rz <= MAX_SERIES_ANGLE_RAD**2 else 1
         step_w, step_x, step_y, step_z = from_small_rotation_vector(rx, ry, rz)
         w, qx, qy, qz = multiply(
-            step_w, step_x, step_y, step_z, q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]
+            step_w, step_x, step_y, step_z, q[b], q[b + ONE], q[b + TWO], q[b + THREE]
         )
         norm = 1.0 / math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
-        q[4 * i] = w * norm
-        q[4 * i + 1] = qx * norm
-        q[4 * i + 2] = qy * norm
-        q[4 * i + 3] = qz * norm
+        q[b] = w * norm
+        q[b + ONE] = qx * norm
+        q[b + TWO] = qy * norm
+        q[b + THREE] = qz * norm
     return too_fast
 
 
-integrate_voxels = kernel(_integrate_voxels)
-integrate_voxels_parallel = parallel_variant(_integrate_voxels)
-turn_voxels = kernel(_turn_voxels)
-turn_voxels_parallel = parallel_variant(_turn_voxels)
+@kernel
+def advance_voxels(model, state, loads, flat_angular_momentum, flat_orientation, dt):
+    """Both per-voxel passes over all voxels; return how many voxels turned too fast."""
+    voxels = model.voxel_mass.shape[0]
+    integrate_voxels(model, state, loads, dt, 0, voxels)
+    inverse_inertia = model.voxel_inverse_inertia
+    return turn_voxels(inverse_inertia, flat_angular_momentum, flat_orientation, dt, 0, voxels)
+
+
+@parallel_kernel
+def advance_voxels_parallel(model, state, loads, flat_angular_momentum, flat_orientation, dt):
+    """Both per-voxel passes on all numba threads, a block of `PARALLEL_BLOCK` voxels at a time
+    (one parallel region per step; every voxel writes only its own rows: deterministic)."""
+    voxels = model.voxel_mass.shape[0]
+    inverse_inertia = model.voxel_inverse_inertia
+    too_fast = 0
+    for block in prange((voxels + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
+        start = block * PARALLEL_BLOCK
+        stop = min(start + PARALLEL_BLOCK, voxels)
+        integrate_voxels(model, state, loads, dt, start, stop)
+        too_fast += turn_voxels(
+            inverse_inertia, flat_angular_momentum, flat_orientation, dt, start, stop
+        )
+    return too_fast
