@@ -16,7 +16,8 @@ only runs at SIMD width over contiguous rows:
    rows of `link_loads` (`LOAD_ROWS`, k). One table in and one out keeps the overlap checks the
    compiler needs before vectorising the loop to a few hundred, done once per call.
 Loads stay in the link's permuted axes: the voxel stage, which knows the axis of each of its six
-link slots, turns them back to world axes as it sums them.
+link slots, turns them back to world axes as it sums them. Both passes take a range of links, so
+`link_forces_parallel` runs them block by block on all threads.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """Per-voxel stage: gather link loads, add gravity, drag, floor contact and Coulomb friction,
 then integrate one semi-implicit (symplectic) Euler step (specs/physics.md §1.4, §1.5, §1.8):
-momenta and positions in `integrate_voxels`, orientations in `turn_voxels`."""
+momenta and positions in `integrate_voxels`, orientations in the vectorised `turn_voxels`;
+`advance_voxels` runs both, `advance_voxels_parallel` block by block on all threads."""
 
 from __future__ import annotations
 
