@@ -200,7 +200,6 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
     stiffness_ea = youngs * a
 
     neg, pos, axis = [], [], []
-    voxel_link = -np.ones((n, LINK_SLOTS), dtype=np.int64)
     for direction in range(3):
         step = np.zeros(3, dtype=np.int64)
         step[direction] = 1
@@ -208,16 +207,19 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         inside = neighbour[:, direction] < grid.shape[direction]
         has = np.zeros(n, dtype=bool)
         has[inside] = index_of[tuple(neighbour[inside].T)] >= 0
-        for i in np.flatnonzero(has):
-            j = index_of[tuple(neighbour[i])]
-            link = len(neg)
-            neg.append(i)
-            pos.append(j)
-            axis.append(direction)
-            voxel_link[i, 2 * direction + 1] = link
-            voxel_link[j, 2 * direction] = link
-    link_voxel_neg = np.array(neg, dtype=np.int64)
-    link_voxel_pos = np.array(pos, dtype=np.int64)
+        neg.append(np.flatnonzero(has))
+        pos.append(index_of[tuple(neighbour[has].T)])
+        axis.append(np.full(neg[-1].size, direction))
+    # Links in voxel order (then axis): a block of links touches a compact range of voxels, so
+    # the parallel kernels' threads mostly read voxels they integrated themselves.
+    order = np.lexsort((np.concatenate(axis), np.concatenate(neg)))
+    link_voxel_neg = np.concatenate(neg).astype(np.int64)[order]
+    link_voxel_pos = np.concatenate(pos).astype(np.int64)[order]
+    link_axis = np.concatenate(axis).astype(np.int64)[order]
+    voxel_link = -np.ones((n, LINK_SLOTS), dtype=np.int64)
+    links = np.arange(link_voxel_neg.size)
+    voxel_link[link_voxel_neg, 2 * link_axis + 1] = links
+    voxel_link[link_voxel_pos, 2 * link_axis] = links
 
     def link_mean(values: np.ndarray) -> np.ndarray:
         return 0.5 * (values[link_voxel_neg] + values[link_voxel_pos])
@@ -294,9 +296,9 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_prescribed_displacement=displacement,
         link_voxel_neg=link_voxel_neg,
         link_voxel_pos=link_voxel_pos,
-        link_axis=np.array(axis, dtype=np.int64),
+        link_axis=link_axis,
         link_youngs_modulus=link_youngs,
-        link_area=np.full(len(neg), a * a),
+        link_area=np.full(link_voxel_neg.size, a * a),
         link_bending_stiffness=bending,
         link_torsion_stiffness=torsion,
         link_axial_damping=2.0 * bond_zeta * np.sqrt(link_mass * link_youngs * a),
