@@ -124,9 +124,12 @@ class RigDriver:
         self._armed = False
         self._estop_latched = False
         self._latched_reason: str | None = None
-        # True while an arm(clear_estop=True) is in flight: samples sent before the device
-        # cleared its latch still carry the ESTOP flag and must not latch the host again.
+        # True while an arm(clear_estop=True) is in flight: its ACK clears the host latch at once
+        # (in the I/O thread, under the lock), and no STOP is re-sent meanwhile.
         self._clearing_estop = False
+        # Samples received when the last handshake ended: arm() waits for a later one, which
+        # shows whether the device kept an e-stop latched from before this connection.
+        self._samples_at_handshake = 0
         self._last_fault: str | None = None
         self._replies: dict[tuple[Ref, int], Ack | Nak] = {}
         self._pending_hi: dict[int, Hi] = {}
@@ -231,6 +234,18 @@ class RigDriver:
         A latched e-stop is only cleared with ``clear_estop=True`` (an explicit human decision).
         """
         with self._lock:
+            self._require_ready()
+            # The device keeps its e-stop latch across hosts and its ARM would clear it: read
+            # one sample of this connection first, whose flags the host latch mirrors.
+            if not self._lock.wait_for(
+                lambda: self._sample_total > self._samples_at_handshake,
+                self.config.handshake_timeout_s,
+            ):
+                raise RigFaultError(
+                    "the device sent no sample since the handshake: cannot tell whether its "
+                    "e-stop is latched, so it is not armed",
+                    "NOSAMPLE",
+                )
             if self._estop_latched and not clear_estop:
                 raise EStopActiveError(
                     f"e-stop latched ({self._latched_reason}); check the rig, then call "
@@ -485,6 +500,7 @@ class RigDriver:
             self._reset_suspected = False
             self._frame_window.clear()
             self._last_frame_s = time.monotonic()
+            self._samples_at_handshake = self._sample_total
 
     def _await_hi(self, nonce: int, bytes_before: int) -> Hi:
         deadline_s = time.monotonic() + self.config.handshake_timeout_s
@@ -574,7 +590,12 @@ class RigDriver:
                 and latest.host_time_s > self._stop_sent_s
                 and latest.sample.flags & DeviceFlag.ESTOP
             )
-            due = self._estop_latched and not confirmed and now_s >= self._next_stop_s
+            due = (
+                self._estop_latched
+                and not self._clearing_estop
+                and not confirmed
+                and now_s >= self._next_stop_s
+            )
         if due:
             self._send_stop()
 
@@ -609,6 +630,11 @@ class RigDriver:
                 self._on_device_event(message, now_s)
             case Ack() | Nak():
                 self._replies[(message.ref, message.seq)] = message
+                if isinstance(message, Ack) and message.ref is Ref.ARM and self._clearing_estop:
+                    # The device has cleared its latch: so does the host, before any later
+                    # sample or STOP re-send is looked at.
+                    self._estop_latched = False
+                    self._latched_reason = None
             case Hi():
                 self._pending_hi[message.nonce] = message
             case Pong(seq=seq) if seq in self._ping_sent_s:
@@ -626,7 +652,7 @@ class RigDriver:
         self._last_seq, self._last_device_ms = sample.seq, sample.device_time_ms
         self._samples.append(ReceivedSample(sample, now_s, self._boot_id or 0, self._epoch))
         self._sample_total += 1
-        if sample.flags & DeviceFlag.ESTOP and not self._clearing_estop:
+        if sample.flags & DeviceFlag.ESTOP and not (self._estop_latched or self._clearing_estop):
             # The device is latched, perhaps since before we connected (another host, the
             # button): mirror it, or our next arm() would silently clear it.
             self._latch("the device reports its e-stop latched")

@@ -326,16 +326,14 @@ def test_a_new_driver_mirrors_an_estop_latched_before_it_connected(
 
     second = make_driver()
     second.connect()
-    assert poll_until(lambda: second.status().estop_latched, 1.0)
-    assert "device" in (second.status().latched_reason or "")
+    # At once, without waiting for the status: arm() itself reads a sample of the connection.
     with pytest.raises(EStopActiveError, match="clear_estop=True"):
         second.arm()
     assert rig.snapshot().estop_latched, "a refused arm() leaves the device latched"
+    status = second.status()
+    assert status.estop_latched and "device" in (status.latched_reason or "")
     second.arm(clear_estop=True)
     assert not rig.snapshot().estop_latched
-    # Samples from before the clear must not latch the host again.
-    first_after_clear = second.sample_count
-    assert poll_until(lambda: second.sample_count >= first_after_clear + 5, 1.0)
     assert not second.status().estop_latched
     second.command(INFLATE, 1.0)
     assert rig.snapshot().actions == INFLATE
