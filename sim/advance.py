@@ -88,7 +88,7 @@ def _interval_kernel(link_stage, voxel_stage):
                 buffers.flat_orientation,
                 dt,
             ):
-                state.time_s[0] = now
+                state.time_s[0] = now + dt  # the state was integrated over this step
                 return SPIN_EXCEEDED
             state.time_s[0] = start + (step + 1) * dt
             if every > 0 and (step + 1) % every == 0 and row < samples[0].shape[0]:
@@ -205,7 +205,10 @@ def check_state(model: VoxelModel, state: VoxelState, status: int = OK) -> None:
     )
     if status == STRAIN_EXCEEDED:
         raise SimulationDiverged(
-            f"a link strain exceeded {STRAIN_LIMIT:g} or became non-finite", state.time, hint
+            f"a link strain exceeded {STRAIN_LIMIT:g}, a link folded back on itself, or a "
+            "value became non-finite",
+            state.time,
+            hint,
         )
     if status == SPIN_EXCEEDED:
         raise SimulationDiverged(

@@ -68,6 +68,7 @@ class VoxelModel(NamedTuple):
         voxel_prescribed_displacement (n, 3) m.
     Link arrays:
         link_voxel_neg (k,), link_voxel_pos (k,) int: end voxels; link_axis (k,) int 0/1/2.
+            Links are ordered by negative voxel, then axis.
         link_youngs_modulus (k,) Pa: series combination of the two materials.
         link_area (k,) m²: a².
         link_bending_stiffness (k,) N·m/rad: 2EI/L = E·a³/6 (k_b3).
@@ -75,7 +76,8 @@ class VoxelModel(NamedTuple):
         link_axial_damping (k,) N·s/m; link_bending_damping (k,) N·m·s;
         link_torsion_damping (k,) N·m·s.
         link_parameters (6, k): the rows `PARAMETER_*` above, contiguous per row (the link
-            kernel's vectorised loop reads them as one table).
+            kernel's vectorised loop reads them as one table). Derived from the arrays above:
+            a model changed with `_replace` must rebuild it with `link_parameter_table`.
     """
 
     voxel_size_m: float

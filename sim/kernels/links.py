@@ -41,8 +41,8 @@ from sim.model import (
 # Link strain beyond which the state counts as exploded (specs/physics.md §1.3).
 STRAIN_LIMIT = 100.0
 
-# Unsigned index constants: numba types int64 ± uint64 as float64, and unsigned indices skip
-# its negative-index wrap-around.
+# Unsigned index constants: numba types uint64 ± an int literal as (signed) int64, and only
+# unsigned indices skip its negative-index wrap-around.
 ZERO, ONE, TWO = np.uint64(0), np.uint64(1), np.uint64(2)
 
 # Rows of `link_inputs` (the link's permuted axes: its rest axis first).
@@ -137,7 +137,6 @@ def evaluate_links(inputs, parameters, loads, start, stop):
         inverse_product = 1.0 / (length * rest_length)
         inverse_length = rest_length * inverse_product
         strain = length * length * inverse_product - 1.0
-        exploded += 0 if abs(strain) < STRAIN_LIMIT else 1
 
         # The smallest rotation e_x → u is the quaternion (|u| + u_x, 0, −u_z, u_y) / √D with
         # D = 2|u|(|u| + u_x). For its angle φ, t = tan(φ/4) = |u_yz| / (√D + |u| + u_x) lies in
@@ -149,6 +148,8 @@ def evaluate_links(inputs, parameters, loads, start, stop):
         inverse_root = 1.0 / root
         cw, cy, cz = along * inverse_root, -uz * inverse_root, uy * inverse_root
         quarter = 1.0 / (root + along)
+        # Exploded: overstretched, folded back on itself (root 0) or non-finite (NaN fails both).
+        exploded += 0 if abs(strain) < STRAIN_LIMIT and root > 0.0 else 1
         chord_factor = 4.0 * atan_ratio((uy * uy + uz * uz) * quarter * quarter) * quarter
         theta_n_y = uz * chord_factor
         theta_n_z = -uy * chord_factor

@@ -16,8 +16,9 @@ from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD, from_small_rotation_vec
 
 FIX_X, FIX_Y, FIX_Z, FIX_ROTATION = 0x01, 0x02, 0x04, 0x38
 
-# Unsigned index constants (numba types int64 ± uint64 as float64); unsigned loop indices spare
-# its negative-index wrap-around and keep the flat accesses affine, so the turn pass vectorises.
+# Unsigned index constants (numba types uint64 ± an int literal as signed int64); unsigned loop
+# indices spare its negative-index wrap-around and keep the flat accesses affine, so the turn
+# pass vectorises.
 ONE, TWO, THREE, FOUR = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
 
 
