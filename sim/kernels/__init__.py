@@ -14,7 +14,8 @@ from numba import njit
 
 # The link kernel's vectorised loop reads and writes ~40 table rows whose separation LLVM only
 # knows at run time, so it needs a few hundred overlap checks before the loop (done once per call,
-# not per link); LLVM's default limit of 128 would leave the loop scalar, 2-3× slower.
+# not per link); LLVM's default limit of 128 would leave the loop scalar, 2-3× slower. The option
+# is process-wide: it lets any numba loop vectorise with more checks, and changes nothing else.
 llvmlite.binding.set_option("voxplore", "-vectorize-memory-check-threshold=1024")
 
 KERNEL_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
