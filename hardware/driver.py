@@ -127,9 +127,6 @@ class RigDriver:
         # True while an arm(clear_estop=True) is in flight: its ACK clears the host latch at once
         # (in the I/O thread, under the lock), and no STOP is re-sent meanwhile.
         self._clearing_estop = False
-        # Samples received when the last handshake ended: arm() waits for a later one, which
-        # shows whether the device kept an e-stop latched from before this connection.
-        self._samples_at_handshake = 0
         self._last_fault: str | None = None
         self._replies: dict[tuple[Ref, int], Ack | Nak] = {}
         self._pending_hi: dict[int, Hi] = {}
@@ -234,18 +231,6 @@ class RigDriver:
         A latched e-stop is only cleared with ``clear_estop=True`` (an explicit human decision).
         """
         with self._lock:
-            self._require_ready()
-            # The device keeps its e-stop latch across hosts and its ARM would clear it: read
-            # one sample of this connection first, whose flags the host latch mirrors.
-            if not self._lock.wait_for(
-                lambda: self._sample_total > self._samples_at_handshake,
-                self.config.handshake_timeout_s,
-            ):
-                raise RigFaultError(
-                    "the device sent no sample since the handshake: cannot tell whether its "
-                    "e-stop is latched, so it is not armed",
-                    "NOSAMPLE",
-                )
             if self._estop_latched and not clear_estop:
                 raise EStopActiveError(
                     f"e-stop latched ({self._latched_reason}); check the rig, then call "
@@ -489,6 +474,8 @@ class RigDriver:
             nonce = self._nonce
         hi = self._await_hi(nonce, bytes_before)
         self._check_identity(hi)
+        with self._lock:
+            samples_before = self._sample_total  # the device streams only after CFG
         reply = self._request(self.config.configure_message(), Ref.CFG, 0, None)
         if isinstance(reply, Nak):
             raise RigConfigError(
@@ -500,7 +487,25 @@ class RigDriver:
             self._reset_suspected = False
             self._frame_window.clear()
             self._last_frame_s = time.monotonic()
-            self._samples_at_handshake = self._sample_total
+        self._await_first_sample(samples_before)
+
+    def _await_first_sample(self, samples_before: int) -> None:
+        """Pump until the device's first sample after CFG. The link is READY only then: the
+        device keeps its e-stop latch across hosts (and its ARM would clear it), and that
+        sample's flags are what the host latch mirrors, so status() and arm() see it at once."""
+        deadline_s = time.monotonic() + self.config.handshake_timeout_s
+        while not self._closing.is_set() and time.monotonic() < deadline_s:
+            try:
+                self._pump()
+            except SerialErrors as error:
+                raise RigDisconnectedError(f"port failed during the handshake: {error}") from error
+            with self._lock:
+                if self._sample_total > samples_before:
+                    return
+        raise HandshakeError(
+            f"the device answered CFG but sent no sample within {self.config.handshake_timeout_s}"
+            " s: check the firmware's streaming"
+        )
 
     def _await_hi(self, nonce: int, bytes_before: int) -> Hi:
         deadline_s = time.monotonic() + self.config.handshake_timeout_s

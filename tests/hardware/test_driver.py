@@ -326,7 +326,7 @@ def test_a_new_driver_mirrors_an_estop_latched_before_it_connected(
 
     second = make_driver()
     second.connect()
-    # At once, without waiting for the status: arm() itself reads a sample of the connection.
+    # At once, without polling: connect() returns only after a sample showed the device's flags.
     with pytest.raises(EStopActiveError, match="clear_estop=True"):
         second.arm()
     assert rig.snapshot().estop_latched, "a refused arm() leaves the device latched"
