@@ -19,11 +19,11 @@ from sim.errors import SimulationDiverged
 from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
 from sim.kernels.links import (
-    INPUT_ROWS,
-    LOAD_ROWS,
     STRAIN_LIMIT,
+    LinkTables,
     link_forces,
     link_forces_parallel,
+    link_tables,
 )
 from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD
 from sim.kernels.sensors import record_sample, total_momentum
@@ -56,8 +56,7 @@ class Samples(NamedTuple):
 
 
 class _Buffers(NamedTuple):
-    link_inputs: np.ndarray  # (INPUT_ROWS, k), see sim.kernels.links
-    link_loads: np.ndarray  # (LOAD_ROWS, k)
+    links: LinkTables  # see sim.kernels.links
     cell_scale: np.ndarray  # (c,)
     flat_angular_momentum: np.ndarray  # (3n,) view of the state's (n, 3)
     flat_orientation: np.ndarray  # (4n,) view of the state's (n, 4)
@@ -77,13 +76,13 @@ def _interval_kernel(link_stage, voxel_stage):
             update_rest_scale(
                 model, control, now - start, now, buffers.cell_scale, state.voxel_rest_scale
             )
-            if link_stage(model, state, buffers.link_inputs, buffers.link_loads):
+            if link_stage(model, state, buffers.links):
                 state.time_s[0] = now
                 return STRAIN_EXCEEDED
             if voxel_stage(
                 model,
                 state,
-                buffers.link_loads,
+                buffers.links.loads,
                 buffers.flat_angular_momentum,
                 buffers.flat_orientation,
                 dt,
@@ -181,10 +180,8 @@ def advance(
     samples = Samples(
         np.zeros(rows), np.zeros((rows, 3)), np.zeros((rows, 3)), np.zeros((rows, cells))
     )
-    links = model.link_count
     buffers = _Buffers(
-        np.zeros((INPUT_ROWS, links)),
-        np.zeros((LOAD_ROWS, links)),
+        link_tables(model),
         np.zeros(cells),
         flat_view(state.voxel_angular_momentum),
         flat_view(state.voxel_orientation),

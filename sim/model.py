@@ -29,14 +29,6 @@ STANDARD_GRAVITY_M_S2 = 9.80665
 # Order of a voxel's six link slots in `voxel_link`: −x, +x, −y, +y, −z, +z.
 LINK_SLOTS = 6
 
-# Rows of `link_parameters`, the link constants packed as one table for the link kernel.
-PARAMETER_AXIAL_STIFFNESS = 0  # E·A (N)
-PARAMETER_AXIAL_DAMPING = 1  # N·s/m
-PARAMETER_BENDING_STIFFNESS = 2  # N·m/rad
-PARAMETER_BENDING_DAMPING = 3  # N·m·s
-PARAMETER_TORSION_STIFFNESS = 4  # N·m/rad
-PARAMETER_TORSION_DAMPING = 5  # N·m·s
-
 
 class VoxelModel(NamedTuple):
     """Immutable arrays of one robot (the kernels' read-only input). n voxels, k links, c cells.
@@ -75,9 +67,6 @@ class VoxelModel(NamedTuple):
         link_torsion_stiffness (k,) N·m/rad: GJ/L = E·a³/12 (ν = 0).
         link_axial_damping (k,) N·s/m; link_bending_damping (k,) N·m·s;
         link_torsion_damping (k,) N·m·s.
-        link_parameters (6, k): the rows `PARAMETER_*` above, contiguous per row (the link
-            kernel's vectorised loop reads them as one table). Derived from the arrays above:
-            a model changed with `_replace` must rebuild it with `link_parameter_table`.
     """
 
     voxel_size_m: float
@@ -118,7 +107,6 @@ class VoxelModel(NamedTuple):
     link_axial_damping: np.ndarray
     link_bending_damping: np.ndarray
     link_torsion_damping: np.ndarray
-    link_parameters: np.ndarray
 
     @property
     def voxel_count(self) -> int:
@@ -129,18 +117,6 @@ class VoxelModel(NamedTuple):
     def link_count(self) -> int:
         """Number of links k."""
         return int(self.link_voxel_neg.shape[0])
-
-
-def link_parameter_table(model: VoxelModel) -> np.ndarray:
-    """The link constants as the (6, k) table `link_parameters` (rows `PARAMETER_*`)."""
-    table = np.empty((6, model.link_count))
-    table[PARAMETER_AXIAL_STIFFNESS] = model.link_youngs_modulus * model.link_area
-    table[PARAMETER_AXIAL_DAMPING] = model.link_axial_damping
-    table[PARAMETER_BENDING_STIFFNESS] = model.link_bending_stiffness
-    table[PARAMETER_BENDING_DAMPING] = model.link_bending_damping
-    table[PARAMETER_TORSION_STIFFNESS] = model.link_torsion_stiffness
-    table[PARAMETER_TORSION_DAMPING] = model.link_torsion_damping
-    return table
 
 
 def series_modulus(youngs_a: np.ndarray, youngs_b: np.ndarray) -> np.ndarray:
@@ -310,8 +286,6 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         # with this choice ζ up to about 1.2 stays stable in a 6-connected interior (measured).
         link_bending_damping=bond_zeta * np.sqrt(link_inertia * bending / 2.0),
         link_torsion_damping=2.0 * bond_zeta * np.sqrt(link_inertia * torsion),
-        link_parameters=np.zeros((6, 0)),
     )
-    model = model._replace(link_parameters=link_parameter_table(model))
     fraction = env.dt_fraction if dt_fraction is None else dt_fraction
     return model._replace(dt_s=fraction * recommended_time_step(model))

@@ -12,7 +12,7 @@ A substep evaluates the links in two passes, because the arithmetic (about 300 f
 only runs at SIMD width over contiguous rows:
 1. `gather_link_inputs` copies what each link needs from its two voxels into the rows of one
    table, `link_inputs` (`INPUT_ROWS`, k), already in the link's permuted axes;
-2. `evaluate_links` runs branch-free over those rows and `model.link_parameters`, writing the
+2. `evaluate_links` runs branch-free over those rows and `link_parameters`, writing the
    rows of `link_loads` (`LOAD_ROWS`, k). One table in and one out keeps the overlap checks the
    compiler needs before vectorising the loop to a few hundred, done once per call.
 Loads stay in the link's permuted axes: the voxel stage, which knows the axis of each of its six
@@ -23,20 +23,14 @@ link slots, turns them back to world axes as it sums them. Both passes take a ra
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import prange
 
 from sim.kernels import PARALLEL_BLOCK, kernel, parallel_kernel
 from sim.kernels.quaternion import atan_ratio, multiply, rotate, to_matrix, to_rotation_vector
-from sim.model import (
-    PARAMETER_AXIAL_DAMPING,
-    PARAMETER_AXIAL_STIFFNESS,
-    PARAMETER_BENDING_DAMPING,
-    PARAMETER_BENDING_STIFFNESS,
-    PARAMETER_TORSION_DAMPING,
-    PARAMETER_TORSION_STIFFNESS,
-)
+from sim.model import VoxelModel
 
 # Link strain beyond which the state counts as exploded (specs/physics.md §1.3).
 STRAIN_LIMIT = 100.0
@@ -55,12 +49,48 @@ INPUT_SPIN_POS = 17  # 3 rows: angular velocity of the positive voxel (rad/s)
 INPUT_REST_LENGTH = 20  # rest length (m)
 INPUT_ROWS = 21
 
+# Rows of `link_parameters`, the link constants packed as one table (world-independent).
+PARAMETER_AXIAL_STIFFNESS = 0  # E·A (N)
+PARAMETER_AXIAL_DAMPING = 1  # N·s/m
+PARAMETER_BENDING_STIFFNESS = 2  # N·m/rad
+PARAMETER_BENDING_DAMPING = 3  # N·m·s
+PARAMETER_TORSION_STIFFNESS = 4  # N·m/rad
+PARAMETER_TORSION_DAMPING = 5  # N·m·s
+PARAMETER_ROWS = 6
+
 # Rows of `link_loads` (the link's permuted axes).
 LOAD_FORCE_NEG = 0  # 3 rows: force on the negative voxel (N); the positive one gets −it
 LOAD_MOMENT_NEG = 3  # 3 rows: moment on the negative voxel (N·m)
 LOAD_MOMENT_POS = 6  # 3 rows: moment on the positive voxel (N·m)
 LOAD_STRAIN = 9  # (length − rest length) / rest length
 LOAD_ROWS = 10
+
+
+class LinkTables(NamedTuple):
+    """The link kernel's tables, built from a model once per `advance` call. k links.
+
+    Attributes:
+        parameters (`PARAMETER_ROWS`, k): the link constants, one contiguous row each.
+        inputs (`INPUT_ROWS`, k): scratch, filled by `gather_link_inputs` each substep.
+        loads (`LOAD_ROWS`, k): the output of `evaluate_links`.
+    """
+
+    parameters: np.ndarray
+    inputs: np.ndarray
+    loads: np.ndarray
+
+
+def link_tables(model: VoxelModel) -> LinkTables:
+    """New tables for `link_forces` on `model`."""
+    parameters = np.empty((PARAMETER_ROWS, model.link_count))
+    parameters[PARAMETER_AXIAL_STIFFNESS] = model.link_youngs_modulus * model.link_area
+    parameters[PARAMETER_AXIAL_DAMPING] = model.link_axial_damping
+    parameters[PARAMETER_BENDING_STIFFNESS] = model.link_bending_stiffness
+    parameters[PARAMETER_BENDING_DAMPING] = model.link_bending_damping
+    parameters[PARAMETER_TORSION_STIFFNESS] = model.link_torsion_stiffness
+    parameters[PARAMETER_TORSION_DAMPING] = model.link_torsion_damping
+    k = model.link_count
+    return LinkTables(parameters, np.zeros((INPUT_ROWS, k)), np.zeros((LOAD_ROWS, k)))
 
 
 @kernel
@@ -112,7 +142,7 @@ def evaluate_links(inputs, parameters, loads, start, stop):
     """Write the loads of links start..stop into `loads` (`LOAD_ROWS`, k); return how many of
     them exploded.
 
-    `parameters` is `model.link_parameters`. Branch-free, so that it vectorises; the unsigned
+    `parameters` is the table of `link_tables`. Branch-free, so that it vectorises; the unsigned
     loop index lets LLVM see every access as contiguous.
     """
     exploded = 0
@@ -218,15 +248,15 @@ def evaluate_links(inputs, parameters, loads, start, stop):
 
 
 @kernel
-def link_forces(model, state, inputs, loads):
-    """Both passes over all links; return how many links exploded."""
+def link_forces(model, state, tables):
+    """Both passes over all links, on `tables` (`LinkTables`); return how many exploded."""
     links = model.link_voxel_neg.shape[0]
-    gather_link_inputs(model, state, inputs, 0, links)
-    return evaluate_links(inputs, model.link_parameters, loads, 0, links)
+    gather_link_inputs(model, state, tables.inputs, 0, links)
+    return evaluate_links(tables.inputs, tables.parameters, tables.loads, 0, links)
 
 
 @parallel_kernel
-def link_forces_parallel(model, state, inputs, loads):
+def link_forces_parallel(model, state, tables):
     """Both passes on all numba threads, a block of `PARALLEL_BLOCK` links at a time, so that
     a step opens one parallel region for its links, not two (each costs several µs). Every link
     writes only its own column: deterministic."""
@@ -235,6 +265,6 @@ def link_forces_parallel(model, state, inputs, loads):
     for block in prange((links + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
         start = block * PARALLEL_BLOCK
         stop = min(start + PARALLEL_BLOCK, links)
-        gather_link_inputs(model, state, inputs, start, stop)
-        exploded += evaluate_links(inputs, model.link_parameters, loads, start, stop)
+        gather_link_inputs(model, state, tables.inputs, start, stop)
+        exploded += evaluate_links(tables.inputs, tables.parameters, tables.loads, start, stop)
     return exploded

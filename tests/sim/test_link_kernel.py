@@ -8,14 +8,13 @@ from scipy.spatial.transform import Rotation
 
 from sim.description import Material, RobotDescription
 from sim.kernels.links import (
-    INPUT_ROWS,
     LOAD_FORCE_NEG,
     LOAD_MOMENT_NEG,
     LOAD_MOMENT_POS,
-    LOAD_ROWS,
     LOAD_STRAIN,
     link_forces,
     link_forces_parallel,
+    link_tables,
 )
 from sim.model import build_model
 from sim.state import initial_state
@@ -46,8 +45,9 @@ def random_robot(seed: int):
 def kernel_loads(model, state, parallel=False):
     """(force on neg, moment on neg, moment on pos, strain) from the kernel, in world axes."""
     k = model.link_count
-    inputs, loads = np.zeros((INPUT_ROWS, k)), np.zeros((LOAD_ROWS, k))
-    (link_forces_parallel if parallel else link_forces)(model, state, inputs, loads)
+    tables = link_tables(model)
+    (link_forces_parallel if parallel else link_forces)(model, state, tables)
+    loads = tables.loads
     # The kernel writes each link's loads in its permuted axes (rest axis first).
     row_of_world_axis = (np.arange(3)[None, :] - model.link_axis[:, None]) % 3  # (k, 3)
     links = np.arange(k)[:, None]
