@@ -11,13 +11,13 @@ from functools import partial
 
 import numpy as np
 
-from controller.information import (
+from analysis.information import (
     discrete_continuous_mi,
     gaussian_mi,
     ksg_mi,
     surrogate_test,
 )
-from controller.patterns import find_patterns, pattern_surrogates
+from analysis.patterns import find_patterns, pattern_surrogates
 
 N_STEPS = 200
 N_MOTORS = 3

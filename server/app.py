@@ -5,38 +5,54 @@
 
 The lifespan opens the storage, creates the rig manager (it connects on `POST /rig/connect`),
 starts the session manager (marking sessions a previous server left live as `interrupted`) and
-the browser viewer (`settings.viewer_enabled`), and
-on shutdown stops the workers after their step in flight, then vents and disconnects the rig
-whatever happened before. The domain errors of the service, the simulator and the controllers
-are answered in one handler.
+the browser viewer (when `create_app` is given one: `voxplore serve` passes
+`web.wiring.start_viewer`; the service itself never imports `web`), and on shutdown stops the
+workers after their step in flight, then vents and disconnects the rig whatever happened before.
+The domain errors of the service and of the layers below are answered in one handler.
 """
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
+from typing import Protocol
 
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
 
+from analysis.errors import AnalysisError
 from controller.errors import ControllerError
+from exploration.errors import BadParameters, BadRobotFile, ExplorationError, UnknownRobot
 from server.errors import InvalidInput, ServiceError
 from server.frames import FrameBus
 from server.rig import RigManager
-from server.routers import rig, robots, sessions
+from server.routers import landing, rig, robots, sessions
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import Storage
 from sim.errors import DescriptionError, RobotFileError
-from web import landing
 
 VERSION = "0.1.0"
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    """A new application with its own storage and session manager (nothing global)."""
+class RunningViewer(Protocol):
+    """What the lifespan needs of a started viewer."""
+
+    @property
+    def port(self) -> int: ...
+
+    def stop(self) -> None: ...
+
+
+ViewerStarter = Callable[[SessionManager, Settings], RunningViewer]
+"""Starts a viewer on a started session manager (e.g. `web.wiring.start_viewer`)."""
+
+
+def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = None) -> FastAPI:
+    """A new application with its own storage and session manager (nothing global); with
+    `viewer`, its lifespan also starts (and stops) the browser viewer."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -48,16 +64,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             manager.start()
             app.state.manager = manager
-            if settings.viewer_enabled:
-                from server.viewer_wiring import start_viewer
-
-                app.state.viewer = start_viewer(manager, settings)
+            if viewer is not None and settings.viewer_enabled:
+                app.state.viewer = viewer(manager, settings)
             yield
         finally:
             if getattr(app.state, "viewer", None) is not None:
-                from server.viewer_wiring import stop_viewer
-
-                stop_viewer(app.state.viewer)  # first: it reads the bus the workers publish to
+                app.state.viewer.stop()  # first: it reads the bus the workers publish to
             try:
                 await run_in_threadpool(manager.close)
             finally:
@@ -83,7 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(rig.router)
     app.include_router(landing.router)
     app.get("/health", tags=["service"])(health)
-    for error_type in (ServiceError, ControllerError, DescriptionError, RobotFileError):
+    for error_type in DOMAIN_ERRORS:
         app.add_exception_handler(error_type, domain_error)
     return app
 
@@ -91,6 +103,28 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 def health() -> dict[str, str]:
     """Liveness: answers once the service is up."""
     return {"status": "ok", "version": VERSION}
+
+
+DOMAIN_ERRORS: tuple[type[Exception], ...] = (
+    ServiceError,
+    ExplorationError,
+    ControllerError,
+    AnalysisError,
+    DescriptionError,
+    RobotFileError,
+)
+"""The exceptions of the layers below that carry a message for the caller."""
+
+
+def error_location(error: Exception) -> tuple[str | int, ...]:
+    """Where in the request a 422 error lies, as FastAPI's validation errors say it."""
+    if isinstance(error, InvalidInput):
+        return error.location
+    if isinstance(error, BadParameters):
+        return ("body", "parameters", *((error.field,) if error.field else ()))
+    if isinstance(error, BadRobotFile | RobotFileError | DescriptionError):
+        return ("body", "file")
+    return ("body",)
 
 
 async def domain_error(request: Request, error: Exception) -> JSONResponse:
@@ -101,9 +135,10 @@ async def domain_error(request: Request, error: Exception) -> JSONResponse:
     """
     if isinstance(error, ServiceError) and not isinstance(error, InvalidInput):
         return JSONResponse({"detail": error.message}, status_code=error.status_code)
-    location = error.location if isinstance(error, InvalidInput) else ("body",)
+    if isinstance(error, UnknownRobot):
+        return JSONResponse({"detail": str(error)}, status_code=404)
     message = error.message if isinstance(error, ServiceError) else str(error)
     return JSONResponse(
-        {"detail": [{"loc": list(location), "msg": message, "type": "value_error"}]},
+        {"detail": [{"loc": list(error_location(error)), "msg": message, "type": "value_error"}]},
         status_code=422,
     )

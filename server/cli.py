@@ -1,4 +1,5 @@
-"""The `voxplore` command line."""
+"""The `voxplore` command line: the composition root, the one module that imports both the
+service (`server`), the viewer (`web`) and the batch pipeline (`experiment`)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from server.analysis_cli import add_commands as add_analysis_commands
+from experiment.cli import add_commands as add_analysis_commands
 from server.rig_cli import add_commands as add_rig_commands
 
 
@@ -45,8 +46,9 @@ def simulate(args: argparse.Namespace) -> int:
 def serve(args: argparse.Namespace) -> int:
     """Run the exploration service and the viewer until interrupted (Ctrl-C)."""
     from server.app import create_app
+    from server.serve import run_service
     from server.settings import Settings
-    from server.viewer_wiring import run_service
+    from web.wiring import start_viewer
 
     overrides = {
         name: value
@@ -57,7 +59,7 @@ def serve(args: argparse.Namespace) -> int:
     print(f"voxplore data folder: {settings.data_dir}")
     if settings.api_token is None:
         print("no VOXPLORE_API_TOKEN set: every call is open to whoever can reach the port")
-    app = create_app(settings)
+    app = create_app(settings, viewer=start_viewer)
     try:
         run_service(app, settings)
     except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its clean shutdown

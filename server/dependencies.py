@@ -56,7 +56,6 @@ def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
         403: "the API token is wrong",
         404: "no such session, robot or pattern",
         409: "the session's state does not allow this",
-        501: "this installation lacks the feature",
     }
     return {code: {"model": ErrorMessage, "description": described[code]} for code in codes}
 

@@ -1,5 +1,6 @@
-"""The service's domain errors. `app.py` maps them (and the simulator's and controllers' input
-errors) to HTTP statuses in one handler; each message says what to do next.
+"""The service's domain errors. `app.py` maps them (and the input errors of the layers below:
+exploration, controllers, analysis, simulator) to HTTP statuses in one handler; each message says
+what to do next.
 """
 
 from __future__ import annotations
@@ -45,9 +46,3 @@ class InvalidInput(ServiceError):
     def __init__(self, message: str, location: tuple[str | int, ...] = ("body",)) -> None:
         super().__init__(message)
         self.location = location
-
-
-class Unavailable(ServiceError):
-    """A feature this installation lacks (501)."""
-
-    status_code = 501

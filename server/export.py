@@ -14,7 +14,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from server.storage import SessionRecord, StepArrays
+from server.records import SessionRecord, StepArrays
 
 
 def step_columns(session: SessionRecord, steps: StepArrays) -> dict[str, np.ndarray]:

@@ -1,29 +1,18 @@
 """The API's data shapes: one family per resource (Create / Update / Public / list).
 
-`SessionParameters` is the one validated parameter set of a session, used at creation, by
-`PATCH /sessions/{id}/parameters` (through `ParametersUpdate`, every field optional) and by the
-viewer's sliders; ranges here are the controllers' and the body's own.
+A session's parameters are `exploration.parameters.ExplorationParameters`, the one parameter set
+the viewer and the command line use too; `ParametersUpdate` (for `PATCH .../parameters`) is made
+from it, every field optional.
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
-SessionState = Literal[
-    "created",
-    "queued",
-    "running",
-    "paused",
-    "finished",
-    "stopped",
-    "diverged",
-    "failed",
-    "interrupted",
-]
-"""created → queued → running ⇄ paused → finished / stopped / diverged / failed; a session that
-was live when the server went down is `interrupted` (resumable)."""
+from exploration.parameters import LIVE_FIELDS, ExplorationParameters
+from server.states import SessionState
 
 Backend = Literal["sim", "rig"]
 """Where a session runs: the simulator, or the lab rig (one rig session at a time)."""
@@ -31,83 +20,28 @@ Backend = Literal["sim", "rig"]
 ControllerName = Literal["tipi", "sine", "babbling"]
 """Controllers a session can be created with (a replay session plays a `pattern`)."""
 
-Steps = Annotated[int, Field(ge=1, le=1_000_000, description="control steps to run")]
-ControlInterval = Annotated[
-    float, Field(ge=0.01, le=10.0, description="simulated time per control step (s)")
-]
-Amplitude = Annotated[
-    float, Field(ge=0.0, lt=1.0, description="cell rest-size change at |motor| = 1 (fraction)")
-]
-Reduction = Annotated[
-    Literal["mean", "last"], Field(description="sensor vector of a step: mean or last sample")
-]
-NoiseStrength = Annotated[float, Field(ge=0.0, le=10.0, description="sensor noise strength")]
-NoiseTau = Annotated[float, Field(gt=0.0, le=1.0, description="noise colour (1 = white)")]
-Rate = Annotated[float, Field(ge=0.0, le=100.0, description="learning rate")]
-TipiWindow = Annotated[int, Field(ge=2, le=19, description="TiPI time window (steps)")]
-UnitInterval = Annotated[float, Field(ge=0.0, le=1.0)]
-Period = Annotated[float, Field(ge=2.0, le=10_000.0, description="steps per sine cycle")]
-PhaseLag = Annotated[float, Field(ge=-1.0, le=1.0, description="lag between motors (cycles)")]
-HoldSteps = Annotated[int, Field(ge=1, le=10_000, description="steps each random command holds")]
-Scale = Annotated[float, Field(gt=0.0, le=1000.0, description="sensor scale seen as 1 by TiPI")]
-Coupling = Annotated[
-    float,
-    Field(ge=-10.0, le=10.0, description="initial TiPI gain, used when the controller starts"),
-]
 
-_PARAMETERS_CONFIG = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-
-class SessionParameters(BaseModel):
-    """Every parameter of a session, with its default. All may change while it runs."""
-
-    model_config = _PARAMETERS_CONFIG
-
-    steps: Steps = 200
-    control_interval_s: ControlInterval = 2.0
-    actuation_amplitude: Amplitude = 0.2
-    sensor_reduction: Reduction = "mean"
-    noise: NoiseStrength = 0.1
-    noise_tau: NoiseTau = 0.1
-    eps_c: Rate = 10.0
-    eps_a: Rate = 0.2
-    tipi_tau: TipiWindow = 2
-    sine_amplitude: UnitInterval = 1.0
-    sine_period_steps: Period = 8.0
-    sine_phase_lag: PhaseLag = 0.25
-    babbling_amplitude: UnitInterval = 1.0
-    babbling_hold_steps: HoldSteps = 1
-    acceleration_scale_g: Scale = 0.05
-    strain_scale: Scale = 0.15
-    initial_feedback: Coupling = 1.0
-    initial_rotation: Coupling = 1.0
-
-
-class ParametersUpdate(BaseModel):
-    """Some parameters to change; absent fields keep their value. Effective at the next step."""
-
-    model_config = _PARAMETERS_CONFIG
-
-    steps: Steps | None = None
-    control_interval_s: ControlInterval | None = None
-    actuation_amplitude: Amplitude | None = None
-    sensor_reduction: Reduction | None = None
-    noise: NoiseStrength | None = None
-    noise_tau: NoiseTau | None = None
-    eps_c: Rate | None = None
-    eps_a: Rate | None = None
-    tipi_tau: TipiWindow | None = None
-    sine_amplitude: UnitInterval | None = None
-    sine_period_steps: Period | None = None
-    sine_phase_lag: PhaseLag | None = None
-    babbling_amplitude: UnitInterval | None = None
-    babbling_hold_steps: HoldSteps | None = None
-    acceleration_scale_g: Scale | None = None
-    strain_scale: Scale | None = None
+class _Changes(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     def changes(self) -> dict[str, Any]:
         """The fields given (not None)."""
         return self.model_dump(exclude_none=True)
+
+
+def _optional(name: str) -> Any:
+    info = ExplorationParameters.model_fields[name]
+    kind = Annotated[info.annotation, *info.metadata] if info.metadata else info.annotation
+    return (Optional[kind], Field(None, description=info.description))  # noqa: UP045
+
+
+ParametersUpdate = create_model(
+    "ParametersUpdate",
+    __base__=_Changes,
+    __doc__="Some parameters to change; absent fields keep their value. Effective at the next "
+    "step. The fields are those of the session's parameters that may change while it runs.",
+    **{name: _optional(name) for name in LIVE_FIELDS},
+)
 
 
 class SessionCreate(BaseModel):
@@ -125,7 +59,7 @@ class SessionCreate(BaseModel):
         "sim", description="sim, or rig: the lab rig's pneumatic inchworm (POST /rig/connect)"
     )
     controller: ControllerName = "tipi"
-    parameters: SessionParameters = Field(default_factory=SessionParameters)
+    parameters: ExplorationParameters = Field(default_factory=ExplorationParameters)
     seed: int | None = Field(
         None, ge=0, le=2**32 - 1, description="random seed; chosen and stored when absent"
     )
@@ -140,7 +74,7 @@ class ReplayCreate(BaseModel):
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
 
 
-class Channel(BaseModel):
+class ChannelPublic(BaseModel):
     """One row of a channel table."""
 
     name: str
@@ -165,14 +99,14 @@ class SessionPublic(BaseModel):
     controller: Literal["tipi", "sine", "babbling", "pattern"]
     state: SessionState
     message: str = Field(description="why the session is in its state, what to do next")
-    parameters: SessionParameters
+    parameters: ExplorationParameters
     seed: int
     steps_done: int
     created_at: str
     updated_at: str
     replay_of: ReplaySource | None = None
-    sensor_channels: list[Channel]
-    motor_channels: list[Channel]
+    sensor_channels: list[ChannelPublic]
+    motor_channels: list[ChannelPublic]
 
 
 class SessionsPublic(BaseModel):
@@ -218,10 +152,18 @@ class PatternPublic(BaseModel):
     occurrences: list[OccurrencePublic]
     motor_prototype: list[list[float]]
     travel_per_cycle_m: float | None = Field(
-        description="mean horizontal centre-of-mass travel per cycle over its occurrences (m)"
+        description="mean horizontal centre-of-mass distance per whole cycle over its "
+        "occurrences, from cycle boundary to cycle boundary (m)"
     )
-    sensor_motor_mi_nats: float | None = Field(
-        description="Gaussian sensor-motor mutual information over its steps (nats)"
+    displacement_per_cycle_m: list[float | None] = Field(
+        description="mean centre-of-mass displacement (x, y, z) per whole cycle (m)"
+    )
+    sensor_motor_mi_bits: float | None = Field(
+        description="sensor-motor mutual information over its steps (bits), by `mi_estimator`"
+    )
+    mi_estimator: Literal["gaussian"] = Field(
+        description="the MI estimator: gaussian = bias-corrected Gaussian estimate on the "
+        "step-level motor and sensor vectors"
     )
 
 
@@ -241,7 +183,10 @@ class AnalysisPublic(BaseModel):
     com_displacement_m: list[float | None]
     tipi_final: float | None
     tipi_curve: list[list[float | None]] = Field(description="[step, TiPI] pairs, at most 500")
-    sensor_motor_mi_nats: float | None
+    sensor_motor_mi_bits: float | None = Field(
+        description="sensor-motor mutual information over every step (bits), by `mi_estimator`"
+    )
+    mi_estimator: Literal["gaussian"]
     pattern_count: int
     patterns: list[PatternPublic]
 
@@ -253,8 +198,8 @@ class RobotPublic(BaseModel):
     source: Literal["built-in", "upload"]
     voxel_count: int
     cell_count: int
-    sensor_channels: list[Channel]
-    motor_channels: list[Channel]
+    sensor_channels: list[ChannelPublic]
+    motor_channels: list[ChannelPublic]
 
 
 class RobotsPublic(BaseModel):

@@ -1,12 +1,9 @@
 """The session manager: the state machine of every session and the commands to its worker.
 
-    created ─start→ queued ⇄ running ⇄ paused      (queued: waiting for a free running slot)
-    running → finished | diverged | failed        (the worker ends it)
-    any live state ─stop→ stopped;  server down → interrupted ─resume→ queued / running
-
-All transitions happen here, under one lock, and are stored before the call returns; workers
-only receive queued commands and report how they ended. At most `max_running_sessions` workers
-take steps at once; the others wait in `queued`, first come first served.
+The states and the transitions a caller may ask for are `server.states`. All transitions
+happen here, under one lock, and are stored before the call returns; workers only receive queued
+commands and report how they ended. At most `max_running_sessions` workers take steps at once;
+the others wait in `queued`, first come first served.
 
 A `backend: rig` session leases the server's one rig (`RigManager`) when it starts and gives it
 back when its worker ends: starting a second one, or one while the rig is not connected, is a
@@ -24,40 +21,42 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from server.assembly import (
-    RIG_ROBOT,
-    check_parameters,
-    make_body,
-    rig_channel_tables,
-    robot_description,
-)
+from exploration.builder import check_parameters, rig_channel_tables
+from exploration.parameters import ExplorationParameters
+from server import session_analysis
+from server.catalog import RobotCatalog
 from server.errors import InvalidInput, NotFound, WrongState
 from server.frames import FrameBus
+from server.records import SessionRecord, StoredStep
 from server.rig import RigLease, RigManager
-from server.schemas import Backend, ParametersUpdate, SessionCreate, SessionParameters
+from server.schemas import Backend, ParametersUpdate, PatternPublic, SessionCreate
 from server.settings import Settings
-from server.storage import SessionRecord, Storage, now_utc
+from server.states import ALLOWED_FROM, LIVE, TERMINAL, Action, SessionState, hint
+from server.storage import Storage, now_utc
 from server.worker import Hold, Run, SessionWorker, SetParameters, Shutdown, Stop
-from sim.description import RobotDescription
-from sim.robots import ROBOT_NAMES
 
 logger = logging.getLogger(__name__)
 
-LIVE = ("queued", "running", "paused")
-"""States with a worker thread."""
-TERMINAL = ("finished", "stopped", "diverged", "failed")
+RIG_ROBOT = "inchworm"
+"""The robot a `backend: rig` session names: the rig is the pneumatic inchworm."""
 
 
 class SessionManager:
     """Creates sessions, moves them through their states and talks to their workers."""
 
     def __init__(
-        self, storage: Storage, bus: FrameBus, settings: Settings, rig: RigManager | None = None
+        self,
+        storage: Storage,
+        bus: FrameBus,
+        settings: Settings,
+        rig: RigManager | None = None,
+        catalog: RobotCatalog | None = None,
     ) -> None:
         self.storage = storage
         self.bus = bus
         self.settings = settings
         self.rig = rig or RigManager(settings)
+        self.catalog = catalog or RobotCatalog(storage)
         self._lock = threading.RLock()
         self._workers: dict[str, SessionWorker] = {}
         self._running: set[str] = set()
@@ -71,7 +70,7 @@ class SessionManager:
         for session_id in self.storage.session_ids_in(LIVE):
             self.storage.update_session(
                 session_id,
-                state="interrupted",
+                state=SessionState.INTERRUPTED,
                 message="the server stopped while this session was live; "
                 "POST /sessions/{id}/resume continues from its last recorded step",
             )
@@ -88,7 +87,9 @@ class SessionManager:
         with self._lock:
             self._closed = True
             for session_id in list(self._workers):
-                self._set_state(session_id, "interrupted", "the server shut down; resume it")
+                self._set_state(
+                    session_id, SessionState.INTERRUPTED, "the server shut down; resume it"
+                )
             self._workers.clear()
             self._running.clear()
             self._waiting.clear()
@@ -97,7 +98,7 @@ class SessionManager:
 
     def create(self, request: SessionCreate) -> SessionRecord:
         """Store a new session in state `created`."""
-        check_parameters(request.parameters, request.backend)
+        check_parameters(request.parameters, on_rig=request.backend == "rig")
         self._check_steps(request.parameters.steps)
         robot = self._robot(request.robot, request.backend)
         return self._add(
@@ -114,7 +115,7 @@ class SessionManager:
     ) -> SessionRecord:
         """A new session that plays `pattern` open-loop `cycles` times on the source's robot."""
         source = self.get(source_id)
-        parameters = SessionParameters.model_validate(source.parameters).model_copy(
+        parameters = ExplorationParameters.model_validate(source.parameters).model_copy(
             update={"steps": min(len(pattern) * cycles, self.settings.max_steps)}
         )
         return self._add(
@@ -132,7 +133,7 @@ class SessionManager:
         self,
         robot: str,
         controller: str,
-        parameters: SessionParameters,
+        parameters: ExplorationParameters,
         seed: int | None,
         message: str,
         replay_of: dict[str, str] | None = None,
@@ -142,15 +143,15 @@ class SessionManager:
         if backend == "rig":
             sensors, motors = _rows(*rig_channel_tables(self.rig.config))
         else:
-            description = robot_description(robot, self.storage.robot_file(robot))
-            sensors, motors = _channel_tables(description, parameters)
+            entry = self.catalog.get(robot)
+            sensors, motors = _rows(entry.sensor_channels, entry.motor_channels)
         created = now_utc()
         record = SessionRecord(
             id=secrets.token_hex(6),
             robot=robot,
             backend=backend,
             controller=controller,
-            state="created",
+            state=SessionState.CREATED,
             message=message,
             parameters=parameters.model_dump(),
             seed=secrets.randbelow(2**32) if seed is None else seed,
@@ -176,6 +177,17 @@ class SessionManager:
         """A page of sessions, newest first, and the total count."""
         return self.storage.sessions(offset, limit)
 
+    def patterns(self, session_id: str) -> list[PatternPublic]:
+        """The periodic motor patterns of a session's recorded steps (the one row builder)."""
+        record = self.get(session_id)
+        steps = self.storage.step_arrays(session_id)
+        return session_analysis.pattern_rows(steps, record.start_com_m)
+
+    def recent_steps(self, session_id: str, count: int) -> list[StoredStep]:
+        """The last `count` recorded steps of a session, in order."""
+        total = self.storage.step_count(session_id)
+        return self.storage.steps(session_id, offset=max(0, total - count))
+
     def delete(self, session_id: str) -> None:
         """Remove a session that has no live worker, with its steps."""
         with self._lock:
@@ -193,27 +205,27 @@ class SessionManager:
     def start_session(self, session_id: str) -> SessionRecord:
         """created → running (or queued while all running slots are taken)."""
         with self._lock:
-            record = self._expect(session_id, ("created",), "start", "only a created session")
+            record = self._expect(session_id, Action.START)
             self._spawn(record, self._lease(record))
             return self._schedule(session_id)
 
     def pause(self, session_id: str) -> SessionRecord:
         """running / queued → paused, after the step in flight."""
         with self._lock:
-            self._expect(session_id, ("running", "queued"), "pause", "only a running session")
+            self._expect(session_id, Action.PAUSE)
             self._workers[session_id].send(Hold())
             self._release(session_id)
-            self._set_state(session_id, "paused", "paused; POST /sessions/{id}/resume continues")
+            self._set_state(
+                session_id, SessionState.PAUSED, "paused; POST /sessions/{id}/resume continues"
+            )
             self._promote()
             return self.get(session_id)
 
     def resume(self, session_id: str) -> SessionRecord:
         """paused / interrupted → running (or queued)."""
         with self._lock:
-            record = self._expect(
-                session_id, ("paused", "interrupted"), "resume", "a paused or interrupted session"
-            )
-            if record.state == "interrupted":
+            record = self._expect(session_id, Action.RESUME)
+            if record.state == SessionState.INTERRUPTED:
                 if record.backend == "rig":
                     raise WrongState(
                         f"session {session_id} ran on the rig and cannot continue after a "
@@ -226,14 +238,14 @@ class SessionManager:
     def stop(self, session_id: str) -> SessionRecord:
         """Any non-final state → stopped, after the step in flight; the steps are kept."""
         with self._lock:
-            self._expect(
-                session_id, ("created", *LIVE, "interrupted"), "stop", "a session not yet ended"
-            )
+            self._expect(session_id, Action.STOP)
             worker = self._workers.pop(session_id, None)
             if worker is not None:
                 worker.send(Stop())
             self._release(session_id)
-            self._set_state(session_id, "stopped", "stopped on request; the steps are kept")
+            self._set_state(
+                session_id, SessionState.STOPPED, "stopped on request; the steps are kept"
+            )
             self._promote()
             return self.get(session_id)
 
@@ -251,10 +263,10 @@ class SessionManager:
                 )
             current = ParametersUpdate.model_validate(changes).changes()
             try:
-                parameters = SessionParameters.model_validate({**record.parameters, **current})
+                parameters = ExplorationParameters.model_validate({**record.parameters, **current})
             except ValidationError as error:
                 raise InvalidInput(str(error), ("body",)) from None
-            check_parameters(parameters, record.backend)  # type: ignore[arg-type]
+            check_parameters(parameters, on_rig=record.backend == "rig")
             self._check_steps(parameters.steps)
             self.storage.update_session(session_id, parameters=parameters.model_dump())
             worker = self._workers.get(session_id)
@@ -269,13 +281,12 @@ class SessionManager:
         return self.rig.acquire(record.id) if record.backend == "rig" else None
 
     def _spawn(self, record: SessionRecord, rig: RigLease | None = None) -> None:
-        uploaded = None if rig else self.storage.robot_file(record.robot)
         worker = SessionWorker(
             record,
             self.storage,
             self.bus,
             self._worker_ended,
-            uploaded,
+            None if rig else self.catalog.get(record.robot).description,
             # the rig paces itself in real time: simulations must not delay its steps
             nice=0 if rig else self.settings.worker_nice,
             rig=rig,
@@ -286,13 +297,13 @@ class SessionManager:
     def _schedule(self, session_id: str) -> SessionRecord:
         if len(self._running) < self.settings.max_running_sessions:
             self._running.add(session_id)
-            self._set_state(session_id, "running", "running")
+            self._set_state(session_id, SessionState.RUNNING, "running")
             self._workers[session_id].send(Run())
         else:
             self._waiting.append(session_id)
             self._set_state(
                 session_id,
-                "queued",
+                SessionState.QUEUED,
                 f"waiting for a free slot ({self.settings.max_running_sessions} sessions run at "
                 "once; VOXPLORE_MAX_RUNNING_SESSIONS sets it)",
             )
@@ -307,7 +318,7 @@ class SessionManager:
         while self._waiting and len(self._running) < self.settings.max_running_sessions:
             session_id = self._waiting.popleft()
             self._running.add(session_id)
-            self._set_state(session_id, "running", "running")
+            self._set_state(session_id, SessionState.RUNNING, "running")
             self._workers[session_id].send(Run())
 
     def _worker_ended(self, session_id: str, state: str, message: str) -> None:
@@ -324,19 +335,17 @@ class SessionManager:
 
     # --- helpers ----------------------------------------------------------------------------
 
-    def _expect(
-        self, session_id: str, states: tuple[str, ...], action: str, allowed: str
-    ) -> SessionRecord:
+    def _expect(self, session_id: str, action: Action) -> SessionRecord:
         record = self.get(session_id)
-        if record.state not in states:
+        allowed, rule = ALLOWED_FROM[action]
+        if record.state not in allowed:
             raise WrongState(
-                f"cannot {action} session {session_id}: it is {record.state}, and {allowed} "
-                f"can be {'started' if action == 'start' else action + 'd'}"
-                f"{_hint(record.state, session_id)}"
+                f"cannot {action} session {session_id}: it is {record.state}, and {rule}; "
+                f"{hint(record.state, session_id)}"
             )
         return record
 
-    def _set_state(self, session_id: str, state: str, message: str) -> None:
+    def _set_state(self, session_id: str, state: SessionState, message: str) -> None:
         self.storage.update_session(
             session_id, state=state, message=message.replace("{id}", session_id)
         )
@@ -358,33 +367,13 @@ class SessionManager:
                     ("body", "robot"),
                 )
             return name
-        if name in ROBOT_NAMES or self.storage.robot_file(name) is not None:
+        if self.catalog.has(name):
             return name
         raise InvalidInput(
-            f"unknown robot {name!r}; the built-in robots are {', '.join(ROBOT_NAMES)}; "
+            f"unknown robot {name!r}; the built-in robots are {', '.join(self.catalog.names())}; "
             "upload a VoxCAD file with POST /robots to use another",
             ("body", "robot"),
         )
-
-
-def _hint(state: str, session_id: str) -> str:
-    hints = {
-        "created": f"; start it with POST /sessions/{session_id}/start",
-        "paused": f"; resume it with POST /sessions/{session_id}/resume",
-        "interrupted": f"; resume it with POST /sessions/{session_id}/resume",
-        "running": f"; pause or stop it with POST /sessions/{session_id}/pause or /stop",
-        "queued": "; it will run when a slot frees",
-    }
-    return hints.get(state, "; it has ended: create a new session or replay a pattern")
-
-
-def _channel_tables(
-    description: RobotDescription, parameters: SessionParameters
-) -> tuple[list[list[Any]], list[list[Any]]]:
-    """The sensor and motor channel tables of a body of this robot."""
-    body = make_body(description, parameters)
-    body.close()
-    return _rows(body.sensor_channels, body.motor_channels)
 
 
 def _rows(

@@ -11,14 +11,17 @@ from __future__ import annotations
 import json
 import sqlite3
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields
+from dataclasses import fields
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from server.records import SessionRecord, StepArrays, StoredStep
+from server.states import SessionState
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS sessions (
@@ -72,60 +75,7 @@ def now_utc() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
-@dataclass(frozen=True)
-class SessionRecord:
-    """A stored session (JSON columns decoded)."""
-
-    id: str
-    robot: str
-    backend: str
-    controller: str
-    state: str
-    message: str
-    parameters: dict[str, Any]
-    seed: int
-    steps_done: int
-    created_at: str
-    updated_at: str
-    replay_of: dict[str, str] | None
-    pattern: list[list[float]] | None
-    sensor_channels: list[list[Any]]
-    motor_channels: list[list[Any]]
-    start_com_m: list[float] | None = None
-
-
 SESSION_COLUMNS = tuple(item.name for item in fields(SessionRecord))
-
-
-@dataclass(frozen=True, eq=False)
-class StoredStep:
-    """One recorded control step.
-
-    Attributes:
-        body_params: the body's settings during the step (replayed on resume).
-    """
-
-    step: int
-    time_s: float
-    motors: np.ndarray
-    sensors: np.ndarray
-    controller_input: np.ndarray
-    stats: dict[str, float]
-    com_position_m: np.ndarray
-    body_params: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True, eq=False)
-class StepArrays:
-    """A session's recorded steps as arrays, one row per step."""
-
-    step: np.ndarray
-    time_s: np.ndarray
-    motors: np.ndarray
-    sensors: np.ndarray
-    controller_input: np.ndarray
-    com_position_m: np.ndarray
-    stats: list[dict[str, float]]
 
 
 def _encode(column: str, value: Any) -> Any:
@@ -139,6 +89,7 @@ def _session(row: sqlite3.Row) -> SessionRecord:
         name: json.loads(row[name]) if name in JSON_COLUMNS and row[name] is not None else row[name]
         for name in SESSION_COLUMNS
     }
+    values["state"] = SessionState(values["state"])
     return SessionRecord(**values)
 
 
@@ -232,11 +183,12 @@ class Storage:
         count = connection.execute("SELECT COUNT(*) FROM sessions").fetchone()[0]
         return [_session(row) for row in rows], count
 
-    def session_ids_in(self, states: tuple[str, ...]) -> list[str]:
+    def session_ids_in(self, states: Iterable[str]) -> list[str]:
         """Ids of the sessions in any of `states`."""
-        marks = ", ".join("?" for _ in states)
+        wanted = tuple(str(state) for state in states)
+        marks = ", ".join("?" for _ in wanted)
         rows = self._connection().execute(
-            f"SELECT id FROM sessions WHERE state IN ({marks})", states
+            f"SELECT id FROM sessions WHERE state IN ({marks})", wanted
         )
         return [row[0] for row in rows]
 

@@ -25,20 +25,16 @@ from typing import Any
 
 import numpy as np
 
+from exploration.builder import build_exploration, rig_body, simulated_exploration
+from exploration.loop import Exploration, StepRecord
+from exploration.parameters import BODY_FIELDS, ExplorationParameters
 from hardware.errors import RigError
-from server.assembly import (
-    apply_parameters,
-    build_exploration,
-    live_body_params,
-    make_rig_body,
-    robot_description,
-    wire_exploration,
-)
-from server.exploration import Exploration, StepRecord
 from server.frames import Frame, FrameBus
+from server.records import SessionRecord, StoredStep
 from server.rig import RigLease
-from server.schemas import SessionParameters
-from server.storage import SessionRecord, Storage, StoredStep
+from server.states import SessionState
+from server.storage import Storage
+from sim.description import RobotDescription
 from sim.errors import SimulationDiverged
 
 logger = logging.getLogger(__name__)
@@ -68,11 +64,11 @@ class Shutdown:
 class SetParameters:
     """Use these parameters from the next step on."""
 
-    parameters: SessionParameters
+    parameters: ExplorationParameters
 
 
 Command = Run | Hold | Stop | Shutdown | SetParameters
-Outcome = tuple[str, str]
+Outcome = tuple[SessionState, str]
 """(final state, message) a worker ends with."""
 
 
@@ -106,7 +102,7 @@ class SessionWorker(threading.Thread):
         storage: Storage,
         bus: FrameBus,
         on_end: Callable[[str, str, str], None],
-        uploaded_robot: bytes | None = None,
+        robot: RobotDescription | None = None,
         nice: int = 0,
         rig: RigLease | None = None,
     ) -> None:
@@ -115,11 +111,11 @@ class SessionWorker(threading.Thread):
         self._storage = storage
         self._bus = bus
         self._on_end = on_end
-        self._uploaded_robot = uploaded_robot
+        self._robot = robot
         self._nice = nice
         self._rig = rig
         self._commands: queue.SimpleQueue[Command] = queue.SimpleQueue()
-        self._parameters = SessionParameters.model_validate(session.parameters)
+        self._parameters = ExplorationParameters.model_validate(session.parameters)
         self._exploration: Exploration | None = None
 
     def send(self, command: Command) -> None:
@@ -128,29 +124,32 @@ class SessionWorker(threading.Thread):
 
     def run(self) -> None:
         """The thread's body: loop, then report the outcome once."""
-        outcome: Outcome = ("failed", "the worker ended unexpectedly")
+        outcome: Outcome = (SessionState.FAILED, "the worker ended unexpectedly")
         _lower_priority(self._nice)
         try:
             outcome = self._loop()
         except SimulationDiverged as error:
             outcome = (
-                "diverged",
+                SessionState.DIVERGED,
                 f"{error} The recorded steps are kept; try a smaller actuation_amplitude or a "
                 "new session with another seed",
             )
         except RigError as error:
             logger.warning("rig session %s failed: %s", self.session.id, error)
-            outcome = ("failed", self._rig_fault(error))
+            outcome = (SessionState.FAILED, self._rig_fault(error))
         except Exception as error:
             logger.exception("session %s failed", self.session.id)
-            outcome = ("failed", f"{type(error).__name__}: {error}; the recorded steps are kept")
+            outcome = (
+                SessionState.FAILED,
+                f"{type(error).__name__}: {error}; the recorded steps are kept",
+            )
         finally:
             try:
                 if self._exploration is not None:
                     self._exploration.body.close()
             finally:
                 if self._rig is not None:  # vented above: only now may another session drive it
-                    self._rig.release(outcome[1] if outcome[0] == "failed" else None)
+                    self._rig.release(outcome[1] if outcome[0] == SessionState.FAILED else None)
             self._on_end(self.session.id, *outcome)
 
     def _rig_fault(self, error: RigError) -> str:
@@ -171,19 +170,22 @@ class SessionWorker(threading.Thread):
                     case Hold():
                         running = False
                     case Stop():
-                        return "stopped", "stopped on request; the recorded steps are kept"
+                        return (
+                            SessionState.STOPPED,
+                            "stopped on request; the recorded steps are kept",
+                        )
                     case Shutdown():
-                        return "interrupted", "the server shut down; resume to continue"
+                        return SessionState.INTERRUPTED, "the server shut down; resume to continue"
                     case SetParameters(parameters):
                         self._parameters = parameters
                         if self._exploration is not None:
-                            apply_parameters(self._exploration, parameters)
+                            self._exploration.apply(parameters)
             if not running:
                 continue
             if self._exploration is None:
                 self._exploration = self._prepare()
             if self._exploration.steps_done >= self._parameters.steps:
-                return "finished", f"all {self._exploration.steps_done} steps done"
+                return SessionState.FINISHED, f"all {self._exploration.steps_done} steps done"
             self._record(self._exploration, self._exploration.step())
 
     def _pending(self, block: bool) -> list[Command]:
@@ -210,23 +212,23 @@ class SessionWorker(threading.Thread):
 
     def _build(self) -> Exploration:
         session, parameters = self.session, self._parameters
+        kind: Any = session.controller
         if self._rig is not None:
-            body = make_rig_body(self._rig.driver, parameters, self._rig.settings)
-            return wire_exploration(
-                body, session.controller, parameters, session.seed, session.pattern
+            settings = self._rig.settings
+            body = rig_body(
+                self._rig.driver, parameters, settings.rig_command_margin_s, settings.rig_settle_s
             )
-        description = robot_description(session.robot, self._uploaded_robot)
-        return build_exploration(
-            session.controller, description, parameters, session.seed, session.pattern
-        )
+            return build_exploration(body, kind, parameters, session.seed, session.pattern)
+        if self._robot is None:
+            raise RuntimeError(f"session {session.id} has no robot to simulate")
+        return simulated_exploration(self._robot, kind, parameters, session.seed, session.pattern)
 
     def _fast_forward(self, exploration: Exploration, controller_state: dict[str, Any]) -> None:
-        body: Any = exploration.body
         for stored in self._storage.steps(self.session.id):
-            body.params = body.params.replace(**stored.body_params)
+            exploration.apply(self._parameters.model_copy(update=stored.body_params))
             exploration.replay_step(stored.motors)
         exploration.controller.load_state_dict(controller_state)
-        apply_parameters(exploration, self._parameters)
+        exploration.apply(self._parameters)
 
     def _record(self, exploration: Exploration, record: StepRecord) -> None:
         stored = StoredStep(
@@ -237,7 +239,7 @@ class SessionWorker(threading.Thread):
             controller_input=record.controller_input,
             stats=record.stats,
             com_position_m=record.com_position_m,
-            body_params=live_body_params(exploration.body),
+            body_params={name: getattr(exploration.parameters, name) for name in BODY_FIELDS},
         )
         state = plain(exploration.controller.state_dict())
         self._storage.append_step(self.session.id, stored, state)

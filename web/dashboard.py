@@ -24,11 +24,11 @@ import viser.uplot
 
 from server.errors import ServiceError
 from server.frames import Frame
-from server.schemas import SessionCreate
-from server.sessions import TERMINAL, SessionManager
-from server.storage import SessionRecord, StoredStep
-from sim.robots import ROBOT_NAMES
-from web.patterns import PatternRow, pattern_rows
+from server.records import SessionRecord, StoredStep
+from server.schemas import PatternPublic, SessionCreate
+from server.sessions import SessionManager
+from server.states import TERMINAL
+from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 
 logger = logging.getLogger(__name__)
@@ -42,14 +42,13 @@ PLOT_STEPS = 300
 SLIDER_QUIET_S = 1.5
 """After a browser moved a slider, the viewer leaves its value alone this long (no flicker)."""
 REPLAY_CYCLES = 5
-MAX_PATTERN_ROWS = 12
 NO_SESSION = "(no session)"
 SERIES_COLOURS = ("#d9480f", "#1971c2", "#2f9e44", "#ae3ec9", "#f59f00", "#0c8599", "#e64980")
 
 
 @dataclass(frozen=True)
 class SliderSpec:
-    """A parameter slider: the `SessionParameters` field it sets and its range."""
+    """A parameter slider: the `ExplorationParameters` field it sets and its range."""
 
     field: ParameterName
     label: str
@@ -131,7 +130,8 @@ class Dashboard:
             self.playback = gui.add_dropdown("playback", PLAYBACK_MODES, initial_value="live")
             self.follow = gui.add_checkbox("follow robot", True)
         with gui.add_folder("new session", expand_by_default=False):
-            self.robot = gui.add_dropdown("robot", ROBOT_NAMES, initial_value=ROBOT_NAMES[0])
+            robots = tuple(self._manager.catalog.names())
+            self.robot = gui.add_dropdown("robot", robots, initial_value=robots[0])
             self.controller = gui.add_dropdown("controller", CONTROLLERS, initial_value="tipi")
             create = gui.add_button("create session", icon=viser.Icon.PLUS)
             create.on_click(lambda _: self._run(self._create))
@@ -252,7 +252,7 @@ class Dashboard:
             self.picker.value = wanted
         self._show_state(current)
         self._sync_sliders(current)
-        robots = (*ROBOT_NAMES, *self._manager.storage.robot_names())
+        robots = tuple(self._manager.catalog.names())
         if tuple(self.robot.options) != robots:
             self.robot.options = robots
 
@@ -303,7 +303,7 @@ class Dashboard:
         """A search for the patterns has begun (a new request waits for the next one)."""
         self._patterns_wanted = False
 
-    def show_patterns(self, patterns: list[PatternRow]) -> None:
+    def show_patterns(self, patterns: list[PatternPublic]) -> None:
         """Fill the patterns table, with one replay button per pattern."""
         self._set_text("patterns", self._patterns_text, patterns_markdown(patterns))
         shown = patterns[:MAX_PATTERN_ROWS]
@@ -319,32 +319,8 @@ class Dashboard:
                 button = self._server.gui.add_button(
                     f"replay {pattern.key}", hint=f"play it {REPLAY_CYCLES} cycles open-loop"
                 )
-                button.on_click(
-                    lambda _, p=pattern: self._replay(p.key, [list(r) for r in p.motor_prototype])
-                )
+                button.on_click(lambda _, p=pattern: self._replay(p.key, p.motor_prototype))
                 self._pattern_buttons.append(button)
-
-
-def find_patterns(manager: SessionManager, session_id: str) -> list[PatternRow]:
-    """The session's patterns, from its recorded steps."""
-    return pattern_rows(manager.storage.step_arrays(session_id))
-
-
-def patterns_markdown(patterns: list[PatternRow]) -> str:
-    """The patterns table: key, period, cycles, travel per cycle and sensor-motor MI."""
-    if not patterns:
-        return "No patterns yet (cycles of 3–11 steps repeated at least twice)."
-    rows = [
-        "| pattern | period | cycles | travel / cycle | MI |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    for p in patterns[:MAX_PATTERN_ROWS]:
-        travel = "–" if p.travel_per_cycle_m is None else f"{p.travel_per_cycle_m * 100:.2f} cm"
-        mi = "–" if p.sensor_motor_mi_nats is None else f"{p.sensor_motor_mi_nats:.2f} nats"
-        rows.append(f"| `{p.key}` | {p.period} | {p.total_cycles} | {travel} | {mi} |")
-    if len(patterns) > MAX_PATTERN_ROWS:
-        rows.append(f"\n{len(patterns) - MAX_PATTERN_ROWS} more: GET /sessions/{{id}}/patterns")
-    return "\n".join(rows)
 
 
 class PlotSet:

@@ -13,9 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
-from server.assembly import robot_description
-from sim.description import RobotDescription
-from sim.model import build_model
+from server.catalog import CatalogRobot
 from web.playback import Pose
 
 VOXEL_GAP = 0.06
@@ -69,10 +67,10 @@ class RobotLook:
         return int(self.voxel_cell.shape[0])
 
 
-def robot_look(description: RobotDescription) -> RobotLook:
+def robot_look(robot: CatalogRobot) -> RobotLook:
     """The look of a robot: its materials' colours, in the voxel order of its frames."""
-    model = build_model(description)
-    palette = np.array([m.colour_rgba[:3] for m in description.materials], dtype=np.float64)
+    model = robot.model
+    palette = np.array([m.colour_rgba[:3] for m in robot.description.materials], dtype=np.float64)
     return RobotLook(
         voxel_size_m=model.voxel_size_m,
         floor_height_m=-0.5 * model.voxel_size_m,
@@ -80,11 +78,6 @@ def robot_look(description: RobotDescription) -> RobotLook:
         voxel_cell=model.voxel_cell.copy(),
         voxel_initial_position_m=model.voxel_initial_position.copy(),
     )
-
-
-def session_look(robot: str, uploaded: bytes | None) -> RobotLook:
-    """The look of a session's robot, by name (built-in) or from its uploaded file."""
-    return robot_look(robot_description(robot, uploaded))
 
 
 def voxel_colours(look: RobotLook, motors: np.ndarray) -> np.ndarray:

@@ -28,12 +28,13 @@ import viser
 
 from server.errors import NotFound
 from server.frames import Frame, FrameBus
-from server.sessions import LIVE, SessionManager
-from server.storage import SessionRecord
-from web.dashboard import PLOT_STEPS, Dashboard, find_patterns
-from web.patterns import PatternRow
+from server.records import SessionRecord
+from server.schemas import PatternPublic
+from server.sessions import SessionManager
+from server.states import LIVE
+from web.dashboard import PLOT_STEPS, Dashboard
 from web.playback import Playback, Pose
-from web.scene import RobotLook, SessionScene, add_floor, session_look
+from web.scene import RobotLook, SessionScene, add_floor, robot_look
 
 logger = logging.getLogger(__name__)
 
@@ -63,7 +64,7 @@ class SessionView:
         self.shown_time_s: float | None = None
         self.patterns_at_step = -1
         self.patterns_at = -np.inf
-        self.pattern_search: Future[list[PatternRow]] | None = None
+        self.pattern_search: Future[list[PatternPublic]] | None = None
 
 
 class Viewer:
@@ -248,10 +249,9 @@ class Viewer:
         if record is None:
             self._gui().show_session(None, [])
             return
-        uploaded = self._manager.storage.robot_file(record.robot)
-        view = SessionView(self._running_server(), record, session_look(record.robot, uploaded))
-        count = self._manager.storage.step_count(record.id)
-        recent = self._manager.storage.steps(record.id, offset=max(0, count - PLOT_STEPS))
+        look = robot_look(self._manager.catalog.get(record.robot))
+        view = SessionView(self._running_server(), record, look)
+        recent = self._manager.recent_steps(record.id, PLOT_STEPS)
         self._gui().show_session(record, recent)
         latest = self._bus.latest(record.id)
         if latest is not None:
@@ -277,7 +277,7 @@ class Viewer:
             view.patterns_at = now
             gui.patterns_requested()
             if self._analysis is not None:
-                view.pattern_search = self._analysis.submit(find_patterns, self._manager, record.id)
+                view.pattern_search = self._analysis.submit(self._manager.patterns, record.id)
 
     def _render(self, wall_dt_s: float) -> None:
         view = self._view

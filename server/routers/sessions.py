@@ -9,24 +9,25 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Response, WebSocket, WebSocketDisconnect, status
 from fastapi.concurrency import run_in_threadpool
 
-from server import analysis
+from exploration.parameters import ExplorationParameters
+from server import session_analysis as analysis
 from server.dependencies import CHANGES, WITH_BODY, Authorised, Manager, errors
 from server.export import step_columns, to_csv, to_parquet
+from server.records import SessionRecord, StoredStep
+from server.routers.robots import channels_public
 from server.schemas import (
     AnalysisPublic,
-    Channel,
     ParametersUpdate,
     PatternsPublic,
     ReplayCreate,
     ReplaySource,
     SessionCreate,
-    SessionParameters,
     SessionPublic,
     SessionsPublic,
     StepPublic,
     StepsPublic,
 )
-from server.storage import SessionRecord, StoredStep
+from server.states import LIVE, SessionState
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -45,20 +46,15 @@ def session_public(record: SessionRecord) -> SessionPublic:
         controller=record.controller,  # type: ignore[arg-type]
         state=record.state,  # type: ignore[arg-type]
         message=record.message,
-        parameters=SessionParameters.model_validate(record.parameters),
+        parameters=ExplorationParameters.model_validate(record.parameters),
         seed=record.seed,
         steps_done=record.steps_done,
         created_at=record.created_at,
         updated_at=record.updated_at,
         replay_of=ReplaySource(**record.replay_of) if record.replay_of else None,
-        sensor_channels=[_channel(row) for row in record.sensor_channels],
-        motor_channels=[_channel(row) for row in record.motor_channels],
+        sensor_channels=channels_public(record.sensor_channels),
+        motor_channels=channels_public(record.motor_channels),
     )
-
-
-def _channel(row: list) -> Channel:
-    name, unit, low, high = row
-    return Channel(name=name, unit=unit, low=low, high=high)
 
 
 def step_public(step: StoredStep) -> StepPublic:
@@ -197,11 +193,7 @@ def export_parquet(session_id: str, manager: Manager) -> Response:
 @router.get("/{session_id}/patterns", responses=errors(404))
 def list_patterns(session_id: str, manager: Manager) -> PatternsPublic:
     """The periodic motor patterns found so far (cycles of 3–11 steps repeated twice or more)."""
-    record = manager.get(session_id)
-    steps = manager.storage.step_arrays(session_id)
-    found = [
-        analysis.pattern_public(p, steps, record.start_com_m) for p in analysis.patterns(steps)
-    ]
+    found = manager.patterns(session_id)
     return PatternsPublic(data=found, count=len(found))
 
 
@@ -255,7 +247,7 @@ async def stream(websocket: WebSocket, session_id: str, voxels: bool = False) ->
             if loop.time() - checked_at > STREAM_STATE_CHECK_S:
                 checked_at = loop.time()
                 record = await run_in_threadpool(manager.storage.session, session_id)
-                if record is None or record.state not in ("created", "queued", "running", "paused"):
+                if record is None or record.state not in {SessionState.CREATED, *LIVE}:
                     for frame in subscription.wait(0):
                         await websocket.send_json(frame.to_json(voxels))
                     await websocket.close(code=1000, reason="the session is not running")

@@ -8,7 +8,7 @@ import numpy as np
 from controller.baselines import SineController, SineParams
 from controller.noise import ColouredUniformNoise, NoiseParams, NoisyController
 from controller.tipi import TipiController, TipiParams
-from server.exploration import Exploration, SensorScaling, StepRecord
+from exploration.loop import Exploration, SensorScaling, StepRecord
 from sim.body import BodyParams, SimBody
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from starlette.websockets import WebSocketDisconnect
 
-from server import assembly
+from exploration import builder
 from sim.errors import SimulationDiverged
 from sim.robots import load_robot
 from tests.server.conftest import all_steps, create, wait_state
@@ -195,14 +195,19 @@ class DivergingBody:
 
 
 def test_a_diverging_simulation_ends_only_its_own_session(client, monkeypatch):
-    real_make_body = assembly.make_body
+    real_sim_body = builder.sim_body
+
+    def diverging_sim_body(*args):
+        body, update = real_sim_body(*args)
+        return DivergingBody(body), update
+
     healthy = create(client, controller="sine", parameters={"steps": 8})
-    monkeypatch.setattr(assembly, "make_body", lambda *a: DivergingBody(real_make_body(*a)))
+    monkeypatch.setattr(builder, "sim_body", diverging_sim_body)
     doomed = create(client, controller="sine", parameters={"steps": 8})
     client.post(f"/sessions/{doomed['id']}/start")
 
     ended = wait_state(client, doomed["id"], "diverged", "failed")
-    monkeypatch.setattr(assembly, "make_body", real_make_body)
+    monkeypatch.setattr(builder, "sim_body", real_sim_body)
     client.post(f"/sessions/{healthy['id']}/start")
 
     assert ended["state"] == "diverged"

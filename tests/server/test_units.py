@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from server import analysis
+from server import session_analysis as analysis
 from server.cli import build_parser
 from server.frames import Frame, FrameBus
 from server.settings import Settings

@@ -20,6 +20,7 @@ import uvicorn
 from server.app import create_app
 from server.settings import Settings
 from web.viewer import Viewer
+from web.wiring import start_viewer
 
 STARTUP_TIMEOUT_S = 30.0
 
@@ -38,7 +39,7 @@ class LiveService:
         if "viewer_port" in Settings.model_fields:
             settings.setdefault("viewer_port", 0)  # a lifespan-started viewer: any free port
         self.settings = Settings(data_dir=data_dir, port=free_port(), **settings)
-        self.app = create_app(self.settings)
+        self.app = create_app(self.settings, viewer=start_viewer)
         config = uvicorn.Config(
             self.app, host="127.0.0.1", port=self.settings.port, log_level="warning"
         )

@@ -8,9 +8,9 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
+from server.routers.landing import landing_html, router
 from server.storage import StepArrays
 from sim.robots import ROBOT_NAMES, load_robot
-from web.landing import landing_html, router
 from web.patterns import pattern_rows
 from web.scene import ACTUATION_TINT, SWELL_RGB, robot_look, voxel_colours
 

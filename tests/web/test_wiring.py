@@ -11,10 +11,11 @@ import pytest
 
 from server.frames import FrameBus
 from server.schemas import SessionCreate
+from server.serve import ready_session
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import Storage
-from server.viewer_wiring import ready_session, start_viewer, stop_viewer
+from web.wiring import start_viewer, stop_viewer
 
 
 @pytest.fixture

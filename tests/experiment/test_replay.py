@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from server.replay import (
+from experiment.replay import (
     Replay,
     ReplaySettings,
     body_axis,
@@ -15,7 +15,7 @@ from server.replay import (
     replay_pattern,
 )
 from sim.body import BodyParams, SimBody
-from tests.analysis.conftest import QUICK_REPLAY, WAVE
+from tests.experiment.conftest import QUICK_REPLAY, WAVE
 
 MM = 1e-3
 

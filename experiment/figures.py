@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from server.run_analysis import RunAnalysis
+from experiment.run_analysis import RunAnalysis
 
 DPI = 80
 """Resolution of every figure; with the sizes below each PNG stays well under 200 KB."""

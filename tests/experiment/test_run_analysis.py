@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from server.replay import Replay, ReplayInformation
-from server.run_analysis import PatternResult, analyse_runs, information_vs_travel
-from tests.analysis.conftest import QUICK_REPLAY, motor_run, wave_run_motors
+from experiment.replay import Replay, ReplayInformation
+from experiment.run_analysis import PatternResult, analyse_runs, information_vs_travel
+from tests.experiment.conftest import QUICK_REPLAY, motor_run, wave_run_motors
 
 
 @pytest.fixture(scope="module")

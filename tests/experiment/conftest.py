@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from server.replay import ReplaySettings
-from server.runs import RunRecord
+from experiment.replay import ReplaySettings
+from experiment.runs import RunRecord
 
 WAVE = np.array([[1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
 """Rear, then middle, then front cell swollen: a travelling wave along +x."""

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 from scipy.special import digamma
 
-from controller.errors import ControllerError
+from analysis.errors import AnalysisError
 
 KSG_NEIGHBOURS = 4
 """Default k of `ksg_mi` (JIDT's default; 3–4 is the usual range)."""
@@ -55,7 +55,7 @@ Estimator = Callable[[NDArray[np.float64], NDArray[np.float64]], float]
 """An MI estimator ``f(x, y) -> nats`` on arrays in the step layout of this module."""
 
 
-class InformationInputError(ControllerError):
+class InformationInputError(AnalysisError):
     """An input of an information estimator has the wrong shape, size or values."""
 
 

@@ -12,27 +12,15 @@ reads O(1). Everything recorded keeps the physical values.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from controller.protocol import Controller
-
-Channel = tuple[str, str, float, float]
-
-
-class Body(Protocol):
-    """The body contract (simulated body and lab rig)."""
-
-    sensor_channels: tuple[Channel, ...]
-    motor_channels: tuple[Channel, ...]
-
-    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]: ...
-
-    def step(self, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]: ...
-
-    def close(self) -> None: ...
+from exploration.body import Body, Channel
+from exploration.parameters import ExplorationParameters
 
 
 @dataclass(frozen=True)
@@ -44,14 +32,19 @@ class SensorScaling:
         strain_scale: scale of dimensionless channels (strain, bend).
     """
 
-    acceleration_scale_g: float = 0.05
-    strain_scale: float = 0.05
+    acceleration_scale_g: float
+    strain_scale: float
 
     def __post_init__(self) -> None:
         for name in ("acceleration_scale_g", "strain_scale"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+
+    @classmethod
+    def of(cls, parameters: ExplorationParameters) -> SensorScaling:
+        """The scaling `parameters` ask for."""
+        return cls(parameters.acceleration_scale_g, parameters.strain_scale)
 
     def replace(self, **changes: Any) -> SensorScaling:
         """A validated copy with some scales changed."""
@@ -110,10 +103,23 @@ class StepRecord:
 
 
 class Exploration:
-    """A body driven by a controller, one control step at a time."""
+    """A body driven by a controller, one control step at a time.
+
+    Args:
+        body: the body (simulated or the rig).
+        controller: the controller, sized for the body's channels.
+        scaling: what the controller sees of the sensors.
+        updaters: each part's updater (`exploration.builder`), called by `apply`.
+        parameters: the parameters the parts were built with (`apply` replaces them).
+    """
 
     def __init__(
-        self, body: Body, controller: Controller, scaling: SensorScaling | None = None
+        self,
+        body: Body,
+        controller: Controller,
+        scaling: SensorScaling | None = None,
+        updaters: Sequence[Callable[[ExplorationParameters], None]] = (),
+        parameters: ExplorationParameters | None = None,
     ) -> None:
         if controller.n_sensors != len(body.sensor_channels):
             raise ValueError(
@@ -127,11 +133,20 @@ class Exploration:
             )
         self.body = body
         self.controller = controller
-        self.scaling = scaling or SensorScaling()
+        self.parameters = parameters or ExplorationParameters()
+        self.scaling = scaling or SensorScaling.of(self.parameters)
+        self._updaters = tuple(updaters)
         self.steps_done = 0
         self.sensors = np.zeros(len(body.sensor_channels))
         self.rest_sensors = np.zeros(len(body.sensor_channels))
         self.start_info: dict[str, Any] = {}
+
+    def apply(self, parameters: ExplorationParameters) -> None:
+        """Make body, scaling and controller follow `parameters` from the next step on."""
+        for update in self._updaters:
+            update(parameters)
+        self.scaling = SensorScaling.of(parameters)
+        self.parameters = parameters
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Reset body and controller; the body's first reading becomes the rest reference."""

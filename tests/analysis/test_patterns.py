@@ -9,8 +9,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from controller.errors import ControllerError
-from controller.patterns import (
+from analysis.errors import AnalysisError
+from analysis.patterns import (
     PatternInputError,
     canonical_rotation,
     find_patterns,
@@ -354,5 +354,5 @@ def test_pattern_surrogates_of_a_random_run_are_at_chance():
 def test_bad_input_raises_a_clear_error(call, message):
     with pytest.raises(PatternInputError, match=message) as caught:
         call()
-    assert isinstance(caught.value, ControllerError)
+    assert isinstance(caught.value, AnalysisError)
     assert isinstance(caught.value, ValueError)

@@ -1,8 +1,8 @@
 """The paper's analysis of recorded explorations: patterns, chance level, travel, information.
 
-For each run (`specs/analysis.md` §C): the periodic motor patterns (`controller.patterns`),
+For each run (`specs/analysis.md` §C): the periodic motor patterns (`analysis.patterns`),
 their count against shuffled and Markov surrogates, each pattern's travel distance by open-loop
-replay (`server.replay`) and the sensor-motor MI of those replays at equal step counts. Replays
+replay (`experiment.replay`) and the sensor-motor MI of those replays at equal step counts. Replays
 are independent jobs; pass `mapper` (e.g. a process pool's `map`) to spread them over cores.
 
     analyses = analyse_runs([record], ReplaySettings(), mapper=pool.map)
@@ -18,15 +18,15 @@ from typing import Any
 import numpy as np
 from scipy.stats import spearmanr
 
-from controller.patterns import Pattern, find_patterns, pattern_surrogates
-from server.replay import (
+from analysis.patterns import Pattern, find_patterns, pattern_surrogates
+from experiment.replay import (
     Replay,
     ReplayInformation,
     ReplaySettings,
     replay_information,
     replay_pattern,
 )
-from server.runs import RunRecord
+from experiment.runs import RunRecord
 
 TRAVEL_THRESHOLD_M_PER_CYCLE = 1e-4
 """A pattern travels if its mean replay distance exceeds this (0.1 mm per cycle, a fifth of the

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
+from experiment.runs import read_run, write_run
 from server.cli import main
-from server.runs import read_run, write_run
-from tests.analysis.conftest import WAVE, motor_run
+from tests.experiment.conftest import WAVE, motor_run
 
 TINY = ["--steps", "22", "--interval", "0.1"]
 QUICK_REPLAY_ARGS = [

@@ -14,15 +14,14 @@ import argparse
 import math
 import sys
 import time
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from server.exploration import StepRecord
-from server.explore import ExploreSettings
-from server.replay import ReplaySettings
+from experiment.explore import ExploreSettings
+from experiment.replay import ReplaySettings
+from exploration.loop import StepRecord
 
 PROGRESS_WIDTH = 30
 """Characters of the progress bar."""
@@ -31,11 +30,14 @@ REPLAY_INTERVAL_S = 0.5
 """Default control interval of the replays: the crawl is quasi-static, so a 0.5 s step moves
 the inchworm as far per cycle as a 2 s step (checked in every report), in a quarter of the time."""
 
-# (option, ExploreSettings field, type, help); defaults come from ExploreSettings.
+# (option, ExplorationParameters field, type, help); the defaults are the parameters' own.
 EXPLORE_OPTIONS: tuple[tuple[str, str, type, str], ...] = (
     ("--steps", "steps", int, "control steps"),
     ("--interval", "control_interval_s", float, "control interval (s)"),
     ("--amplitude", "actuation_amplitude", float, "rest-size change at |motor| = 1"),
+    ("--reduction", "sensor_reduction", str, "sensor vector of a step: mean or last sample"),
+    ("--jitter", "initial_jitter_m", float, "s.d. of the voxel displacement at reset (m)"),
+    ("--tipi-tau", "tipi_tau", int, "TiPI time window (steps)"),
     ("--eps-c", "eps_c", float, "TiPI controller learning rate (also --epsC)"),
     ("--eps-a", "eps_a", float, "TiPI model learning rate (also --epsA)"),
     ("--sense", "sense", float, "TiPI sensitivity (anti-Hebbian factor)"),
@@ -48,6 +50,7 @@ EXPLORE_OPTIONS: tuple[tuple[str, str, type, str], ...] = (
     ("--initial-rotation", "initial_rotation", float, "initial ring gain strain -> next cell"),
 )
 ALIASES = {"--eps-c": ("--epsC",), "--eps-a": ("--epsA",)}
+ROBOT_HELP = "a built-in robot (inchworm, legged, non-bio-inspired) or a VoxCAD .vxa/.vxc file"
 
 
 def add_commands(commands: Any) -> None:
@@ -55,8 +58,8 @@ def add_commands(commands: Any) -> None:
     explore_cmd = commands.add_parser(
         "explore", help="run one TiPI exploration on the simulator into a run directory"
     )
-    explore_cmd.add_argument("--robot", default=ExploreSettings.robot, help="built-in robot")
-    explore_cmd.add_argument("--seed", type=int, default=ExploreSettings.seed)
+    explore_cmd.add_argument("--robot", default=_default("robot"), help=ROBOT_HELP)
+    explore_cmd.add_argument("--seed", type=int, default=_default("seed"))
     explore_cmd.add_argument("--out", type=Path, help="run directory (default runs/ROBOT-seedN)")
     _add_explore_options(explore_cmd)
     explore_cmd.set_defaults(run=explore)
@@ -72,7 +75,7 @@ def add_commands(commands: Any) -> None:
     reproduce_cmd = commands.add_parser(
         "reproduce", help="the paper's experiment: explorations over seeds, analysis, report"
     )
-    reproduce_cmd.add_argument("--robot", default=ExploreSettings.robot, help="built-in robot")
+    reproduce_cmd.add_argument("--robot", default=_default("robot"), help=ROBOT_HELP)
     reproduce_cmd.add_argument("--seeds", type=int, default=5, help="seeds 1..N")
     reproduce_cmd.add_argument("--out", type=Path, help="output folder (default reproduce-ROBOT)")
     _add_explore_options(reproduce_cmd)
@@ -82,7 +85,7 @@ def add_commands(commands: Any) -> None:
 
 def _add_explore_options(parser: argparse.ArgumentParser) -> None:
     for option, name, kind, text in EXPLORE_OPTIONS:
-        default = next(f.default for f in fields(ExploreSettings) if f.name == name)
+        default = _default(name)
         parser.add_argument(
             option,
             *ALIASES.get(option, ()),
@@ -106,6 +109,11 @@ def _add_replay_options(parser: argparse.ArgumentParser) -> None:
         help=f"control interval of the replays (s, default {REPLAY_INTERVAL_S})",
     )
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+
+
+def _default(name: str) -> Any:
+    """The default of a setting: `ExploreSettings`' own, i.e. `ExplorationParameters`'."""
+    return ExploreSettings.model_fields[name].default
 
 
 def _finite(kind: type) -> Any:
@@ -174,8 +182,8 @@ def _guarded(command: Any) -> Any:
 @_guarded
 def explore(args: argparse.Namespace) -> int:
     """Run one exploration and write its run directory."""
-    from server.explore import run_exploration
-    from server.runs import write_run
+    from experiment.explore import run_exploration
+    from experiment.runs import write_run
 
     settings = _explore_settings(args, args.seed)
     out = args.out or Path("runs") / f"{settings.robot}-seed{settings.seed}"
@@ -189,8 +197,8 @@ def explore(args: argparse.Namespace) -> int:
 @_guarded
 def analyse(args: argparse.Namespace) -> int:
     """Analyse a run directory: figures and report."""
-    from server.reproduce import analyse_run_dir
-    from server.runs import read_run
+    from experiment.reproduce import analyse_run_dir
+    from experiment.runs import read_run
 
     run = read_run(args.run_dir)
     settings = ExploreSettings.from_dict(run.params)
@@ -203,7 +211,7 @@ def analyse(args: argparse.Namespace) -> int:
 @_guarded
 def reproduce_command(args: argparse.Namespace) -> int:
     """The paper's experiment over seeds 1..N."""
-    from server.reproduce import reproduce
+    from experiment.reproduce import reproduce
 
     if args.seeds < 1:
         raise ValueError(f"--seeds must be at least 1, got {args.seeds}")

@@ -1,15 +1,6 @@
-"""Glue between the service and the browser viewer (`web/`): start it in the lifespan, and
-`voxplore serve` with an inchworm exploration ready to start.
+"""`voxplore serve`: the service on uvicorn with an exploration ready to start.
 
-In `create_app`'s lifespan, after `manager.start()`:
-
-    app.state.viewer = start_viewer(manager, settings)      # prints the viewer's URL
-    ...
-    finally:
-        stop_viewer(app.state.viewer)                       # before manager.close()
-
-and `app.include_router(web.landing.router)` for the landing page (`GET /`). In `voxplore
-serve`, `run_service(app, settings)` replaces `uvicorn.run(...)`.
+run_service(create_app(settings, viewer=start_viewer), settings)   # until Ctrl-C
 """
 
 from __future__ import annotations
@@ -19,34 +10,13 @@ import time
 
 from fastapi import FastAPI
 
+from server.records import SessionRecord
 from server.schemas import SessionCreate
 from server.sessions import LIVE, SessionManager
 from server.settings import Settings
-from server.storage import SessionRecord
-from web.viewer import Viewer
 
-DEFAULT_VIEWER_PORT = 8080
 READY_ROBOT = "inchworm"
 STARTUP_TIMEOUT_S = 120.0
-
-
-def viewer_port(settings: Settings) -> int:
-    """The port to ask viser for: `settings.viewer_port` where the settings have one."""
-    return int(getattr(settings, "viewer_port", DEFAULT_VIEWER_PORT))
-
-
-def start_viewer(manager: SessionManager, settings: Settings, announce: bool = True) -> Viewer:
-    """Start the viewer on the service's interface; print where it is."""
-    viewer = Viewer(manager, manager.bus, host=settings.host, port=viewer_port(settings)).start()
-    if announce:
-        print(f"voxplore viewer on {viewer.url}", flush=True)
-    return viewer
-
-
-def stop_viewer(viewer: Viewer | None) -> None:
-    """Stop the viewer (first on shutdown: it reads the bus the workers publish to)."""
-    if viewer is not None:
-        viewer.stop()
 
 
 def ready_session(manager: SessionManager, robot: str = READY_ROBOT) -> SessionRecord:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from server.explore import ExploreSettings
-from server.runs import STEPS_FILE, RunDirError, read_run, write_run
-from tests.analysis.conftest import motor_run
+from experiment.explore import ExploreSettings
+from experiment.runs import STEPS_FILE, RunDirError, read_run, write_run
+from tests.experiment.conftest import motor_run
 
 
 def test_a_run_directory_round_trips(tmp_path):
@@ -70,8 +70,8 @@ def test_bad_explore_settings_are_refused_before_running(change, message):
 
 
 def test_the_initial_controller_feeds_each_cells_strain_to_that_cell():
-    from server.exploration import initial_controller_matrix
-    from server.explore import build_exploration
+    from experiment.explore import build_exploration
+    from exploration.loop import initial_controller_matrix
 
     body = build_exploration(ExploreSettings(steps=1)).body
     n_sensors, n_motors = len(body.sensor_channels), len(body.motor_channels)
@@ -83,7 +83,7 @@ def test_the_initial_controller_feeds_each_cells_strain_to_that_cell():
 
 
 def test_the_ring_coupling_excites_the_next_cell_and_inhibits_the_previous():
-    from server.exploration import initial_controller_matrix
+    from exploration.loop import initial_controller_matrix
 
     ring = initial_controller_matrix(6, 3, 0.0, 1.0)[:, 3:]  # motor x strain
     np.testing.assert_array_equal(ring, [[0, -1, 1], [1, 0, -1], [-1, 1, 0]])
@@ -94,7 +94,7 @@ def test_the_ring_coupling_excites_the_next_cell_and_inhibits_the_previous():
 
 def test_tipi_from_the_ring_start_crawls_and_from_the_identity_start_holds():
     """The finding of docs/reproduce.md, at 0.5 s steps (the crawl is quasi-static)."""
-    from server.explore import run_exploration
+    from experiment.explore import run_exploration
 
     def travel_mm(rotation):
         settings = ExploreSettings(

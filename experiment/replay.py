@@ -25,13 +25,14 @@ from functools import partial
 
 import numpy as np
 
-from controller.information import (
+from analysis.information import (
     discrete_continuous_mi,
     discrete_entropy,
     nats_to_bits,
     surrogate_test,
 )
-from controller.patterns import symbolise
+from analysis.patterns import symbolise
+from exploration.robots import load_robot
 from sim.body import BodyParams, SimBody
 
 SAMPLES_PER_STEP_FOR_MI = 10
@@ -135,7 +136,7 @@ def replay_pattern(
     cycle = np.clip(np.asarray(cycle, dtype=np.float64), -1.0, 1.0)
     if cycle.ndim != 2 or len(cycle) == 0:
         raise ValueError(f"cycle has shape {cycle.shape}; pass (period, n_motors)")
-    body = SimBody(robot, settings.body_params())
+    body = SimBody(load_robot(robot), settings.body_params())
     try:
         _, info = body.reset(seed=seed)
         rest_x = info["voxel_position_m"][:, 0].copy()

@@ -36,7 +36,7 @@ class RunRecord:
     """One exploration: its settings and its per-step series.
 
     Attributes:
-        params: JSON-able settings of the run (see `server.explore.ExploreSettings.as_dict`),
+        params: JSON-able settings of the run (see `experiment.explore.ExploreSettings.as_dict`),
             plus what the run learnt about itself (wall time, channel names).
         step: (n_steps,) 1-based step numbers.
         time_s: (n_steps,) body time at the end of each step (s).

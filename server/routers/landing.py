@@ -1,6 +1,6 @@
 """The service's landing page (`GET /`): links to the 3-D viewer and to the API docs.
 
-app.include_router(web.landing.router)      # reads `app.state.viewer` (a `Viewer`) if set
+app.include_router(landing.router)      # reads `app.state.viewer` (a running viewer) if set
 """
 
 from __future__ import annotations

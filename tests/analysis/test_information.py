@@ -13,8 +13,8 @@ import pytest
 from scipy import integrate, linalg, signal, stats
 from scipy.special import digamma
 
-from controller.errors import ControllerError
-from controller.information import (
+from analysis.errors import AnalysisError
+from analysis.information import (
     InformationInputError,
     discrete_conditional_mi,
     discrete_continuous_mi,
@@ -469,5 +469,5 @@ CURVE = LINE**2
 def test_bad_input_raises_a_clear_error(call, message):
     with pytest.raises(InformationInputError, match=message) as caught:
         call()
-    assert isinstance(caught.value, ControllerError)
+    assert isinstance(caught.value, AnalysisError)
     assert isinstance(caught.value, ValueError)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controller.errors import ControllerError
+from analysis.errors import AnalysisError
 
 MIN_PERIOD = 3
 """Shortest cycle reported, in steps (periods 1 and 2 are holds and alternations)."""
@@ -38,7 +38,7 @@ MIN_CYCLES = 2
 """A pattern must be repeated at least this many times in a row."""
 
 
-class PatternInputError(ControllerError):
+class PatternInputError(AnalysisError):
     """The motor commands or the search parameters of a pattern search are invalid."""
 
 

@@ -26,17 +26,17 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from server import figures
-from server.explore import ExploreSettings, run_exploration
-from server.replay import ReplaySettings, replay_pattern
-from server.run_analysis import (
+from experiment import figures
+from experiment.explore import ExploreSettings, run_exploration
+from experiment.replay import ReplaySettings, replay_pattern
+from experiment.run_analysis import (
     TRAVEL_THRESHOLD_M_PER_CYCLE,
     Mapper,
     RunAnalysis,
     analyse_runs,
     information_vs_travel,
 )
-from server.runs import read_run, write_run
+from experiment.runs import read_run, write_run
 
 REPORT_JSON = "report.json"
 REPORT_MARKDOWN = "report.md"

@@ -1,0 +1,123 @@
+"""One recorded TiPI exploration on the simulator: settings in, `RunRecord` out.
+
+What `voxplore explore` and `voxplore reproduce` run::
+
+    settings = ExploreSettings(robot="inchworm", steps=200, seed=1)
+    record = run_exploration(settings, progress=print_progress)
+
+The defaults are `ExplorationParameters`' (the service's too): the settings chosen for the
+paper's experiment in 200 slow (2 s) steps.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from experiment.runs import RunRecord
+from exploration.builder import check_parameters, simulated_exploration
+from exploration.loop import Exploration, StepRecord
+from exploration.parameters import ExplorationParameters
+from exploration.robots import VOXCAD_SUFFIXES, load_robot
+from sim.robots import ROBOT_NAMES
+
+Progress = Callable[[StepRecord, int, np.ndarray], None]
+"""Called after each step with the step's record, the number of steps asked for and the centre
+of mass at reset (m)."""
+
+
+class ExploreSettings(ExplorationParameters):
+    """Everything that defines one recorded exploration: the robot, the seed and the
+    exploration's parameters (`ExplorationParameters`, whose defaults are the service's too).
+
+    Attributes:
+        robot: a built-in robot name, or the path of a VoxCAD .vxa/.vxc file.
+        seed: seed of the sensor noise and of the body's initial jitter.
+    """
+
+    robot: str = "inchworm"
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 1
+
+    @field_validator("robot")
+    @classmethod
+    def _known_robot(cls, robot: str) -> str:
+        if robot not in ROBOT_NAMES and Path(robot).suffix.lower() not in VOXCAD_SUFFIXES:
+            raise ValueError(
+                f"unknown robot {robot!r}; the built-in robots are {', '.join(ROBOT_NAMES)}, "
+                "or give the path of a VoxCAD .vxa/.vxc file"
+            )
+        return robot
+
+    @model_validator(mode="after")
+    def _parts_accept(self) -> ExploreSettings:
+        check_parameters(self.parameters)  # refused before anything runs
+        return self
+
+    @property
+    def parameters(self) -> ExplorationParameters:
+        """The exploration's parameters alone."""
+        return ExplorationParameters(**self.model_dump(exclude={"robot", "seed"}))
+
+    def replace(self, **changes: Any) -> ExploreSettings:
+        """A validated copy with some settings changed."""
+        return ExploreSettings(**(self.model_dump() | changes))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The settings as plain values (what `params.json` holds)."""
+        return self.model_dump()
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> ExploreSettings:
+        """Settings from `as_dict` output; unknown keys are ignored."""
+        return cls(**{name: value for name, value in values.items() if name in cls.model_fields})
+
+
+def build_exploration(settings: ExploreSettings) -> Exploration:
+    """A simulated body and a noisy TiPI controller wired together (not yet reset)."""
+    return simulated_exploration(
+        load_robot(settings.robot), "tipi", settings.parameters, settings.seed
+    )
+
+
+def reset_exploration(exploration: Exploration, settings: ExploreSettings) -> None:
+    """Reset body, noise and controller (to its initial C)."""
+    exploration.reset(seed=settings.seed)
+
+
+def run_exploration(settings: ExploreSettings, progress: Progress | None = None) -> RunRecord:
+    """Run one exploration from rest and return everything it recorded."""
+    exploration = build_exploration(settings)
+    started = time.perf_counter()
+    reset_exploration(exploration, settings)
+    start_com = np.asarray(exploration.start_info["com_position_m"], dtype=np.float64)
+    records = []
+    try:
+        for _ in range(settings.steps):
+            record = exploration.step()
+            records.append(record)
+            if progress is not None:
+                progress(record, settings.steps, start_com)
+    finally:
+        exploration.body.close()
+    params = settings.as_dict() | {
+        "wall_time_s": time.perf_counter() - started,
+        "sensor_channels": [name for name, *_ in exploration.body.sensor_channels],
+        "motor_channels": [name for name, *_ in exploration.body.motor_channels],
+    }
+    stat_names = sorted(records[0].stats)
+    return RunRecord(
+        params=params,
+        step=np.array([r.step for r in records], dtype=np.int64),
+        time_s=np.array([r.time_s for r in records]),
+        motors=np.array([r.motors for r in records]),
+        sensors=np.array([r.sensors for r in records]),
+        controller_input=np.array([r.controller_input for r in records]),
+        com_position_m=np.array([r.com_position_m for r in records]),
+        stats={name: np.array([r.stats[name] for r in records]) for name in stat_names},
+        start_com_position_m=start_com,
+    )

@@ -1,0 +1,110 @@
+"""The one parameter set of an exploration, with the one set of defaults.
+
+The service (`POST /sessions`, `PATCH .../parameters`), the viewer's sliders and the batch
+pipeline (`voxplore explore`, `reproduce`) all read `ExplorationParameters`; nothing else holds a
+default. Ranges are the body's and the controllers' own, so a value the service accepts is one the
+loop can run (`exploration.builder.check_parameters` builds every part to make sure).
+
+    parameters = ExplorationParameters(eps_c=5.0)
+    parameters.model_copy(update={"noise": 0.05})     # a changed copy (validate it again)
+
+The TiPI learning rates are sized for 200 slow (2 s) steps; `docs/reproduce.md` says why they
+differ from the lpzrobots defaults (eps_c 0.1, eps_a 0.05).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Steps = Annotated[int, Field(ge=1, le=1_000_000, description="control steps to run")]
+ControlInterval = Annotated[
+    float, Field(ge=0.01, le=10.0, description="body time per control step (s)")
+]
+Amplitude = Annotated[
+    float, Field(ge=0.0, lt=1.0, description="cell rest-size change at |motor| = 1 (fraction)")
+]
+Reduction = Annotated[
+    Literal["mean", "last"], Field(description="sensor vector of a step: mean or last sample")
+]
+Jitter = Annotated[
+    float, Field(ge=0.0, le=0.01, description="s.d. of the seeded voxel displacement at reset (m)")
+]
+NoiseStrength = Annotated[float, Field(ge=0.0, le=10.0, description="sensor noise strength")]
+NoiseTau = Annotated[float, Field(gt=0.0, le=1.0, description="noise colour (1 = white)")]
+Rate = Annotated[float, Field(ge=0.0, le=100.0, description="learning rate")]
+Factor = Annotated[float, Field(ge=0.0, le=100.0)]
+TipiWindow = Annotated[int, Field(ge=2, le=19, description="TiPI time window (steps)")]
+UnitInterval = Annotated[float, Field(ge=0.0, le=1.0)]
+Period = Annotated[float, Field(ge=2.0, le=10_000.0, description="steps per sine cycle")]
+PhaseLag = Annotated[float, Field(ge=-1.0, le=1.0, description="lag between motors (cycles)")]
+HoldSteps = Annotated[int, Field(ge=1, le=10_000, description="steps each random command holds")]
+Scale = Annotated[float, Field(gt=0.0, le=1000.0, description="sensor scale seen as 1 by TiPI")]
+Coupling = Annotated[
+    float,
+    Field(ge=-10.0, le=10.0, description="initial TiPI gain, used when the controller starts"),
+]
+
+
+class ExplorationParameters(BaseModel):
+    """Every parameter of an exploration, with its default.
+
+    Attributes:
+        steps: control steps to run.
+        control_interval_s: body time per control step (s).
+        actuation_amplitude: cell rest-size change at |motor| = 1.
+        sensor_reduction: how a step's sensor samples become its sensor vector.
+        initial_jitter_m: s.d. of the seeded voxel displacement at reset (m).
+        noise: strength of the coloured uniform noise on the scaled sensors.
+        noise_tau: colour of that noise (1 = white).
+        eps_c: TiPI controller learning rate (effective step eps_c / 100 at tau = 2).
+        eps_a: TiPI forward-model learning rate.
+        sense: TiPI factor on the anti-Hebbian term (1 = the exact gradient).
+        damping: TiPI cubic pull of C to 1.2·I (TiPI's own default, tipi.md §4).
+        tipi_tau: TiPI time window (steps).
+        sine_amplitude, sine_period_steps, sine_phase_lag: the sine baseline.
+        babbling_amplitude, babbling_hold_steps: the random-babbling baseline.
+        acceleration_scale_g: what 1 unit of controller input is in g.
+        strain_scale: what 1 unit of controller input is in strain.
+        initial_feedback: initial C: each cell's own strain to its motor with this gain.
+        initial_rotation: initial C also couples the cells in a ring (cell i's strain excites
+            the next cell's motor, inhibits the previous one's) with this gain; see
+            `exploration.loop.initial_controller_matrix`.
+    """
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    steps: Steps = 200
+    control_interval_s: ControlInterval = 2.0
+    actuation_amplitude: Amplitude = 0.2
+    sensor_reduction: Reduction = "mean"
+    initial_jitter_m: Jitter = 0.0
+    noise: NoiseStrength = 0.1
+    noise_tau: NoiseTau = 0.1
+    eps_c: Rate = 10.0
+    eps_a: Rate = 0.2
+    sense: Factor = 1.0
+    damping: Factor = 1e-5
+    tipi_tau: TipiWindow = 2
+    sine_amplitude: UnitInterval = 1.0
+    sine_period_steps: Period = 8.0
+    sine_phase_lag: PhaseLag = 0.25
+    babbling_amplitude: UnitInterval = 1.0
+    babbling_hold_steps: HoldSteps = 1
+    acceleration_scale_g: Scale = 0.05
+    strain_scale: Scale = 0.15
+    initial_feedback: Coupling = 1.0
+    initial_rotation: Coupling = 1.0
+
+
+START_ONLY: tuple[str, ...] = ("initial_jitter_m", "initial_feedback", "initial_rotation")
+"""Parameters used only when a run starts (reset, initial C): they cannot change while it runs."""
+
+BODY_FIELDS: tuple[str, ...] = ("control_interval_s", "actuation_amplitude", "sensor_reduction")
+"""The parameters a body follows while it runs (recorded with every step, replayed on resume)."""
+
+LIVE_FIELDS: tuple[str, ...] = tuple(
+    name for name in ExplorationParameters.model_fields if name not in START_ONLY
+)
+"""The parameters that may change while an exploration runs, from its next step on."""

@@ -1,0 +1,67 @@
+"""What the service records: a session and its steps, as the session manager hands them out.
+
+Plain, immutable values; `server.storage` writes and reads them, and every other part of the
+service (routers, viewer) sees only these.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from server.states import SessionState
+
+
+@dataclass(frozen=True)
+class SessionRecord:
+    """A stored session (JSON columns decoded)."""
+
+    id: str
+    robot: str
+    backend: str
+    controller: str
+    state: SessionState
+    message: str
+    parameters: dict[str, Any]
+    seed: int
+    steps_done: int
+    created_at: str
+    updated_at: str
+    replay_of: dict[str, str] | None
+    pattern: list[list[float]] | None
+    sensor_channels: list[list[Any]]
+    motor_channels: list[list[Any]]
+    start_com_m: list[float] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class StoredStep:
+    """One recorded control step.
+
+    Attributes:
+        body_params: the body's settings during the step (replayed on resume).
+    """
+
+    step: int
+    time_s: float
+    motors: np.ndarray
+    sensors: np.ndarray
+    controller_input: np.ndarray
+    stats: dict[str, float]
+    com_position_m: np.ndarray
+    body_params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class StepArrays:
+    """A session's recorded steps as arrays, one row per step."""
+
+    step: np.ndarray
+    time_s: np.ndarray
+    motors: np.ndarray
+    sensors: np.ndarray
+    controller_input: np.ndarray
+    com_position_m: np.ndarray
+    stats: list[dict[str, float]]
