@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from controller import checks
+from controller.base import ControllerBase
 from controller.errors import ParameterError, StateError
 from controller.flat_state import prefixed, unprefixed
 from controller.params import Params
@@ -103,14 +104,18 @@ class TipiParams(Params):
         return values
 
 
-class TipiController:
+class TipiController(ControllerBase[TipiParams]):
     """TiPI (PiMax) controller for ``n_sensors`` inputs and ``n_motors`` outputs.
 
     Each :meth:`step` returns ``tanh(C x + h)`` computed with the parameters left by the previous
     step, then learns from the transition that just completed (from call 20 on, once the ring
     buffers are full). The matrices are exposed as copies; assigning ``C``, ``h``, ``A``, ``b``,
-    ``S`` or ``Sigma`` replaces the current value but never the damping targets.
+    ``S`` or ``Sigma`` replaces the current value but never the damping targets. Assign a new
+    :class:`TipiParams` to ``params`` to change the learning parameters live.
     """
+
+    _params_type = TipiParams
+    _params_advice = "; use ctrl.params.replace(name=value) to change values"
 
     def __init__(
         self,
@@ -120,8 +125,7 @@ class TipiController:
         init_feedback_strength: float = 1.0,
         initial_C: np.ndarray | None = None,
     ) -> None:
-        self._n_sensors = checks.channel_count("n_sensors", n_sensors)
-        self._n_motors = checks.channel_count("n_motors", n_motors)
+        super().__init__(n_sensors, n_motors, params)
         self._init_feedback_strength = checks.real_in_range(
             "init_feedback_strength", init_feedback_strength
         )
@@ -136,32 +140,9 @@ class TipiController:
             if not np.all(np.isfinite(initial)):
                 raise ParameterError("initial_C must be finite")
             self._initial_C = initial
-        self.params = TipiParams() if params is None else params
         self.reset()
 
-    @property
-    def n_sensors(self) -> int:
-        """Number of sensor channels."""
-        return self._n_sensors
-
-    @property
-    def n_motors(self) -> int:
-        """Number of motor channels."""
-        return self._n_motors
-
-    @property
-    def params(self) -> TipiParams:
-        """The learning parameters; assign a new :class:`TipiParams` to change them live."""
-        return self._params
-
-    @params.setter
-    def params(self, params: TipiParams) -> None:
-        if not isinstance(params, TipiParams):
-            raise ParameterError(
-                f"params must be a TipiParams, got {type(params).__name__}; "
-                "use ctrl.params.replace(name=value) to change values"
-            )
-        self._params = params
+    def _accept_params(self, params: TipiParams) -> None:
         self._kernel_params = params_vector(KernelParams(**params.as_dict()))
 
     @property
