@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from controller import checks
+from controller.base import HasParams
 from controller.errors import ControllerError, ParameterError, StateError
 from controller.flat_state import prefixed, unprefixed
 from controller.params import Params
@@ -46,12 +47,17 @@ class NoiseParams(Params):
         }
 
 
-class ColouredUniformNoise:
-    """Seeded coloured uniform noise for ``n_channels`` sensor channels."""
+class ColouredUniformNoise(HasParams[NoiseParams]):
+    """Seeded coloured uniform noise for ``n_channels`` sensor channels.
+
+    Assign new :class:`NoiseParams` to ``params`` to change strength and colour live.
+    """
+
+    _params_type = NoiseParams
 
     def __init__(self, n_channels: int, params: NoiseParams | None = None, *, seed: int) -> None:
         self._n_channels = checks.channel_count("n_channels", n_channels)
-        self.params = NoiseParams() if params is None else params
+        super().__init__(params)
         self._generator = seeded_generator(seed)
         self._initial_generator_state = generator_state(self._generator)
         self._noise = np.zeros(self._n_channels)
@@ -60,17 +66,6 @@ class ColouredUniformNoise:
     def n_channels(self) -> int:
         """Number of sensor channels."""
         return self._n_channels
-
-    @property
-    def params(self) -> NoiseParams:
-        """Strength and colour; assign new :class:`NoiseParams` to change them live."""
-        return self._params
-
-    @params.setter
-    def params(self, params: NoiseParams) -> None:
-        if not isinstance(params, NoiseParams):
-            raise ParameterError(f"params must be a NoiseParams, got {type(params).__name__}")
-        self._params = params
 
     @property
     def noise(self) -> np.ndarray:
