@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from controller import checks
+from controller.base import ControllerBase, ParamsT
 from controller.errors import ParameterError, StateError
 from controller.flat_state import prefixed, unprefixed
 from controller.params import Params
@@ -93,43 +94,12 @@ class PatternParams(Params):
         return {"pattern": pattern}
 
 
-class _Baseline:
+class _Baseline(ControllerBase[ParamsT]):
     """What the baselines share: dimensions, sensor checks, a step counter, saving."""
 
-    _params_type: type[Params]
-
-    def __init__(self, n_sensors: int, n_motors: int, params: Params | None) -> None:
-        self._n_sensors = checks.channel_count("n_sensors", n_sensors)
-        self._n_motors = checks.channel_count("n_motors", n_motors)
-        self.params = self._params_type() if params is None else params
+    def __init__(self, n_sensors: int, n_motors: int, params: ParamsT | None) -> None:
+        super().__init__(n_sensors, n_motors, params)
         self._calls = 0
-
-    @property
-    def n_sensors(self) -> int:
-        """Number of sensor channels (read, checked, and otherwise ignored)."""
-        return self._n_sensors
-
-    @property
-    def n_motors(self) -> int:
-        """Number of motor channels."""
-        return self._n_motors
-
-    @property
-    def params(self) -> Any:
-        """The parameters; assign a new parameter set to change them live."""
-        return self._params
-
-    @params.setter
-    def params(self, params: Params) -> None:
-        if not isinstance(params, self._params_type):
-            raise ParameterError(
-                f"params must be a {self._params_type.__name__}, got {type(params).__name__}"
-            )
-        self._check_params(params)
-        self._params = params
-
-    def _check_params(self, params: Params) -> None:
-        """Extra checks of ``params`` against the dimensions (subclasses override)."""
 
     @property
     def stats(self) -> dict[str, float]:
@@ -175,7 +145,7 @@ class _Baseline:
         self._calls = calls
 
 
-class SineController(_Baseline):
+class SineController(_Baseline[SineParams]):
     """``y_i(t) = amplitude · sin(2π (t / period − i · phase_lag))`` for motor i at step t."""
 
     _params_type = SineParams
@@ -189,7 +159,7 @@ class SineController(_Baseline):
         return p.amplitude * np.sin(2.0 * math.pi * cycles)
 
 
-class RandomBabbling(_Baseline):
+class RandomBabbling(_Baseline[BabblingParams]):
     """Uniform random motors in [−amplitude, amplitude], a new draw every ``hold_steps`` steps."""
 
     _params_type = BabblingParams
@@ -243,7 +213,7 @@ class RandomBabbling(_Baseline):
         self._held_for = held_for % self._params.hold_steps
 
 
-class PatternPlayer(_Baseline):
+class PatternPlayer(_Baseline[PatternParams]):
     """Plays ``params.pattern`` open-loop, row by row, starting over after the last row."""
 
     _params_type = PatternParams
@@ -251,8 +221,8 @@ class PatternPlayer(_Baseline):
     def __init__(self, n_sensors: int, n_motors: int, params: PatternParams) -> None:
         super().__init__(n_sensors, n_motors, params)
 
-    def _check_params(self, params: Params) -> None:
-        columns = params.pattern.shape[1]  # type: ignore[attr-defined]
+    def _accept_params(self, params: PatternParams) -> None:
+        columns = params.pattern.shape[1]
         if columns != self._n_motors:
             raise ParameterError(
                 f"the pattern has {columns} motor columns but the player drives "
