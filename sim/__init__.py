@@ -13,7 +13,13 @@ Description → model → state, plus a separate control::
 from sim.advance import Samples, advance
 from sim.control import Control, hold, step_to, travelling_wave
 from sim.description import BoundaryCondition, Environment, Material, RobotDescription, block
-from sim.errors import DescriptionError, RobotFileError, SimError, SimulationDiverged
+from sim.errors import (
+    DescriptionError,
+    RobotFileError,
+    SimError,
+    SimInputError,
+    SimulationDiverged,
+)
 from sim.model import VoxelModel, build_model, recommended_time_step
 from sim.state import VoxelState, centre_of_mass, initial_state, kinetic_energy
 
@@ -27,6 +33,7 @@ __all__ = [
     "RobotFileError",
     "Samples",
     "SimError",
+    "SimInputError",
     "SimulationDiverged",
     "VoxelModel",
     "VoxelState",

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sim.control import Control
-from sim.errors import SimulationDiverged
+from sim.errors import SimInputError, SimulationDiverged
 from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
 from sim.kernels.links import (
@@ -106,7 +106,7 @@ def flat_view(array: np.ndarray) -> np.ndarray:
     """A 1-D view of a C-contiguous state array (the kernels write through it)."""
     flat = array.reshape(-1)
     if not np.shares_memory(flat, array):
-        raise ValueError("state arrays must be C-contiguous")
+        raise SimInputError("state arrays must be C-contiguous")
     return flat
 
 
@@ -117,9 +117,9 @@ def kernel_control(control: Control, cell_count: int) -> Control:
     target = np.asarray(control.cell_scale_target, dtype=np.float64)
     for name, values in (("cell_scale_start", start), ("cell_scale_target", target)):
         if values.shape != (cell_count,):
-            raise ValueError(f"control.{name} must have one value per cell ({cell_count})")
+            raise SimInputError(f"control.{name} must have one value per cell ({cell_count})")
         if not np.all(np.isfinite(values)) or np.any(values <= 0):
-            raise ValueError(f"control.{name} must hold finite rest scales > 0, got {values}")
+            raise SimInputError(f"control.{name} must hold finite rest scales > 0, got {values}")
     wave = zeros if control.cell_wave_amplitude is None else control.cell_wave_amplitude
     phase = zeros if control.cell_wave_phase_rad is None else control.cell_wave_phase_rad
     return Control(
@@ -163,17 +163,19 @@ def advance(
         The sensor samples of the interval.
 
     Raises:
+        SimInputError: `duration_s` or `sample_interval_s` is not a positive number, or
+            `control` does not give one finite rest scale > 0 per cell.
         SimulationDiverged: the state became non-finite or exploded; the state is left as it was
             at detection, for inspection.
     """
     if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
+        raise SimInputError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
     substeps = substep_count(model, duration_s)
     every = 0
     rows = 0
     if sample_interval_s is not None:
         if not (math.isfinite(sample_interval_s) and sample_interval_s > 0):
-            raise ValueError(f"sample_interval_s must be > 0, got {sample_interval_s!r}")
+            raise SimInputError(f"sample_interval_s must be > 0, got {sample_interval_s!r}")
         every = max(1, round(sample_interval_s / model.dt_s))
         rows = substeps // every
     cells = model.cell_count

@@ -26,6 +26,7 @@ import numpy as np
 from sim.advance import Samples, advance
 from sim.control import step_to
 from sim.description import RobotDescription
+from sim.errors import SimInputError
 from sim.model import STANDARD_GRAVITY_M_S2, VoxelModel, build_model
 from sim.robots import load_robot
 from sim.state import VoxelState, centre_of_mass, initial_state
@@ -67,17 +68,17 @@ class BodyParams:
         for item in fields(self):
             value = getattr(self, item.name)
             if item.name in positive and not (_is_number(value) and value > 0):
-                raise ValueError(f"{item.name} must be a positive number, got {value!r}")
+                raise SimInputError(f"{item.name} must be a positive number, got {value!r}")
             if item.name in non_negative and not (_is_number(value) and value >= 0):
-                raise ValueError(f"{item.name} must be a number >= 0, got {value!r}")
+                raise SimInputError(f"{item.name} must be a number >= 0, got {value!r}")
         if not (_is_number(self.actuation_amplitude) and 0 <= self.actuation_amplitude < 1):
-            raise ValueError(
+            raise SimInputError(
                 f"actuation_amplitude must be in [0, 1), got {self.actuation_amplitude!r}"
             )
         if self.reduction not in ("mean", "last"):
-            raise ValueError(f"reduction must be 'mean' or 'last', got {self.reduction!r}")
+            raise SimInputError(f"reduction must be 'mean' or 'last', got {self.reduction!r}")
         if self.sample_rate_hz * self.control_interval_s < 1:
-            raise ValueError("sample_rate_hz × control_interval_s must give at least one sample")
+            raise SimInputError("sample_rate_hz × control_interval_s must give at least one sample")
 
     def replace(self, **changes: Any) -> BodyParams:
         """A validated copy with some settings changed."""
@@ -94,7 +95,7 @@ class SimBody:
     def __init__(self, robot: RobotDescription | str, params: BodyParams | None = None) -> None:
         self.description = load_robot(robot) if isinstance(robot, str) else robot
         if self.description.cell_count == 0:
-            raise ValueError(f"robot {self.description.name!r} has no actuated cells to drive")
+            raise SimInputError(f"robot {self.description.name!r} has no actuated cells to drive")
         self.model: VoxelModel = build_model(self.description)
         self._params = params or BodyParams()
         self._state: VoxelState | None = None
@@ -152,7 +153,10 @@ class SimBody:
         return self._result(samples, np.zeros(self.n_motors))
 
     def step(self, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """Drive the cells with `motors` for one control interval; return the sensors then."""
+        """Drive the cells with `motors` for one control interval; return the sensors then.
+
+        `motors` must be `n_motors` finite values in [-1, 1]; otherwise `SimInputError`.
+        """
         self._live_state()
         motors = self._validated_motors(motors)
         target = 1.0 + self._params.actuation_amplitude * motors
@@ -208,13 +212,13 @@ class SimBody:
     def _validated_motors(self, motors: np.ndarray) -> np.ndarray:
         values = np.asarray(motors, dtype=np.float64)
         if values.shape != (self.n_motors,):
-            raise ValueError(
+            raise SimInputError(
                 f"motors: expected {self.n_motors} values (one per cell), got shape {values.shape}"
             )
         if not np.all(np.isfinite(values)):
-            raise ValueError(f"motors must be finite, got {values}")
+            raise SimInputError(f"motors must be finite, got {values}")
         if np.any(np.abs(values) > 1.0):
-            raise ValueError(f"motors must be in [-1, 1], got {values}")
+            raise SimInputError(f"motors must be in [-1, 1], got {values}")
         return values
 
     def _live_state(self) -> VoxelState:

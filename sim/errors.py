@@ -15,6 +15,11 @@ class RobotFileError(SimError, ValueError):
     """A robot file (VoxCAD .vxa / .vxc) cannot be read; the message names the element."""
 
 
+class SimInputError(SimError, ValueError):
+    """An argument of `advance` or of a simulated body is invalid (a duration, a control array,
+    a motor vector, a body setting); the message names it and the values it accepts."""
+
+
 class SimulationDiverged(SimError, RuntimeError):
     """The simulated state became non-finite or exploded.
 
