@@ -56,11 +56,6 @@ def initial_state(model: VoxelModel) -> VoxelState:
     )
 
 
-def voxel_velocity(model: VoxelModel, state: VoxelState) -> np.ndarray:
-    """Linear velocity of each voxel (n, 3) m/s."""
-    return state.voxel_linear_momentum / model.voxel_mass[:, None]
-
-
 def centre_of_mass(model: VoxelModel, state: VoxelState) -> np.ndarray:
     """Mass-weighted mean voxel position (3,) m."""
     return model.voxel_mass @ state.voxel_position / model.total_mass_kg
