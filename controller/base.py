@@ -1,8 +1,9 @@
 """What the controllers share: channel counts and a typed parameter set that can change live.
 
 * :class:`HasParams`: a ``params`` property holding one :class:`~controller.params.Params`
-  subclass; assigning it checks the type, so ``obj.params = obj.params.replace(eps_c=0.3)`` is
-  the only way values change. The noise stage uses it on its own.
+  subclass. Parameter sets are frozen, so values change by assigning a new set, e.g.
+  ``ctrl.params = ctrl.params.replace(eps_c=0.3)``; the assignment checks its type. The noise
+  stage uses it on its own.
 * :class:`ControllerBase`: ``HasParams`` plus the ``n_sensors`` and ``n_motors`` of the
   :class:`~controller.protocol.Controller` protocol, checked once at construction.
 
