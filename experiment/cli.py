@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from experiment.explore import ExploreSettings
 from experiment.replay import ReplaySettings
@@ -165,12 +166,25 @@ class ProgressBar:
         print(line, end="\n" if record.step == total else "", file=sys.stderr, flush=True)
 
 
+def validation_message(error: ValidationError) -> str:
+    """A refused setting in one line: which setting, why, and the value given."""
+    parts = []
+    for problem in error.errors():
+        where = ".".join(str(part) for part in problem["loc"]) or "settings"
+        message = problem["msg"][0].lower() + problem["msg"][1:]
+        parts.append(f"{where}: {message}, got {problem.get('input')!r}")
+    return "; ".join(parts)
+
+
 def _guarded(command: Any) -> Any:
     """Turn bad input into `error: ...` and exit status 1."""
 
     def run(args: argparse.Namespace) -> int:
         try:
             return command(args)
+        except ValidationError as error:
+            print(f"error: {validation_message(error)}", file=sys.stderr)
+            return 1
         except (ValueError, OSError) as error:
             print(f"error: {error}", file=sys.stderr)
             return 1

@@ -32,12 +32,17 @@ from analysis.information import (
     surrogate_test,
 )
 from analysis.patterns import symbolise
+from analysis.travel import body_axis
 from exploration.robots import load_robot
 from sim.body import BodyParams, SimBody
 
 SAMPLES_PER_STEP_FOR_MI = 10
 """Sensor sub-samples kept per step for the MI estimate (evenly spaced; they are autocorrelated,
 so more mostly cost time)."""
+
+REPLAY_MI_ESTIMATOR = "ross"
+"""The estimator of the replay MI: Ross's discrete–continuous nearest-neighbour estimate
+(`analysis.information.discrete_continuous_mi`), motor symbols against sensor samples."""
 
 SENSOR_RESOLUTION = 1e-4
 """Channels (g or strain) whose spread over the replays stays below this are left out of the MI:
@@ -167,19 +172,6 @@ def replay_pattern(
         motors=np.array(measured_motors),
         sensor_samples=np.array(measured_samples),
     )
-
-
-def body_axis(voxel_position_m: np.ndarray, rest_x_m: np.ndarray) -> np.ndarray:
-    """Unit horizontal principal axis of the voxels, pointing along the robot's built +x.
-
-    `rest_x_m` are the voxels' x positions at rest (as built), used only for the sign.
-    """
-    horizontal = voxel_position_m[:, :2] - voxel_position_m[:, :2].mean(axis=0)
-    _, _, directions = np.linalg.svd(horizontal, full_matrices=False)
-    axis = directions[0]
-    if np.dot(horizontal @ axis, rest_x_m - rest_x_m.mean()) < 0:
-        axis = -axis
-    return np.array([axis[0], axis[1], 0.0])
 
 
 @dataclass(frozen=True)

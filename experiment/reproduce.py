@@ -14,32 +14,20 @@ into the report (`replay_interval_check`): the inchworm's crawl is quasi-static,
 
 from __future__ import annotations
 
-import json
-import math
 import multiprocessing
 import sys
 import time
 from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from experiment import figures
 from experiment.explore import ExploreSettings, run_exploration
 from experiment.replay import ReplaySettings, replay_pattern
-from experiment.run_analysis import (
-    TRAVEL_THRESHOLD_M_PER_CYCLE,
-    Mapper,
-    RunAnalysis,
-    analyse_runs,
-    information_vs_travel,
-)
+from experiment.report import write_report
+from experiment.run_analysis import Mapper, RunAnalysis, analyse_runs
 from experiment.runs import read_run, write_run
-
-REPORT_JSON = "report.json"
-REPORT_MARKDOWN = "report.md"
 
 
 @contextmanager
@@ -118,202 +106,5 @@ def replay_interval_check(
     }
 
 
-def write_report(
-    analyses: list[RunAnalysis],
-    settings: ExploreSettings,
-    replay: ReplaySettings,
-    out_dir: Path,
-    extra: dict[str, Any],
-) -> dict[str, Any]:
-    """Write report.json, report.md and the PNG figures into `out_dir`; return the report."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    all_patterns = [p for a in analyses for p in a.patterns]
-    report = {
-        "robot": settings.robot,
-        "exploration": settings.as_dict() | {"seed": None},
-        "replay": asdict(replay),
-        "travel_threshold_mm_per_cycle": 1e3 * TRAVEL_THRESHOLD_M_PER_CYCLE,
-        "runs": [a.as_dict() for a in analyses],
-        "pooled_information_vs_travel": information_vs_travel(all_patterns),
-        "figures": _figures(analyses, out_dir),
-    } | extra
-    (out_dir / REPORT_JSON).write_text(json.dumps(_jsonable(report), indent=2) + "\n")
-    (out_dir / REPORT_MARKDOWN).write_text(markdown_report(report))
-    return report
-
-
-def _figures(analyses: list[RunAnalysis], out_dir: Path) -> list[str]:
-    paths = [
-        figures.plot_tipi(analyses, out_dir / "tipi.png"),
-        figures.plot_mi_vs_distance(analyses, out_dir / "mi_vs_distance.png"),
-        figures.plot_pattern_counts(analyses, out_dir / "pattern_counts.png"),
-    ]
-    for analysis in analyses:
-        name = f"patterns_seed{analysis.run.params.get('seed')}.png"
-        paths.append(figures.plot_patterns(analysis, out_dir / name))
-    return [path.name for path in paths]
-
-
-def _jsonable(value: Any) -> Any:
-    """NaN and infinities become None (JSON has neither)."""
-    if isinstance(value, dict):
-        return {key: _jsonable(item) for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(item) for item in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
-
-
-# --- Markdown ------------------------------------------------------------------------------
-
-
-def _number(value: Any, digits: int = 2) -> str:
-    if value is None:
-        return "–"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.{digits}f}"
-    return str(value)
-
-
-def markdown_report(report: dict[str, Any]) -> str:
-    """The report as Markdown: settings, per-seed summary, per-pattern table, claims."""
-    runs = report["runs"]
-    lines = [
-        f"# TiPI exploration of the {report['robot']}: {len(runs)} run(s)",
-        "",
-        f"Wall time {_number(report.get('wall_time_s'), 0)} s with "
-        f"{report.get('workers')} worker process(es).",
-        "",
-        "## Settings",
-        "",
-        "| exploration | value |",
-        "| --- | --- |",
-        *[f"| {k} | {v} |" for k, v in report["exploration"].items() if k != "seed"],
-        "",
-        "| replay | value |",
-        "| --- | --- |",
-        *[f"| {k} | {v} |" for k, v in report["replay"].items()],
-        "",
-        *_summary_table(runs),
-        "",
-        *_pattern_table(runs),
-        "",
-        *_claims(report),
-        "",
-        "## Figures",
-        "",
-        *[f"![{name}]({name})" for name in report["figures"]],
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def _summary_table(runs: list[dict[str, Any]]) -> list[str]:
-    rows = [
-        "## Per seed",
-        "",
-        "| seed | patterns | shuffled (p) | Markov (p) | cycle lengths | travelling | "
-        "TiPI 20–40 → last 20 (nats) | run displacement x (mm) | Spearman MI vs abs(distance) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for run in runs:
-        s, info = run["surrogates"], run["information_vs_travel"]
-        rows.append(
-            f"| {run['seed']} | {run['patterns_found']} | "
-            f"{_number(s.get('shuffled_patterns_mean'))} ± {_number(s.get('shuffled_patterns_sd'))}"
-            f" ({_number(s.get('shuffled_p_value'), 3)}) | "
-            f"{_number(s.get('markov_patterns_mean'))} ± {_number(s.get('markov_patterns_sd'))}"
-            f" ({_number(s.get('markov_p_value'), 3)}) | "
-            f"{', '.join(map(str, run['cycle_lengths'])) or '–'} | "
-            f"{run['travelling_patterns']} of {run['patterns_found']} | "
-            f"{_number(run['tipi_first_20_mean_nats'])} → {_number(run['tipi_last_20_mean_nats'])}"
-            f" | {_number(run['displacement_mm'][0])} | {_number(info.get('spearman_rho'))} |"
-        )
-    return rows
-
-
-def _pattern_table(runs: list[dict[str, Any]]) -> list[str]:
-    rows = [
-        "## Patterns (distances by open-loop replay, mean ± s.d. over replays)",
-        "",
-        "| seed | # | key | period | cycles in run | mm / cycle | mm / s | lateral mm / cycle | "
-        "travels | in situ mm / cycle | MI bits (null) | p | H(M) bits | MI / H |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for run in runs:
-        for index, p in enumerate(run["patterns"], start=1):
-            rows.append(
-                f"| {run['seed']} | {index} | {'-'.join(map(str, p['key']))} | "
-                f"{p['period_steps']} | {p['total_cycles']} | "
-                f"{_number(p['distance_per_cycle_mm'], 3)} ± "
-                f"{_number(p['distance_per_cycle_sd_mm'], 3)} | {_number(p['speed_mm_s'], 4)} | "
-                f"{_number(p['lateral_per_cycle_mm'], 3)} | {_number(p['travels'])} | "
-                f"{_number(p['in_situ_distance_per_cycle_mm'], 3)} | {_number(p['mi_bits'])} "
-                f"({_number(p['mi_null_mean_bits'])}) | {_number(p['mi_p_value'], 3)} | "
-                f"{_number(p['motor_entropy_bits'])} | {_number(p['mi_over_entropy'])} |"
-            )
-    return rows
-
-
-def _claims(report: dict[str, Any]) -> list[str]:
-    runs = report["runs"]
-    found = sum(r["patterns_found"] for r in runs)
-    travelling = sum(r["travelling_patterns"] for r in runs)
-    above_chance = sum(1 for r in runs if (r["surrogates"].get("markov_p_value") or 1.0) < 0.05)
-    lengths = sorted({n for r in runs for n in r["cycle_lengths"]})
-    pooled = report["pooled_information_vs_travel"]
-    rows = [
-        "## The paper's claims, checked",
-        "",
-        f"* Paper: six periodic patterns in 200 steps. Here: {found} patterns in {len(runs)} "
-        f"run(s) ({', '.join(str(r['patterns_found']) for r in runs)} per seed); more than the "
-        f"Markov surrogates (p < 0.05) in {above_chance} of {len(runs)} run(s).",
-        f"* Paper: cycles of 3 to 11 steps. Here: cycle lengths {lengths or 'none'}.",
-        f"* Paper: 4 of 6 patterns travel. Here: {travelling} of {found} travel (more than "
-        f"{report['travel_threshold_mm_per_cycle']} mm per cycle, same direction in every "
-        "replay, more than twice the replay s.d.).",
-    ]
-    rho = pooled.get("spearman_rho")
-    if rho is None:
-        rows.append(
-            f"* Paper: high-MI patterns travel further. Here: not testable "
-            f"({pooled.get('n_patterns', 0)} pattern(s), or no spread in MI or distance)."
-        )
-    else:
-        high = pooled.get("high_mi_mean_abs_distance_mm")
-        low = pooled.get("low_mi_mean_abs_distance_mm")
-        verdict = "yes" if rho > 0 and pooled["spearman_p_value"] < 0.05 else "not shown"
-        rows.append(
-            f"* Paper: high-MI patterns travel further. Here, pooled over seeds: Spearman ρ = "
-            f"{rho:.2f} (p = {pooled['spearman_p_value']:.3f}, {pooled['n_patterns']} patterns); "
-            f"mean |distance| {_number(high, 3)} mm/cycle above the median MI vs "
-            f"{_number(low, 3)} at or below; travelling share "
-            f"{_number(pooled.get('high_mi_travelling_share'))} vs "
-            f"{_number(pooled.get('low_mi_travelling_share'))}: **{verdict}**."
-        )
-    ratio = pooled.get("median_mi_over_entropy")
-    if ratio is not None and ratio > 0.9:
-        rows.append(
-            f"* Caveat: the replays are deterministic, so the MI is almost all of H(M) (median "
-            f"MI / H(M) = {ratio:.2f}): it measures how many distinct motor states a cycle has. "
-            f"With MI / H(M) instead, Spearman ρ = "
-            f"{_number(pooled.get('normalised_spearman_rho'))} (p = "
-            f"{_number(pooled.get('normalised_spearman_p_value'), 3)})."
-        )
-    check = report.get("check")
-    if check:
-        rows.append(
-            f"* Replays ran at {check['replay_interval_s']} s per step; the furthest pattern "
-            f"({'-'.join(map(str, check['pattern_key']))}) gave "
-            f"{check['distance_per_cycle_mm']:.3f} mm/cycle there and "
-            f"{check['distance_per_cycle_at_exploration_interval_mm']:.3f} mm/cycle at the "
-            f"exploration's {check['exploration_interval_s']} s."
-        )
-    return rows

@@ -19,7 +19,9 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from analysis.patterns import Pattern, find_patterns, pattern_surrogates
+from analysis.summary import IN_RUN_MI_ESTIMATOR, PatternSummary, summarise
 from experiment.replay import (
+    REPLAY_MI_ESTIMATOR,
     Replay,
     ReplayInformation,
     ReplaySettings,
@@ -50,14 +52,15 @@ class PatternResult:
         pattern: the pattern as found (key, period, occurrences, motor prototype).
         replays: the open-loop replays of its prototype.
         information: MI of those replays.
-        in_situ_distance_per_cycle_m: mean x displacement per cycle during the run's own
-            occurrences (secondary: mixes transitions and learning).
+        in_run: the pattern's row as every report shows it (`analysis.summary`): travel per
+            cycle during the run's own occurrences (secondary: mixes transitions and learning)
+            and the in-run sensor-motor MI.
     """
 
     pattern: Pattern
     replays: tuple[Replay, ...]
     information: ReplayInformation
-    in_situ_distance_per_cycle_m: float
+    in_run: PatternSummary
 
     @property
     def distances_per_cycle_m(self) -> np.ndarray:
@@ -113,8 +116,14 @@ class PatternResult:
             "lateral_per_cycle_sd_mm": 1e3 * _sd(lateral),
             "sign_consistent": self.sign_consistent,
             "travels": self.travels,
-            "in_situ_distance_per_cycle_mm": 1e3 * self.in_situ_distance_per_cycle_m,
+            "in_situ_distance_per_cycle_mm": _mm(self.in_run.travel_per_cycle_m),
+            "in_situ_displacement_per_cycle_mm": (
+                1e3 * self.in_run.displacement_per_cycle_m
+            ).tolist(),
+            "in_situ_mi_bits": self.in_run.mi_bits,
+            "in_situ_mi_estimator": IN_RUN_MI_ESTIMATOR,
             "mi_bits": info.mi_bits,
+            "mi_estimator": REPLAY_MI_ESTIMATOR,
             "mi_null_mean_bits": info.null_mean_bits,
             "mi_null_sd_bits": info.null_sd_bits,
             "mi_excess_bits": info.excess_bits,
@@ -186,7 +195,13 @@ def analyse_runs(
                     pattern=pattern,
                     replays=own,
                     information=replay_information(list(own), settings, rng),
-                    in_situ_distance_per_cycle_m=_in_situ_distance(run, pattern),
+                    in_run=summarise(
+                        pattern,
+                        run.motors,
+                        run.sensors,
+                        run.com_position_m,
+                        run.start_com_position_m,
+                    ),
                 )
             )
         analyses.append(RunAnalysis(run, tuple(results), _surrogate_counts(run, rng)))
@@ -202,13 +217,6 @@ def _replay_jobs(run: RunRecord, pattern: Pattern, settings: ReplaySettings) -> 
 def _replay_job(job: ReplayJob) -> Replay:
     robot, cycle, settings, seed = job
     return replay_pattern(robot, cycle, settings, seed=seed)
-
-
-def _in_situ_distance(run: RunRecord, pattern: Pattern) -> float:
-    com_x = np.concatenate([[run.start_com_position_m[0]], run.com_position_m[:, 0]])
-    moved = sum(com_x[o.end_step] - com_x[o.start_step] for o in pattern.occurrences)
-    steps = sum(o.end_step - o.start_step for o in pattern.occurrences)
-    return float(moved * pattern.period / steps)
 
 
 def _surrogate_counts(run: RunRecord, rng: np.random.Generator) -> dict[str, Any]:
@@ -266,6 +274,10 @@ def _rank_correlation(prefix: str, x: np.ndarray, y: np.ndarray) -> dict[str, fl
         return {f"{prefix}spearman_rho": None, f"{prefix}spearman_p_value": None}
     rho, p_value = spearmanr(x, y)
     return {f"{prefix}spearman_rho": float(rho), f"{prefix}spearman_p_value": float(p_value)}
+
+
+def _mm(value_m: float | None) -> float | None:
+    return None if value_m is None else 1e3 * value_m
 
 
 def _median(values: np.ndarray) -> float | None:

@@ -61,7 +61,7 @@ def test_reproduce_runs_the_whole_experiment(tmp_path):
     [
         (["analyse", "/no/such/run"], 1, "no run directory"),
         (["explore", "--robot", "blob", *TINY], 1, "unknown robot"),
-        (["explore", "--steps", "-3"], 1, "steps must be a positive integer"),
+        (["explore", "--steps", "-3"], 1, "steps: input should be greater than or equal to 1"),
         (["explore", "--noise", "nan"], 2, "not a finite number"),
         (["explore", "--eps-c", "fast"], 2, "not a float"),
         (["reproduce", "--seeds", "0"], 1, "--seeds must be at least 1"),

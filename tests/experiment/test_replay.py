@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from analysis.travel import body_axis
 from experiment.replay import (
     Replay,
     ReplaySettings,
-    body_axis,
     replay_information,
     replay_pattern,
 )

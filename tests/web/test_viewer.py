@@ -177,12 +177,14 @@ def test_the_patterns_table_lists_a_recorded_cycle_and_its_replay_button_starts_
             com_position_m=np.array([0.01 * step, 0.0, 0.005]),
         )
         manager.storage.append_step(session.id, recorded, {})
+    manager.storage.update_session(session.id, start_com_m=[0.0, 0.0, 0.005])
     viewer = start_viewer(manager)
     try:
         wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
         gui = viewer._dashboard
         wait_for(lambda: len(gui._pattern_buttons) == 1, TIMEOUT_S, "one replay button")
-        assert "| 3 | 4 | 3.00 cm |" in gui._patterns_text.content
+        # From the start (x = 0) to the end of step 12 (x = 12 cm): 3 cm per cycle.
+        assert "| 3 | 4 | 30.00 mm |" in gui._patterns_text.content
         key = gui._pattern_keys[0]
         gui._replay(key, cycle)
         replay = wait_for(lambda: viewer._requested, TIMEOUT_S, "the replay to be picked")
