@@ -1,31 +1,26 @@
 """The rig's firmware state machine and plant in Python, on an injected clock.
 
 `RigDevice` re-states ``hardware/firmware/voxplore_rig`` (valves, host-silence watchdog,
-per-command deadline, pressure limits, sensor plausibility, e-stop latch) over a simple plant:
-two 2/2 valves per chamber (exhaust normally open, so unpowered = vent) and a first-order
-pressure model. Every method takes the current time, so tests compare it with analytic
-responses exactly; `hardware.emulator` serves it on a pseudo-terminal in real time.
+per-command deadline, pressure limits, sensor plausibility, e-stop latch) over a simple plant
+(`hardware.plant`: two 2/2 valves per chamber, exhaust normally open so unpowered = vent, and a
+first-order pressure model). Every method takes the current time, so tests compare it with
+analytic responses exactly; `hardware.emulator` serves it on a pseudo-terminal in real time.
 Deterministic for a given seed and call sequence.
-
-Plant model (all gauge pressures, kPa):
-
-* inflate (inlet open): ``dp/dt = (supply - p) / fill_time_constant``
-* deflate (exhaust open): ``dp/dt = -p / vent_time_constant``
-* hold (both shut): ``dp/dt = -p / leak_time_constant`` (no leak by default)
-* bend ADC = ``bend_adc_flat + bend_adc_per_kpa * p`` (+ noise)
-* body pitch = ``tilt_rad_per_kpa * (p_first - p_last)``, roll = ``roll_rad_per_kpa *
-  (p_middle - mean(p_first, p_last))``; the accelerometer reads gravity in the body frame
-  (``-sin pitch, cos pitch sin roll, cos pitch cos roll``, in g) (+ noise).
 """
 
 from __future__ import annotations
 
-import math
 from collections import Counter
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
+from hardware.plant import (  # callers import RigPhysics from here too
+    RigPhysics,
+    accelerometer_g,
+    bend_sensor_adc,
+    relax_pressure,
+)
 from hardware.protocol import (
     FIRMWARE_NAME,
     PROTOCOL_VERSION,
@@ -56,40 +51,6 @@ ABSOLUTE_MAX_PRESSURE_DKPA = 450  # the firmware's own limit; CFG cannot raise i
 FIRMWARE_LOOP_PERIOD_S = 0.001
 ADC_IMPLAUSIBLE_LOW = 2  # a pressure ADC at or beyond these is a broken or shorted sensor
 ADC_IMPLAUSIBLE_HIGH = 1021
-
-
-@dataclass(frozen=True)
-class RigPhysics:
-    """Parameters of the emulated plant and sensors (SI-ish units as named)."""
-
-    supply_pressure_kpa: float = 30.0
-    fill_time_constant_s: float = 0.4
-    vent_time_constant_s: float = 0.3
-    leak_time_constant_s: float = math.inf
-    sensor_full_scale_kpa: float = 50.0  # MPX5050-class gauge sensor, ratiometric
-    sensor_adc_at_zero: float = 41.0  # 0.2 V of 5 V
-    sensor_adc_at_full_scale: float = 962.0  # 4.7 V of 5 V
-    bend_adc_flat: float = 350.0
-    bend_adc_per_kpa: float = 10.0
-    tilt_rad_per_kpa: float = 0.01
-    roll_rad_per_kpa: float = 0.005
-    accel_noise_g: float = 0.005
-    bend_noise_adc: float = 1.0
-
-    def noiseless(self) -> RigPhysics:
-        """The same plant with noise-free sensors (for tests against analytic responses)."""
-        return replace(self, accel_noise_g=0.0, bend_noise_adc=0.0)
-
-    def pressure_to_adc(self, pressure_kpa: float) -> int:
-        """The raw 10-bit reading of the pressure sensor."""
-        span = self.sensor_adc_at_full_scale - self.sensor_adc_at_zero
-        raw = self.sensor_adc_at_zero + pressure_kpa / self.sensor_full_scale_kpa * span
-        return int(np.clip(round(raw), 0, 1023))
-
-    def adc_to_pressure_dkpa(self, adc: int) -> int:
-        """The firmware's linear calibration from ADC to 0.1 kPa."""
-        span = self.sensor_adc_at_full_scale - self.sensor_adc_at_zero
-        return round((adc - self.sensor_adc_at_zero) / span * self.sensor_full_scale_kpa * 10)
 
 
 @dataclass(frozen=True)
@@ -289,16 +250,7 @@ class RigDevice:
         duration_s = now_s - self.time_s
         if duration_s <= 0:
             return
-        physics = self.physics
-        for chamber, action in enumerate(self.actions):
-            if action is Action.INFLATE:
-                target, tau = physics.supply_pressure_kpa, physics.fill_time_constant_s
-            elif action is Action.DEFLATE:
-                target, tau = 0.0, physics.vent_time_constant_s
-            else:
-                target, tau = 0.0, physics.leak_time_constant_s
-            decay = math.exp(-duration_s / tau)
-            self.pressure_kpa[chamber] = target + (self.pressure_kpa[chamber] - target) * decay
+        relax_pressure(self.pressure_kpa, self.actions, self.physics, duration_s)
         self.time_s = now_s
 
     # -- firmware main loop ------------------------------------------------------------------
@@ -362,16 +314,9 @@ class RigDevice:
 
     def _sample(self, now_s: float, pressure_adc: list[int]) -> Sample:
         physics = self.physics
-        pressure = self.pressure_kpa
-        pitch = physics.tilt_rad_per_kpa * (pressure[0] - pressure[-1])
-        middle = pressure[len(pressure) // 2] - (pressure[0] + pressure[-1]) / 2
-        roll = physics.roll_rad_per_kpa * middle
-        gravity_g = np.array(
-            [-math.sin(pitch), math.cos(pitch) * math.sin(roll), math.cos(pitch) * math.cos(roll)]
-        )
-        accel_g = gravity_g + physics.accel_noise_g * self._rng.standard_normal(3)
-        bend = physics.bend_adc_flat + physics.bend_adc_per_kpa * pressure
-        bend = bend + physics.bend_noise_adc * self._rng.standard_normal(self.n_chambers)
+        # accelerometer first: the order of the draws from the seeded generator is the trace
+        accel_g = accelerometer_g(self.pressure_kpa, physics, self._rng)
+        bend = bend_sensor_adc(self.pressure_kpa, physics, self._rng)
         return Sample(
             seq=self.sample_seq,
             device_time_ms=self.device_time_ms(now_s),
