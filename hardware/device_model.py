@@ -234,6 +234,7 @@ class RigDevice:
     # -- time --------------------------------------------------------------------------------
 
     def device_time_ms(self, now_s: float) -> int:
+        """The device clock at `now_s`: ms since boot, wrapping at 2**32 like `millis()`."""
         return int((now_s - self._boot_time_s) * 1000) & 0xFFFF_FFFF
 
     def advance(self, now_s: float) -> list[DeviceMessage]:
@@ -330,6 +331,7 @@ class RigDevice:
     # -- helpers -----------------------------------------------------------------------------
 
     def flags(self) -> DeviceFlag:
+        """The S message's flags now: the sticky WDOG/OVERP bits plus the current state."""
         flags = self.flags_sticky
         if self.estop_latched:
             flags |= DeviceFlag.ESTOP
@@ -360,6 +362,7 @@ class RigDevice:
         return messages
 
     def snapshot(self) -> DeviceSnapshot:
+        """An immutable copy of the device state, safe to hand to another thread."""
         return DeviceSnapshot(
             powered=self.powered,
             boot_id=self.boot_id,
