@@ -1,7 +1,7 @@
 """Compile and cache every numba kernel of voxplore once: `python -m server.warmup`.
 
-CI runs it before the tests (so no test pays for compilation); `voxplore serve` runs the same
-before it accepts sessions. A user never needs it: a first run compiles and caches by itself.
+CI runs it before the tests, so no test pays for compilation. A user never needs it: the first
+session (or `voxplore explore`) compiles the kernels and caches them by itself.
 """
 
 from __future__ import annotations

@@ -57,3 +57,32 @@ def test_imports_go_down_the_floors(module: Path) -> None:
         if FLOOR[package] >= FLOOR[own]:
             wrong.append(package)
     assert not wrong, f"{module} imports {sorted(wrong)}, which are not below {own}"
+
+
+WEB_MAY_USE = {
+    "server.sessions",  # the session manager: every control goes through it
+    "server.catalog",  # the robots and their looks
+    "server.frames",  # the live frame stream
+    "server.schemas",  # the shapes the manager hands out
+    "server.records",
+    "server.states",
+    "server.errors",
+    "server.settings",
+}
+
+
+def imported_modules(path: Path) -> set[str]:
+    """Every project module a module imports, by its dotted name."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module)
+    return {name for name in found if name.split(".")[0] in FLOOR}
+
+
+@pytest.mark.parametrize("module", [m for m in MODULES if m.parts[0] == "web"], ids=str)
+def test_the_viewer_talks_only_to_the_manager_the_catalog_and_the_frames(module: Path) -> None:
+    outside = {name for name in imported_modules(ROOT / module) if not name.startswith("web")}
+    assert outside <= WEB_MAY_USE, f"{module} uses {sorted(outside - WEB_MAY_USE)}"
