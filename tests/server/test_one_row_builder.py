@@ -73,10 +73,8 @@ def test_rest_the_viewer_and_the_report_show_identical_rows(client) -> None:
     (row,) = rest
     (reported,) = report
     assert "-".join(map(str, reported["key"])) == row["key"]
-    assert (reported["period_steps"], reported["total_cycles"]) == (4, 6) == (
-        row["period"],
-        row["total_cycles"],
-    )
+    assert (row["period"], row["total_cycles"]) == (4, 6)
+    assert (reported["period_steps"], reported["total_cycles"]) == (4, 6)
     # 1 mm along x and 0.5 mm along y per step: sqrt(1.25) mm per step, 4 steps a cycle.
     assert row["travel_per_cycle_m"] == pytest.approx(4e-3 * np.sqrt(1.25), rel=1e-3)
     assert reported["in_situ_distance_per_cycle_mm"] == pytest.approx(
