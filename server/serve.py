@@ -12,8 +12,9 @@ from fastapi import FastAPI
 
 from server.records import SessionRecord
 from server.schemas import SessionCreate
-from server.sessions import LIVE, SessionManager
+from server.sessions import SessionManager
 from server.settings import Settings
+from server.states import LIVE, SessionState
 
 READY_ROBOT = "inchworm"
 STARTUP_TIMEOUT_S = 120.0
@@ -24,7 +25,7 @@ def ready_session(manager: SessionManager, robot: str = READY_ROBOT) -> SessionR
     TiPI exploration of `robot` with the default parameters."""
     sessions, _ = manager.list_sessions(0, 20)
     for record in sessions:
-        if record.state in ("created", *LIVE):
+        if record.state in {SessionState.CREATED, *LIVE}:
             return record
     return manager.create(SessionCreate(robot=robot, controller="tipi"))
 

@@ -27,7 +27,7 @@ from server.frames import Frame
 from server.records import SessionRecord, StoredStep
 from server.schemas import PatternPublic, SessionCreate
 from server.sessions import SessionManager
-from server.states import TERMINAL
+from server.states import ALLOWED_FROM, TERMINAL, Action, SessionState
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 
@@ -36,6 +36,10 @@ logger = logging.getLogger(__name__)
 ParameterName = Literal["noise", "eps_c", "eps_a", "actuation_amplitude"]
 ControllerChoice = Literal["tipi", "sine", "babbling"]
 CONTROLLERS: tuple[ControllerChoice, ...] = ("tipi", "sine", "babbling")
+
+STARTABLE = ALLOWED_FROM[Action.START][0] | ALLOWED_FROM[Action.RESUME][0]
+"""States in which the start button starts or resumes the session."""
+PAUSABLE = ALLOWED_FROM[Action.PAUSE][0]
 
 PLOT_STEPS = 300
 """Control steps shown in the live plots (a rolling window)."""
@@ -182,7 +186,7 @@ class Dashboard:
 
     def _start(self, session_id: str) -> SessionRecord:
         record = self._manager.get(session_id)
-        if record.state == "created":
+        if record.state == SessionState.CREATED:
             return self._manager.start_session(session_id)
         return self._manager.resume(session_id)
 
@@ -269,8 +273,8 @@ class Dashboard:
             )
             self._set_text("status", self.status, text)
             enabled = (
-                record.state in ("created", "paused", "interrupted"),
-                record.state in ("running", "queued"),
+                record.state in STARTABLE,
+                record.state in PAUSABLE,
                 record.state not in TERMINAL,
             )
         for button, on in zip(buttons, enabled, strict=True):
