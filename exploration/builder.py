@@ -17,7 +17,7 @@ driver, so closing it vents and leaves the link up.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -33,7 +33,7 @@ from controller.errors import ControllerError
 from controller.noise import ColouredUniformNoise, NoiseParams, NoisyController
 from controller.protocol import Controller
 from controller.tipi import TipiController, TipiParams
-from exploration.body import Body
+from exploration.body import Body, Channel
 from exploration.errors import BadParameters
 from exploration.loop import Exploration, SensorScaling, initial_controller_matrix
 from exploration.parameters import ExplorationParameters
@@ -90,7 +90,7 @@ def rig_body(
 
     `command_margin_s` and `settle_s` default to `RigBody`'s own.
     """
-    timing = {"command_margin_s": command_margin_s, "settle_s": settle_s}
+    timing: dict[str, Any] = {"command_margin_s": command_margin_s, "settle_s": settle_s}
     body = RigBody(
         driver,
         control_interval_s=parameters.control_interval_s,
@@ -104,7 +104,7 @@ def rig_body(
     return body, update
 
 
-def rig_channel_tables(config: RigConfig) -> tuple[tuple, tuple]:
+def rig_channel_tables(config: RigConfig) -> tuple[tuple[Channel, ...], tuple[Channel, ...]]:
     """The sensor and motor channel tables a rig body with this configuration has."""
     body = RigBody(RigDriver("(not connected)", config), owns_driver=False)  # opens nothing
     return body.sensor_channels, body.motor_channels

@@ -321,7 +321,7 @@ class SessionManager:
             self._set_state(session_id, SessionState.RUNNING, "running")
             self._workers[session_id].send(Run())
 
-    def _worker_ended(self, session_id: str, state: str, message: str) -> None:
+    def _worker_ended(self, session_id: str, state: SessionState, message: str) -> None:
         """Called by a worker thread, once, when its loop is over."""
         with self._lock:
             if self._closed or self._workers.get(session_id) is None:

@@ -101,7 +101,7 @@ class SessionWorker(threading.Thread):
         session: SessionRecord,
         storage: Storage,
         bus: FrameBus,
-        on_end: Callable[[str, str, str], None],
+        on_end: Callable[[str, SessionState, str], None],
         robot: RobotDescription | None = None,
         nice: int = 0,
         rig: RigLease | None = None,

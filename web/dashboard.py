@@ -207,6 +207,9 @@ class Dashboard:
 
         self._run(replay)
 
+    def _replayer(self, pattern: PatternPublic) -> Callable[[viser.GuiEvent], None]:
+        return lambda _: self._replay(pattern.key, pattern.motor_prototype)
+
     def _want_patterns(self) -> None:
         self._patterns_wanted = True
 
@@ -253,7 +256,7 @@ class Dashboard:
             self.picker.options = options
         wanted = session_label(current) if current is not None else NO_SESSION
         if self.picker.value != wanted and wanted in options:
-            self.picker.value = wanted
+            self.picker.value = wanted  # type: ignore[misc]  # viser types it read-only; its setter syncs
         self._show_state(current)
         self._sync_sliders(current)
         robots = tuple(self._manager.catalog.names())
@@ -291,7 +294,7 @@ class Dashboard:
                 continue
             value = float(record.parameters.get(field, slider.value))
             if not math.isclose(float(slider.value), value, rel_tol=1e-9, abs_tol=1e-12):
-                slider.value = value
+                slider.value = value  # type: ignore[misc]  # as above
 
     def _set_text(self, key: str, handle: viser.GuiMarkdownHandle, text: str) -> None:
         if self._shown_text.get(key) != text:
@@ -323,7 +326,7 @@ class Dashboard:
                 button = self._server.gui.add_button(
                     f"replay {pattern.key}", hint=f"play it {REPLAY_CYCLES} cycles open-loop"
                 )
-                button.on_click(lambda _, p=pattern: self._replay(p.key, p.motor_prototype))
+                button.on_click(self._replayer(pattern))
                 self._pattern_buttons.append(button)
 
 

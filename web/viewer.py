@@ -239,7 +239,8 @@ class Viewer:
                     if self._requested == requested:
                         self._requested = None
         live = [r for r in sessions if r.state in LIVE]
-        return (live or sessions or [None])[0]
+        shown = live or sessions
+        return shown[0] if shown else None
 
     def _show(self, record: SessionRecord | None) -> None:
         if self._view is not None:

@@ -6,7 +6,7 @@ is configured. `POST /rig/estop` is allowed in every state and returns at once.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Request
 
@@ -24,7 +24,7 @@ def get_rig(request: Request) -> RigManager:
 
 Rig = Annotated[RigManager, Depends(get_rig)]
 
-CONFLICT = {
+CONFLICT: dict[int | str, dict[str, Any]] = {
     409: {
         "model": ErrorMessage,
         "description": "the rig's state does not allow this (the message says what to do)",

@@ -110,28 +110,28 @@ def delete_session(session_id: str, manager: Manager) -> Response:
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
-TRANSITION = {"dependencies": Authorised, "responses": {**CHANGES, **errors(404, 409)}}
+TRANSITION_ERRORS = {**CHANGES, **errors(404, 409)}
 
 
-@router.post("/{session_id}/start", **TRANSITION)
+@router.post("/{session_id}/start", dependencies=Authorised, responses=TRANSITION_ERRORS)
 def start_session(session_id: str, manager: Manager) -> SessionPublic:
     """created → running (or queued until a running slot frees)."""
     return session_public(manager.start_session(session_id))
 
 
-@router.post("/{session_id}/pause", **TRANSITION)
+@router.post("/{session_id}/pause", dependencies=Authorised, responses=TRANSITION_ERRORS)
 def pause_session(session_id: str, manager: Manager) -> SessionPublic:
     """running / queued → paused, after the step in flight."""
     return session_public(manager.pause(session_id))
 
 
-@router.post("/{session_id}/resume", **TRANSITION)
+@router.post("/{session_id}/resume", dependencies=Authorised, responses=TRANSITION_ERRORS)
 def resume_session(session_id: str, manager: Manager) -> SessionPublic:
     """paused / interrupted → running; an interrupted one continues from its last step."""
     return session_public(manager.resume(session_id))
 
 
-@router.post("/{session_id}/stop", **TRANSITION)
+@router.post("/{session_id}/stop", dependencies=Authorised, responses=TRANSITION_ERRORS)
 def stop_session(session_id: str, manager: Manager) -> SessionPublic:
     """End a session for good, after the step in flight; its steps are kept."""
     return session_public(manager.stop(session_id))
