@@ -59,7 +59,7 @@ def plot_patterns(analysis: RunAnalysis, path: Path) -> Path:
     raster.imshow(
         run.motors.T, aspect="auto", cmap="coolwarm", vmin=-1, vmax=1, interpolation="nearest"
     )
-    colours = plt.cm.tab10.colors
+    colours = [f"C{index}" for index in range(10)]  # the tab10 cycle
     for index, result in enumerate(results):
         for occurrence in result.pattern.occurrences:
             raster.axvspan(
