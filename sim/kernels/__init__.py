@@ -9,6 +9,8 @@ Kernels take arrays, scalars and the model / state NamedTuples of arrays, and ra
 `sim.advance` is the Python shell that validates, allocates and checks the result.
 """
 
+from typing import Literal, TypedDict
+
 import llvmlite.binding
 from numba import njit
 
@@ -18,7 +20,22 @@ from numba import njit
 # is process-wide: it lets any numba loop vectorise with more checks, and changes nothing else.
 llvmlite.binding.set_option("voxplore", "-vectorize-memory-check-threshold=1024")
 
-KERNEL_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
+
+class KernelOptions(TypedDict):
+    """The keyword arguments of `njit` that every kernel shares (typed so `njit(**…)` checks)."""
+
+    cache: bool
+    nogil: bool
+    error_model: Literal["python", "numpy"]
+    fastmath: set[str]
+
+
+KERNEL_OPTIONS: KernelOptions = {
+    "cache": True,
+    "nogil": True,
+    "error_model": "numpy",
+    "fastmath": {"contract"},
+}
 
 # Links or voxels per task of a parallel kernel: small enough to balance two threads on a
 # 1,000-voxel robot, large enough that the vectorised inner loops run long.
