@@ -35,12 +35,14 @@ class HasParams(Generic[ParamsT]):
     ``_accept_params`` reads is in place.
     """
 
-    _params_type: ClassVar[type[Params]]
+    # Set at class level by each subclass; not a ClassVar only because a ClassVar cannot name
+    # the type variable, and `type[ParamsT]` is what makes `_params_type()` a ``ParamsT``.
+    _params_type: type[ParamsT]
     _params_advice: ClassVar[str] = ""
 
     def __init__(self, params: ParamsT | None = None) -> None:
         """Start with ``params``, or the parameter type's defaults if None."""
-        self.params = self._params_type() if params is None else params  # type: ignore[assignment]
+        self.params = self._params_type() if params is None else params
 
     @property
     def params(self) -> ParamsT:

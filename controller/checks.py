@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from numbers import Integral, Real
+from typing import SupportsInt, cast
 
 import numpy as np
 
@@ -41,7 +42,9 @@ def integer_in_range(name: str, value: object, low: int, high: int) -> int:
     if isinstance(value, bool | np.bool_):
         raise ParameterError(f"{name} must be an integer, got {value!r}")
     if isinstance(value, Real) and not isinstance(value, Integral) and float(value).is_integer():
-        value = int(value)
+        # typeshed's `Real` declares no `__int__`, but the Reals met here (float, NumPy floating,
+        # Fraction) all have it; `math.trunc` would not do: NumPy's float32 has no `__trunc__`.
+        value = int(cast(SupportsInt, value))
     if not isinstance(value, Integral):
         raise ParameterError(f"{name} must be an integer, got {value!r}")
     number = int(value)
