@@ -10,6 +10,7 @@ Grid convention (VoxCAD's): voxel (i, j, k) of the grid sits with its centre at
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -199,7 +200,7 @@ class RobotDescription:
         cells = self.cells[np.asarray(self.material_grid) > 0]
         return int(cells.max() + 1) if cells.size and cells.max() >= 0 else 0
 
-    def replace(self, **changes: object) -> RobotDescription:
+    def replace(self, **changes: Any) -> RobotDescription:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
 

@@ -347,10 +347,11 @@ def _read_material(
             global_defaulted |= tag == GLOBAL_DAMPING_TAG
         damping[tag] = value
     display = element.find("Display")
-    colour = tuple(
+    red, green, blue, alpha = (
         _number(display, tag, default, f"{where} <Display>")
         for tag, default in zip(("Red", "Green", "Blue", "Alpha"), DEFAULT_COLOUR_RGBA, strict=True)
     )
+    colour = (red, green, blue, alpha)
     poisson = optional("Poissons_Ratio")
     try:
         material = Material(
@@ -375,16 +376,17 @@ def _read_material(
 
 
 def _read_shape(structure: ET.Element) -> tuple[int, int, int]:
-    shape = tuple(
+    nx, ny, nz = (
         _integer(structure, tag, 1, "<Structure>") for tag in ("X_Voxels", "Y_Voxels", "Z_Voxels")
     )
+    shape = (nx, ny, nz)
     if min(shape) < 1:
         raise RobotFileError(f"<Structure>: voxel counts {shape} must all be at least 1")
     if math.prod(shape) > MAX_GRID_POSITIONS:
         raise RobotFileError(
             f"<Structure>: a {shape} grid exceeds {MAX_GRID_POSITIONS} positions; not supported"
         )
-    return shape  # type: ignore[return-value]
+    return shape
 
 
 def _read_material_grid(

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +110,7 @@ def _add(parent: ET.Element, tag: str, value: object = None) -> ET.Element:
     return element
 
 
-def _add_all(parent: ET.Element, values: dict[str, object]) -> None:
+def _add_all(parent: ET.Element, values: Mapping[str, object]) -> None:
     for tag, value in values.items():
         _add(parent, tag, value)
 
