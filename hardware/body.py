@@ -30,6 +30,7 @@ import contextlib
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -172,9 +173,9 @@ class RigBody:
         self._closed = False
 
     @classmethod
-    def open(cls, port: str, config: RigConfig | None = None, **body_options: object) -> RigBody:
+    def open(cls, port: str, config: RigConfig | None = None, **body_options: Any) -> RigBody:
         """A body owning a new driver on `port` (it connects at the first `reset`)."""
-        return cls(RigDriver(port, config), owns_driver=True, **body_options)  # type: ignore[arg-type]
+        return cls(RigDriver(port, config), owns_driver=True, **body_options)
 
     # -- contract ------------------------------------------------------------------------------
 

@@ -318,10 +318,11 @@ class RigDevice:
         # accelerometer first: the order of the draws from the seeded generator is the trace
         accel_g = accelerometer_g(self.pressure_kpa, physics, self._rng)
         bend = bend_sensor_adc(self.pressure_kpa, physics, self._rng)
+        ax, ay, az = (int(v) for v in np.clip(np.round(accel_g * 1000), -16000, 16000))
         return Sample(
             seq=self.sample_seq,
             device_time_ms=self.device_time_ms(now_s),
-            accel_mg=tuple(int(v) for v in np.clip(np.round(accel_g * 1000), -16000, 16000)),
+            accel_mg=(ax, ay, az),
             bend_adc=tuple(int(v) for v in np.clip(np.round(bend), 0, 1023)),
             pressure_dkpa=tuple(physics.adc_to_pressure_dkpa(adc) for adc in pressure_adc),
             valves=valve_bits(self.actions),

@@ -23,6 +23,7 @@ import tty
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -139,10 +140,10 @@ class EmulatedRig:
 
     # -- fault injection ---------------------------------------------------------------------
 
-    def set_link_faults(self, **changes: object) -> None:
+    def set_link_faults(self, **changes: Any) -> None:
         """Change `LinkFaults` fields, e.g. ``set_link_faults(garble_line_probability=0.1)``."""
         with self._lock:
-            self.faults = replace(self.faults, **changes)  # type: ignore[arg-type]
+            self.faults = replace(self.faults, **changes)
 
     def drop_replies(self, message_type: str, count: int = 1) -> None:
         """Lose the next `count` outgoing messages of `message_type` (e.g. "ACK")."""
