@@ -250,7 +250,8 @@ def _kth_other_step_distance(
     ``max(k) + most`` always hold enough samples of other steps.
     """
     n_query = min(len(samples), int(k.max()) + most)
-    distance, index = cKDTree(samples).query(samples, k=list(range(1, n_query + 1)), p=np.inf)
+    found, index = cKDTree(samples).query(samples, k=list(range(1, n_query + 1)), p=np.inf)
+    distance = np.asarray(found, dtype=np.float64)  # (n, n_query): a list `k` gives 2-D arrays
     distance[step_of[index] == step_of[:, None]] = np.inf
     distance.sort(axis=1)
     return distance[np.arange(len(samples)), k - 1]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
@@ -21,7 +22,7 @@ from analysis.information import gaussian_mi, nats_to_bits
 from analysis.patterns import Occurrence, Pattern, find_patterns
 from analysis.travel import cycle_displacement_m, horizontal_distance_m
 
-IN_RUN_MI_ESTIMATOR = "gaussian"
+IN_RUN_MI_ESTIMATOR: Final = "gaussian"
 """The estimator of the in-run MI: `analysis.information.gaussian_mi` (bias-corrected) between
 the motor commands and the sensor vectors of the pattern's steps, one sample per step."""
 
