@@ -153,7 +153,7 @@ class Dashboard:
     def playback_mode(self) -> PlaybackMode:
         """The playback mode the dropdown asks for."""
         value = self.playback.value
-        return value if value in PLAYBACK_MODES else "live"  # type: ignore[return-value]
+        return value if value in PLAYBACK_MODES else "live"
 
     @property
     def following(self) -> bool:

@@ -46,7 +46,7 @@ def rig_public(snapshot: RigSnapshot) -> RigPublic:
         )
         for e in snapshot.events
     ]
-    common = {
+    common: dict[str, Any] = {
         "connected": snapshot.connected,
         "estop_latched": snapshot.estop_latched,
         "session_id": snapshot.session_id,

@@ -44,7 +44,7 @@ def session_public(record: SessionRecord) -> SessionPublic:
         robot=record.robot,
         backend=record.backend,  # type: ignore[arg-type]
         controller=record.controller,  # type: ignore[arg-type]
-        state=record.state,  # type: ignore[arg-type]
+        state=record.state,
         message=record.message,
         parameters=ExplorationParameters.model_validate(record.parameters),
         seed=record.seed,
