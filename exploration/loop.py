@@ -13,7 +13,7 @@ reads O(1). Everything recorded keeps the physical values.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -45,10 +45,6 @@ class SensorScaling:
     def of(cls, parameters: ExplorationParameters) -> SensorScaling:
         """The scaling `parameters` ask for."""
         return cls(parameters.acceleration_scale_g, parameters.strain_scale)
-
-    def replace(self, **changes: Any) -> SensorScaling:
-        """A validated copy with some scales changed."""
-        return replace(self, **changes)
 
     def scales(self, channels: tuple[Channel, ...]) -> np.ndarray:
         """The scale of each channel, by its unit."""

@@ -47,8 +47,6 @@ from hardware.errors import (
 )
 from hardware.protocol import Action, EventCode
 
-Channel = tuple[str, str, float, float]
-
 _INTERRUPTING = frozenset(
     {
         EventCode.BOOT,
@@ -155,13 +153,13 @@ class RigBody:
         self.end_window_s = end_window_s
         self.ready_timeout_s = ready_timeout_s
         self.owns_driver = owns_driver
-        self.sensor_channels: tuple[Channel, ...] = (
+        self.sensor_channels: tuple[tuple[str, str, float, float], ...] = (
             ("accel_x", "g", -2.0, 2.0),
             ("accel_y", "g", -2.0, 2.0),
             ("accel_z", "g", -2.0, 2.0),
             *((f"bend_{i + 1}", "1", -0.5, 1.5) for i in range(n_chambers)),
         )
-        self.motor_channels: tuple[Channel, ...] = tuple(
+        self.motor_channels: tuple[tuple[str, str, float, float], ...] = tuple(
             (f"chamber_{i + 1}", "1", -1.0, 1.0) for i in range(n_chambers)
         )
         self._epoch: int | None = None

@@ -31,9 +31,6 @@ from sim.model import STANDARD_GRAVITY_M_S2, VoxelModel, build_model
 from sim.robots import load_robot
 from sim.state import VoxelState, centre_of_mass, initial_state
 
-Channel = tuple[str, str, float, float]
-"""(name, unit, low, high): one row of a channel table."""
-
 ACCELERATION_RANGE_G = 4.0
 STRAIN_RANGE = 0.5
 
@@ -103,13 +100,15 @@ class SimBody:
         self._time_origin_s = 0.0
         self._closed = False
         names = self.description.cell_names or tuple(f"cell {c}" for c in range(self.n_motors))
-        self.motor_channels: tuple[Channel, ...] = tuple((n, "1", -1.0, 1.0) for n in names)
+        self.motor_channels: tuple[tuple[str, str, float, float], ...] = tuple(
+            (n, "1", -1.0, 1.0) for n in names
+        )
         accelerometer = tuple(
             (f"acceleration {axis}", "g", -ACCELERATION_RANGE_G, ACCELERATION_RANGE_G)
             for axis in "xyz"
         )
         strains = tuple((f"strain {n}", "1", -STRAIN_RANGE, STRAIN_RANGE) for n in names)
-        self.sensor_channels: tuple[Channel, ...] = accelerometer + strains
+        self.sensor_channels: tuple[tuple[str, str, float, float], ...] = accelerometer + strains
 
     @property
     def n_sensors(self) -> int:

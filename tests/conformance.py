@@ -15,23 +15,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import pytest
 
+from exploration.body import Body
+
 REQUIRED_INFO_KEYS = ("time_s", "sensor_samples")
-
-
-class Body(Protocol):
-    sensor_channels: tuple[tuple[str, str, float, float], ...]
-    motor_channels: tuple[tuple[str, str, float, float], ...]
-
-    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]: ...
-
-    def step(self, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]: ...
-
-    def close(self) -> None: ...
 
 
 MakeBody = Callable[[], Body]
