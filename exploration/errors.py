@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pydantic import ValidationError
+
 
 class ExplorationError(ValueError):
     """Base class of the exploration core's errors; the message says what to do."""
@@ -26,3 +28,14 @@ class BadParameters(ExplorationError):
     def __init__(self, message: str, field: str | None = None) -> None:
         super().__init__(message)
         self.field = field
+
+
+def validation_message(error: ValidationError) -> str:
+    """A refused parameter in one line: which field, why, and (an excerpt of) the value given."""
+    parts = []
+    for problem in error.errors():
+        where = ".".join(str(part) for part in problem["loc"]) or "value"
+        message = problem["msg"][:1].lower() + problem["msg"][1:]
+        given = repr(problem.get("input"))
+        parts.append(f"{where}: {message}, got {given[:40] + '…' if len(given) > 40 else given}")
+    return "; ".join(parts)

@@ -13,12 +13,14 @@ The domain errors of the service and of the layers below are answered in one han
 
 from __future__ import annotations
 
+import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import Protocol
 
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
+from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
 
@@ -27,6 +29,7 @@ from controller.errors import ControllerError
 from exploration.errors import BadParameters, BadRobotFile, ExplorationError, UnknownRobot
 from server.errors import InvalidInput, ServiceError
 from server.frames import FrameBus
+from server.guard import RequestGuard
 from server.rig import RigManager
 from server.routers import landing, rig, robots, sessions
 from server.sessions import SessionManager
@@ -35,6 +38,14 @@ from server.storage import Storage
 from sim.errors import DescriptionError, RobotFileError
 
 VERSION = "0.1.0"
+
+MULTIPART_OVERHEAD_BYTES = 64_000
+"""Room for a multipart upload's headers and boundaries beyond the file's own limit."""
+
+EXCERPT_CHARS = 80
+"""The most characters of a refused value an error message repeats."""
+
+logger = logging.getLogger(__name__)
 
 
 class RunningViewer(Protocol):
@@ -90,6 +101,15 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
             allow_methods=["*"],
             allow_headers=["*"],
         )
+    token = settings.api_token.get_secret_value() if settings.api_token else None
+    viewer_port = settings.viewer_port if settings.viewer_enabled and settings.viewer_port else None
+    app.add_middleware(
+        RequestGuard,
+        policy=settings.origin_policy(viewer_port),
+        token=token,
+        max_json_bytes=settings.max_json_bytes,
+        max_body_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES,
+    )
     app.include_router(robots.router)
     app.include_router(sessions.router)
     app.include_router(rig.router)
@@ -97,6 +117,8 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
     app.get("/health", tags=["service"])(health)
     for error_type in DOMAIN_ERRORS:
         app.add_exception_handler(error_type, domain_error)
+    app.add_exception_handler(RequestValidationError, invalid_request)
+    app.add_exception_handler(Exception, internal_error)
     return app
 
 
@@ -142,3 +164,35 @@ async def domain_error(request: Request, error: Exception) -> JSONResponse:
         {"detail": [{"loc": list(error_location(error)), "msg": message, "type": "value_error"}]},
         status_code=422,
     )
+
+
+async def invalid_request(request: Request, error: Exception) -> JSONResponse:
+    """422 for a request FastAPI refused: each problem's place and reason, and at most a short
+    excerpt of the value (which may be huge, or NaN, which JSON cannot carry)."""
+    problems = error.errors() if isinstance(error, RequestValidationError) else []
+    detail = [
+        {
+            "loc": [part if isinstance(part, int | str) else str(part) for part in p["loc"]],
+            "msg": str(p.get("msg", "invalid")),
+            "type": str(p.get("type", "value_error")),
+            "input": _excerpt(p.get("input")),
+        }
+        for p in problems
+    ]
+    return JSONResponse({"detail": detail}, status_code=422)
+
+
+async def internal_error(request: Request, error: Exception) -> JSONResponse:
+    """500 as JSON, like every other error; the traceback goes to the log, not the client."""
+    logger.exception("internal error on %s %s", request.method, request.url.path)
+    return JSONResponse(
+        {"detail": f"internal error ({type(error).__name__}); the server's log has the details"},
+        status_code=500,
+    )
+
+
+def _excerpt(value: object) -> str | None:
+    if value is None:
+        return None
+    text = value if isinstance(value, str) else repr(value)
+    return text if len(text) <= EXCERPT_CHARS else text[:EXCERPT_CHARS] + "…"

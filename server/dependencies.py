@@ -34,7 +34,8 @@ def require_token(
             "'Authorization: Bearer <VOXPLORE_API_TOKEN>'",
             headers={"WWW-Authenticate": "Bearer"},
         )
-    if not secrets.compare_digest(credentials.credentials, token.get_secret_value()):
+    given = credentials.credentials.encode("latin-1", "replace")  # headers are latin-1 text
+    if not secrets.compare_digest(given, token.get_secret_value().encode()):
         raise HTTPException(
             status.HTTP_403_FORBIDDEN,
             "the API token is wrong; use the server's VOXPLORE_API_TOKEN",

@@ -15,6 +15,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from hardware.driver_types import RigConfig
 from hardware.errors import RigConfigError
+from server.origins import OriginPolicy
 
 
 class Settings(BaseSettings):
@@ -31,7 +32,11 @@ class Settings(BaseSettings):
         max_running_sessions: sessions simulated at once; further started ones queue.
         max_steps: the most control steps one session may ask for.
         max_upload_bytes: the largest robot file accepted.
-        cors_origins: origins allowed by CORS (none by default: closed).
+        max_json_bytes: the largest JSON request body accepted (413 above it).
+        cors_origins: origins allowed by CORS (none by default: closed); they also pass the
+            origin rule of `server.origins`.
+        allowed_hosts: host names the service and the viewer answer besides the loopback names
+            and the bound address (e.g. the lab machine's name behind a reverse proxy).
         shutdown_timeout_s: how long shutdown waits for each worker's step in flight (s).
         worker_nice: niceness added to worker threads (Linux), so that on a machine whose cores
             the simulations fill, the scheduler still serves API requests first.
@@ -62,7 +67,9 @@ class Settings(BaseSettings):
     max_running_sessions: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
     max_steps: int = Field(100_000, ge=1)
     max_upload_bytes: int = Field(10_000_000, ge=1)
+    max_json_bytes: int = Field(1_000_000, ge=1)
     cors_origins: list[str] = Field(default_factory=list)
+    allowed_hosts: list[str] = Field(default_factory=list)
     shutdown_timeout_s: float = Field(10.0, gt=0)
     worker_nice: int = Field(10, ge=0, le=19)
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
@@ -82,6 +89,25 @@ class Settings(BaseSettings):
             raise ValueError("the rig has 1 to 4 chambers: give one limit per chamber")
         return value
 
+    @field_validator("api_token")
+    @classmethod
+    def _usable_token(cls, token: SecretStr | None) -> SecretStr | None:
+        if token is None:
+            return None
+        value = token.get_secret_value()
+        if not value:
+            raise ValueError(
+                "VOXPLORE_API_TOKEN is set but empty, which would lock every change; unset it "
+                "(no token) or give one"
+            )
+        if not all("!" <= character <= "~" for character in value):
+            raise ValueError(
+                "VOXPLORE_API_TOKEN must be printable ASCII without spaces (a client sends it in "
+                "an HTTP header), e.g. the output of `python3 -c 'import secrets; "
+                "print(secrets.token_urlsafe(24))'`"
+            )
+        return token
+
     @model_validator(mode="after")
     def _rig_config_is_valid(self) -> Settings:
         try:
@@ -98,6 +124,13 @@ class Settings(BaseSettings):
             heartbeat_s=self.rig_watchdog_s / 4,
             chamber_max_pressure_kpa=self.rig_chamber_max_pressure_kpa,
             reconnect_timeout_s=self.rig_reconnect_timeout_s,
+        )
+
+    def origin_policy(self, viewer_port: int | None = None) -> OriginPolicy:
+        """The origin rule of the service's port and (when running) the viewer's."""
+        ports = (self.port,) if viewer_port is None else (self.port, viewer_port)
+        return OriginPolicy.of(
+            self.host, ports, tuple(self.allowed_hosts), tuple(self.cors_origins)
         )
 
     @property

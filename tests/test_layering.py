@@ -68,6 +68,8 @@ WEB_MAY_USE = {
     "server.states",
     "server.errors",
     "server.settings",
+    "server.origins",  # the one origin rule of both ports
+    "exploration.errors",  # to word a refused slider value as the API does
 }
 
 

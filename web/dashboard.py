@@ -21,13 +21,16 @@ from typing import Any, Literal
 import numpy as np
 import viser
 import viser.uplot
+from pydantic import ValidationError
 
+from exploration.errors import validation_message
 from server.errors import ServiceError
 from server.frames import Frame
 from server.records import SessionRecord, StoredStep
 from server.schemas import PatternPublic, SessionCreate
 from server.sessions import SessionManager
 from server.states import ALLOWED_FROM, TERMINAL, Action, SessionState
+from web.access import ViewerAccess
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 
@@ -85,10 +88,12 @@ class Dashboard:
         server: viser.ViserServer,
         manager: SessionManager,
         select: Callable[[str], None],
+        access: ViewerAccess,
     ) -> None:
         self._server = server
         self._manager = manager
         self._select = select
+        self._access = access
         self._session_id: str | None = None
         self._labels: dict[str, str] = {}
         self._touched_at: dict[str, float] = {}
@@ -119,9 +124,9 @@ class Dashboard:
         self.start_button = gui.add_button("start", color="green", icon=viser.Icon.PLAYER_PLAY)
         self.pause_button = gui.add_button("pause", icon=viser.Icon.PLAYER_PAUSE)
         self.stop_button = gui.add_button("stop", color="red", icon=viser.Icon.PLAYER_STOP)
-        self.start_button.on_click(lambda _: self._for_session(self._start))
-        self.pause_button.on_click(lambda _: self._for_session(self._manager.pause))
-        self.stop_button.on_click(lambda _: self._for_session(self._manager.stop))
+        self.start_button.on_click(self._control(lambda: self._for_session(self._start)))
+        self.pause_button.on_click(self._control(lambda: self._for_session(self._manager.pause)))
+        self.stop_button.on_click(self._control(lambda: self._for_session(self._manager.stop)))
         self.notice = gui.add_markdown("")
         self.sliders: dict[ParameterName, viser.GuiSliderHandle] = {}
         with gui.add_folder("parameters"):
@@ -138,7 +143,7 @@ class Dashboard:
             self.robot = gui.add_dropdown("robot", robots, initial_value=robots[0])
             self.controller = gui.add_dropdown("controller", CONTROLLERS, initial_value="tipi")
             create = gui.add_button("create session", icon=viser.Icon.PLUS)
-            create.on_click(lambda _: self._run(self._create))
+            create.on_click(self._control(self._create))
 
     def _add_slider(self, gui: viser.GuiApi, spec: SliderSpec) -> None:
         slider = gui.add_slider(
@@ -162,16 +167,61 @@ class Dashboard:
 
     # --- callbacks (viser's thread pool) ----------------------------------------------------
 
+    def _control(self, action: Callable[[], Any]) -> Callable[[viser.GuiEvent], None]:
+        """A button's callback: `action` for a browser allowed to act; a refusal is shown."""
+
+        def callback(event: viser.GuiEvent) -> None:
+            if self._allowed(event):
+                self._run(action)
+
+        return callback
+
+    def _allowed(self, event: viser.GuiEvent) -> bool:
+        """Whether the browser behind `event` may act; tell it why not when it may not."""
+        if self._access.may_act(event.client_id):
+            return True
+        if event.client is not None:
+            event.client.add_notification(
+                "view-only",
+                "This viewer is locked: enter the API token under 'unlock' to control sessions.",
+                color="red",
+                auto_close_seconds=5.0,
+            )
+        return False
+
+    def client_connected(self, client: viser.ClientHandle) -> None:
+        """A new browser: with a token configured, give it its own unlock field."""
+        if not self._access.locked_by_default:
+            return
+        with client.gui.add_folder("unlock", order=-1.0):
+            status = client.gui.add_markdown("🔒 **View-only.** Enter the API token to control.")
+            field = client.gui.add_text("API token", "", hint="the service's VOXPLORE_API_TOKEN")
+            button = client.gui.add_button("unlock", icon=viser.Icon.LOCK_OPEN)
+
+        def unlock(_: viser.GuiEvent) -> None:
+            attempt = field.value
+            field.value = ""  # type: ignore[misc]  # viser types it read-only; its setter syncs
+            if self._access.unlock(client.client_id, attempt):
+                status.content = "🔓 Unlocked for this browser tab."
+            else:
+                status.content = "🔒 **Wrong token**: still view-only."
+
+        button.on_click(unlock)
+
+    def client_disconnected(self, client: viser.ClientHandle) -> None:
+        """A browser left: its unlock ends with it."""
+        self._access.forget(client.client_id)
+
     def _picked(self, event: viser.GuiEvent) -> None:
-        if event.client is None:
-            return  # the viewer set it
+        if event.client is None or not self._allowed(event):
+            return  # the viewer set it, or a locked browser
         session_id = self._labels.get(self.picker.value)
         if session_id is not None:
             self._select(session_id)
 
     def _slid(self, event: viser.GuiEvent, field: ParameterName) -> None:
-        if event.client is None:
-            return  # the viewer synced it from the stored parameters
+        if event.client is None or not self._allowed(event):
+            return  # the viewer synced it from the stored parameters, or a locked browser
         session_id = self._session_id
         if session_id is None:
             return
@@ -200,15 +250,12 @@ class Dashboard:
         if session_id is None:
             return
 
-        def replay() -> None:
-            record = self._manager.create_replay(session_id, key, prototype, REPLAY_CYCLES, None)
-            self._manager.start_session(record.id)
-            self._select(record.id)
-
-        self._run(replay)
+        record = self._manager.create_replay(session_id, key, prototype, REPLAY_CYCLES, None)
+        self._manager.start_session(record.id)
+        self._select(record.id)
 
     def _replayer(self, pattern: PatternPublic) -> Callable[[viser.GuiEvent], None]:
-        return lambda _: self._replay(pattern.key, pattern.motor_prototype)
+        return self._control(lambda: self._replay(pattern.key, pattern.motor_prototype))
 
     def _want_patterns(self) -> None:
         self._patterns_wanted = True
@@ -219,6 +266,8 @@ class Dashboard:
             action()
         except ServiceError as error:
             self.notice.content = f"⚠ {error.message}"
+        except ValidationError as error:  # e.g. a slider value outside a parameter's range
+            self.notice.content = f"⚠ {validation_message(error)}"
         else:
             self.notice.content = ""
 

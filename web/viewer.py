@@ -32,6 +32,7 @@ from server.records import SessionRecord
 from server.schemas import PatternPublic
 from server.sessions import SessionManager
 from server.states import LIVE
+from web.access import ViewerAccess, guard_handshakes
 from web.dashboard import PLOT_STEPS, Dashboard
 from web.playback import Playback, Pose
 from web.scene import RobotLook, SessionScene, add_floor, robot_look
@@ -119,10 +120,16 @@ class Viewer:
             server = viser.ViserServer(
                 host=self._host, port=self._asked_port, label="voxplore", verbose=False
             )
+        settings = self._manager.settings
+        token = settings.api_token.get_secret_value() if settings.api_token else None
+        access = ViewerAccess(settings.origin_policy(server.get_port()), token)
+        guard_handshakes(server, access.admits)
         server.gui.configure_theme(control_width="large", show_share_button=False)
         server.scene.set_up_direction("+z")
         self._server = server
-        self._dashboard = Dashboard(server, self._manager, self.select)
+        self._dashboard = Dashboard(server, self._manager, self.select, access)
+        server.on_client_connect(self._dashboard.client_connected)
+        server.on_client_disconnect(self._dashboard.client_disconnected)
         self._floor = add_floor(server, height_m=-0.005)
         self._stopping.clear()
         self._analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viewer-patterns")

@@ -23,6 +23,9 @@ FAST = {"control_interval_s": 0.1, "steps": 10}
 
 DEADLINE_S = 60.0
 
+TEST_HOST = "testserver"
+"""The host name Starlette's test client sends; the service answers it only when told to."""
+
 
 @pytest.fixture(autouse=True)
 def no_voxplore_environment(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -38,6 +41,7 @@ def make_client(tmp_path: Path) -> Iterator[Callable[..., TestClient]]:
 
     def make(**overrides: Any) -> TestClient:
         overrides.setdefault("viewer_enabled", False)  # the API's tests; tests/web has the viewer's
+        overrides.setdefault("allowed_hosts", [TEST_HOST])
         settings = Settings(data_dir=tmp_path / "data", **overrides)
         client = TestClient(create_app(settings))
         client.__enter__()

@@ -37,6 +37,7 @@ APP = create_app(
         max_steps=50,
         shutdown_timeout_s=1.0,
         viewer_enabled=False,
+        allowed_hosts=["testserver"],  # the host name of schemathesis' ASGI client
     )
 )
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
