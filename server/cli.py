@@ -58,7 +58,10 @@ def serve(args: argparse.Namespace) -> int:
     settings = Settings(**overrides)
     print(f"voxplore data folder: {settings.data_dir}")
     if settings.api_token is None:
-        print("no VOXPLORE_API_TOKEN set: every call is open to whoever can reach the port")
+        print(
+            "no VOXPLORE_API_TOKEN set: every change is open to whoever can reach the service's "
+            "port or the viewer's (both answer only this machine's names and pages)"
+        )
     app = create_app(settings, viewer=start_viewer)
     try:
         run_service(app, settings)
