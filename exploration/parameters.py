@@ -73,7 +73,7 @@ class ExplorationParameters(BaseModel):
             `exploration.loop.initial_controller_matrix`.
     """
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
     steps: Steps = 200
     control_interval_s: ControlInterval = 2.0

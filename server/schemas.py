@@ -22,7 +22,7 @@ ControllerName = Literal["tipi", "sine", "babbling"]
 
 
 class _Changes(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
     def changes(self) -> dict[str, Any]:
         """The fields given (not None)."""
@@ -47,7 +47,7 @@ ParametersUpdate = create_model(
 class SessionCreate(BaseModel):
     """A new exploration session."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     robot: str = Field(
         "inchworm",
@@ -68,7 +68,7 @@ class SessionCreate(BaseModel):
 class ReplayCreate(BaseModel):
     """A replay of a pattern: its motor prototype played open-loop on a fresh body."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     cycles: int = Field(5, ge=1, le=10_000, description="cycles of the pattern to play")
     seed: int | None = Field(None, ge=0, le=2**32 - 1)
@@ -212,7 +212,7 @@ class RobotsPublic(BaseModel):
 class RigConnect(BaseModel):
     """Where the rig is; without a port, the server's VOXPLORE_RIG_PORT."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     port: str | None = Field(
         None,

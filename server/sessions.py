@@ -68,12 +68,8 @@ class SessionManager:
     def start(self) -> None:
         """Mark the sessions a previous server left live as `interrupted`."""
         for session_id in self.storage.session_ids_in(LIVE):
-            self.storage.update_session(
-                session_id,
-                state=SessionState.INTERRUPTED,
-                message="the server stopped while this session was live; "
-                "POST /sessions/{id}/resume continues from its last recorded step",
-            )
+            record = self.get(session_id)
+            self._set_state(session_id, SessionState.INTERRUPTED, _interrupted_message(record))
 
     def close(self) -> None:
         """Tell every worker to end, wait for the steps in flight, mark them interrupted."""
@@ -87,9 +83,8 @@ class SessionManager:
         with self._lock:
             self._closed = True
             for session_id in list(self._workers):
-                self._set_state(
-                    session_id, SessionState.INTERRUPTED, "the server shut down; resume it"
-                )
+                message = _interrupted_message(self.get(session_id))
+                self._set_state(session_id, SessionState.INTERRUPTED, message)
             self._workers.clear()
             self._running.clear()
             self._waiting.clear()
@@ -374,6 +369,19 @@ class SessionManager:
             "upload a VoxCAD file with POST /robots to use another",
             ("body", "robot"),
         )
+
+
+def _interrupted_message(record: SessionRecord) -> str:
+    """What an interrupted session's message says to do: resume, or (on the rig) start anew."""
+    if record.backend == "rig":
+        return (
+            "the server stopped while this rig session was live; its steps are kept, and a rig "
+            "session cannot resume (the rig's state is gone): create a new one"
+        )
+    return (
+        "the server stopped while this session was live; POST /sessions/{id}/resume continues "
+        "from its last recorded step"
+    )
 
 
 def _rows(

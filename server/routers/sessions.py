@@ -234,6 +234,7 @@ async def stream(websocket: WebSocket, session_id: str, voxels: bool = False) ->
     manager = websocket.app.state.manager
     record = await run_in_threadpool(manager.storage.session, session_id)
     if record is None:
+        await websocket.accept()  # a close before accept reaches the client as a bare 403
         await websocket.close(code=4404, reason=f"no session {session_id!r}")
         return
     await websocket.accept()

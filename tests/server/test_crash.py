@@ -107,7 +107,7 @@ def test_a_killed_server_shows_the_run_interrupted_and_resumes_it_exactly(tmp_pa
         interrupted = client.get(f"/sessions/{session_id}").json()
         kept = steps_of(client, session_id)
         assert interrupted["state"] == "interrupted"
-        assert "resume" in interrupted["message"]
+        assert "resume" in interrupted["message"] and "{id}" not in interrupted["message"]
         assert len(kept) == interrupted["steps_done"] >= len(seen)
         assert [s["step"] for s in kept] == list(range(1, len(kept) + 1))
         assert kept[: len(seen)] == seen

@@ -113,3 +113,28 @@ def test_a_websocket_from_a_foreign_origin_is_refused(client) -> None:
         ) as socket,
     ):
         socket.receive_json()
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ({"robot": "inchworm", "seed": "7"}, "seed"),
+        ({"robot": "inchworm", "seed": True}, "seed"),
+        ({"robot": "inchworm", "parameters": {"steps": 2.5}}, "steps"),
+        ({"robot": "inchworm", "parameters": {"noise": "0.1"}}, "noise"),
+        ({"robot": "inchworm", "parameters": {"noise": False}}, "noise"),
+    ],
+)
+def test_numbers_are_numbers_not_strings_or_booleans(client, body: dict, field: str) -> None:
+    response = client.post("/sessions", json=body)
+    assert response.status_code == 422
+    assert response.json()["detail"][0]["loc"][-1] == field
+
+
+def test_the_close_code_of_an_unknown_sessions_stream_reaches_the_client(client) -> None:
+    with (
+        pytest.raises(WebSocketDisconnect) as closed,
+        client.websocket_connect("/sessions/nope/stream") as socket,
+    ):
+        socket.receive_json()
+    assert closed.value.code == 4404 and "nope" in closed.value.reason
