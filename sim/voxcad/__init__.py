@@ -24,7 +24,8 @@ from sim.control import Control
 from sim.description import RobotDescription
 from sim.errors import RobotFileError
 from sim.voxcad.format import Encoding, VoxcadWarning
-from sim.voxcad.reader import DEFAULT_ROBOT_NAME, derive_cells, loads_vxa
+from sim.voxcad.reader import DEFAULT_ROBOT_NAME, loads_vxa
+from sim.voxcad.structure import derive_cells
 from sim.voxcad.writer import dump_vxa, dump_vxc, write_vxa, write_vxc
 
 __all__ = [

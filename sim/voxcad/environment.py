@@ -1,0 +1,129 @@
+"""The environment of a VoxCAD document and its boundary conditions.
+
+`Environment` from `<Simulator>` (DtFrac) and `<Environment>` (gravity, floor, thermal
+actuation); a `BoundaryCondition` per box `<FRegion>`. The rules are listed in
+`sim.voxcad.reader`.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from sim.description import FIX_ALL, BoundaryCondition, Environment
+from sim.errors import DescriptionError, RobotFileError
+from sim.model import STANDARD_GRAVITY_M_S2
+from sim.voxcad.format import (
+    DEFAULT_DT_FRACTION,
+    DEFAULT_GRAVITY_M_S2,
+    DEFAULT_TEMPERATURE_BASE_C,
+    DEFAULT_TEMPERATURE_PERIOD_S,
+    GRAVITY_G_TAG,
+    box_region,
+)
+from sim.voxcad.values import (
+    find_element,
+    find_elements,
+    flag,
+    integer,
+    number,
+    optional_number,
+    warn,
+)
+
+PRIMITIVE_NAMES = {1: "cylinder", 2: "sphere", 3: "mesh"}
+
+
+def read_environment(simulator: ET.Element | None, environment: ET.Element | None) -> Environment:
+    """Time step fraction, gravity, floor and thermal actuation."""
+    dt_fraction = number(simulator, "Integration/DtFrac", DEFAULT_DT_FRACTION, "<Simulator>")
+    amplitude_c, period_s = _read_thermal(find_element(environment, "Thermal"))
+    try:
+        return Environment(
+            gravity_g=_read_gravity(find_element(environment, "Gravity")),
+            floor_enabled=flag(environment, "Gravity/FloorEnabled", "<Environment>"),
+            dt_fraction=dt_fraction,
+            temperature_amplitude_c=amplitude_c,
+            temperature_period_s=period_s,
+        )
+    except DescriptionError as error:
+        raise RobotFileError(f"<Simulator> <Integration> <DtFrac>: {error}") from error
+
+
+def _read_gravity(gravity: ET.Element | None) -> float:
+    where = "<Environment> <Gravity>"
+    if not flag(gravity, "GravEnabled", where):
+        return 0.0
+    acceleration = number(gravity, "GravAcc", DEFAULT_GRAVITY_M_S2, where)
+    if acceleration > 0.0:
+        raise RobotFileError(
+            f"{where} <GravAcc>: {acceleration:g} m/s² points up; VoxCAD gives gravity as a "
+            "negative acceleration along z"
+        )
+    exact = optional_number(gravity, GRAVITY_G_TAG, where)
+    # voxplore's own exact value, unless GravAcc was edited since voxplore wrote both.
+    if exact is not None and -exact * STANDARD_GRAVITY_M_S2 == acceleration:
+        return exact
+    return -acceleration / STANDARD_GRAVITY_M_S2
+
+
+def _read_thermal(thermal: ET.Element | None) -> tuple[float, float]:
+    where = "<Environment> <Thermal>"
+    base_c = number(thermal, "TempBase", DEFAULT_TEMPERATURE_BASE_C, where)
+    amplitude_c = optional_number(thermal, "TempAmplitude", where)
+    if amplitude_c is None:
+        legacy_c = optional_number(thermal, "TempAmp", where)
+        amplitude_c = 0.0 if legacy_c is None else legacy_c - base_c
+    period_s = number(thermal, "TempPeriod", DEFAULT_TEMPERATURE_PERIOD_S, where)
+    enabled = flag(thermal, "TempEnabled", where)
+    if enabled and flag(thermal, "VaryTempEnabled", where):
+        return amplitude_c, period_s
+    if enabled and amplitude_c != 0.0:
+        warn(
+            f"{where}: a constant temperature offset of {amplitude_c:g} °C (TempEnabled without "
+            "VaryTempEnabled) is not supported; ignored"
+        )
+    return 0.0, 0.0
+
+
+def read_boundary_conditions(
+    environment: ET.Element | None, shape: tuple[int, int, int]
+) -> tuple[BoundaryCondition, ...]:
+    """One condition per `<FRegion>`, of `Boundary_Conditions`, then the older blocks."""
+    return tuple(
+        _read_region(region, shape, f"<{block}> <FRegion> {index}")
+        for block in ("Boundary_Conditions", "Fixed_Regions", "Forced_Regions")
+        for index, region in enumerate(find_elements(environment, f"{block}/FRegion"), start=1)
+    )
+
+
+def _read_region(element: ET.Element, shape: tuple[int, int, int], where: str) -> BoundaryCondition:
+    primitive = integer(element, "PrimType", 0, where)
+    if primitive != 0:
+        kind = PRIMITIVE_NAMES.get(primitive, "unknown")
+        raise RobotFileError(
+            f"{where}: PrimType {primitive} ({kind}) is not supported, only 0 (box)"
+        )
+
+    def vector(tags: tuple[str, str, str]) -> tuple[float, float, float]:
+        x, y, z = (number(element, tag, 0.0, where) for tag in tags)
+        return (x, y, z)
+
+    corner = np.array(vector(("X", "Y", "Z")))
+    size = np.array(vector(("dX", "dY", "dZ")))
+    if element.find("DofFixed") is not None:
+        fixed = integer(element, "DofFixed", 0, where)
+    else:
+        fixed = FIX_ALL if flag(element, "Fixed", where) else 0
+    if not 0 <= fixed <= FIX_ALL:
+        raise RobotFileError(f"{where} <DofFixed>: {fixed} is not a 6-bit mask (0..{FIX_ALL})")
+    if any(vector(("AngDisplaceX", "AngDisplaceY", "AngDisplaceZ"))):
+        warn(f"{where}: prescribed rotations (AngDisplaceX/Y/Z) are not supported; ignored")
+    return BoundaryCondition(
+        region=box_region(corner, size, shape),
+        fixed_dof=fixed,
+        force_n=vector(("ForceX", "ForceY", "ForceZ")),
+        moment_nm=vector(("TorqueX", "TorqueY", "TorqueZ")),
+        displacement_m=vector(("DisplaceX", "DisplaceY", "DisplaceZ")),
+    )

@@ -1,0 +1,144 @@
+"""The palette of a VoxCAD document: its `<Material>` elements as `Material`s.
+
+Material m of the grid is the m-th `<Material>` (1-based). Damping ratios come from voxplore's
+per-material tags inside `<Mechanical>`, else VoxCAD's global `<Damping>` block, else the
+defaults; Poisson's ratio is kept only with `VolumeEffectsEnabled`. The rules and the warnings
+are listed in `sim.voxcad.reader`.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from typing import NamedTuple
+
+from sim.description import Material
+from sim.errors import DescriptionError, RobotFileError
+from sim.voxcad.format import (
+    BOND_DAMPING_TAG,
+    COLLISION_DAMPING_TAG,
+    DEFAULT_BOND_DAMPING,
+    DEFAULT_COLLISION_DAMPING,
+    DEFAULT_COLOUR_RGBA,
+    DEFAULT_GLOBAL_DAMPING,
+    DEFAULT_MATERIAL_NAME,
+    GLOBAL_DAMPING_TAG,
+)
+from sim.voxcad.values import find_elements, flag, integer, number, optional_number, warn
+
+# Denser than any solid (osmium is 22.6e3 kg/m³): evosoro's 1e6 lengthens the time step √1000×.
+HEAVY_DENSITY_KG_M3 = 1e5
+
+DAMPING_DEFAULTS = {
+    BOND_DAMPING_TAG: DEFAULT_BOND_DAMPING,
+    COLLISION_DAMPING_TAG: DEFAULT_COLLISION_DAMPING,
+    GLOBAL_DAMPING_TAG: DEFAULT_GLOBAL_DAMPING,
+}
+
+
+class PaletteEntry(NamedTuple):
+    """One `<Material>`: the material, and what the rest of the reader needs from the file."""
+
+    material: Material
+    temperature_phase_rad: float
+    file_poisson_ratio: float
+    global_damping_defaulted: bool
+
+
+def read_palette(vxc: ET.Element, simulator: ET.Element | None) -> list[PaletteEntry]:
+    """The `<Palette>` of `vxc` in order, with the global `<Damping>` of `simulator`."""
+    volume_effects = flag(simulator, "Features/VolumeEffectsEnabled", "<Simulator>")
+    global_damping = {
+        tag: optional_number(simulator, f"Damping/{tag}", "<Simulator>") for tag in DAMPING_DEFAULTS
+    }
+    entries = [
+        _read_material(element, index, global_damping, volume_effects)
+        for index, element in enumerate(find_elements(vxc, "Palette/Material"), start=1)
+    ]
+    with_poisson = [e.material.name for e in entries if e.file_poisson_ratio != 0.0]
+    if with_poisson and not volume_effects:
+        warn(
+            f"Poisson's ratio of {', '.join(with_poisson)} set to 0: VoxCAD ignores it unless "
+            "<VolumeEffectsEnabled> is 1"
+        )
+    elif with_poisson:
+        warn(
+            f"<VolumeEffectsEnabled> is 1: Poisson's ratio of {', '.join(with_poisson)} is kept "
+            "in the description, but voxplore simulates ν = 0"
+        )
+    heavy = [e.material.name for e in entries if e.material.density_kg_m3 >= HEAVY_DENSITY_KG_M3]
+    if heavy:
+        warn(
+            f"density of {', '.join(heavy)} is ≥ {HEAVY_DENSITY_KG_M3:g} kg/m³, evosoro's trick "
+            "for a √(density) longer time step: the robot is that much heavier than a real one"
+        )
+    if any(e.global_damping_defaulted for e in entries):
+        warn(
+            "no <SlowDampingZ>: VoxCAD's default global damping ratio "
+            f"{DEFAULT_GLOBAL_DAMPING:g} applied, a strong drag on absolute velocity"
+        )
+    return entries
+
+
+def _read_material(
+    element: ET.Element,
+    index: int,
+    global_damping: dict[str, float | None],
+    volume_effects: bool,
+) -> PaletteEntry:
+    name_element = element.find("Name")
+    name = DEFAULT_MATERIAL_NAME if name_element is None else name_element.text or ""
+    where = f"<Material> {index} ({name!r})"
+    mat_type = integer(element, "MatType", 0, where)
+    if mat_type != 0:
+        warn(f"{where}: MatType {mat_type} (a compound material) is read as a single material")
+    mechanical = element.find("Mechanical")
+    if mechanical is None:
+        raise RobotFileError(f"{where}: no <Mechanical> element (Elastic_Mod, Density, …)")
+    where_mechanical = f"{where} <Mechanical>"
+    model = integer(mechanical, "MatModel", 0, where_mechanical)
+    if model != 0:
+        warn(f"{where}: MatModel {model} (nonlinear or failing) is simulated as linear elastic")
+
+    def required(tag: str) -> float:
+        value = optional_number(mechanical, tag, where_mechanical)
+        if value is None:
+            raise RobotFileError(f"{where_mechanical}: <{tag}> is missing (VoxCAD would read 0)")
+        return value
+
+    def optional(tag: str) -> float:
+        return number(mechanical, tag, 0.0, where_mechanical)
+
+    damping: dict[str, float] = {}
+    global_defaulted = False
+    for tag, default in DAMPING_DEFAULTS.items():
+        value = optional_number(mechanical, tag, where_mechanical)
+        if value is None:
+            value = global_damping[tag]
+        if value is None:
+            value = default
+            global_defaulted |= tag == GLOBAL_DAMPING_TAG
+        damping[tag] = value
+    display = element.find("Display")
+    red, green, blue, alpha = (
+        number(display, tag, default, f"{where} <Display>")
+        for tag, default in zip(("Red", "Green", "Blue", "Alpha"), DEFAULT_COLOUR_RGBA, strict=True)
+    )
+    colour = (red, green, blue, alpha)
+    poisson = optional("Poissons_Ratio")
+    try:
+        material = Material(
+            name=name,
+            youngs_modulus_pa=required("Elastic_Mod"),
+            density_kg_m3=required("Density"),
+            poisson_ratio=poisson if volume_effects else 0.0,
+            cte_per_c=optional("CTE"),
+            static_friction=optional("uStatic"),
+            kinetic_friction=optional("uDynamic"),
+            bond_damping_ratio=damping[BOND_DAMPING_TAG],
+            global_damping_ratio=damping[GLOBAL_DAMPING_TAG],
+            collision_damping_ratio=damping[COLLISION_DAMPING_TAG],
+            colour_rgba=colour,
+        )
+    except DescriptionError as error:
+        raise RobotFileError(f"{where}: {error}") from error
+    return PaletteEntry(material, optional("MaterialTempPhase"), poisson, global_defaulted)

@@ -1,0 +1,74 @@
+"""Typed values of a VoxCAD document's tags, for the reader's parts (`sim.voxcad.reader`).
+
+Each helper finds a tag by its path below an element that may be absent (None: the block is not
+in the file), reads its text as the type asked for, and raises `RobotFileError` naming where it
+is (`where`, then the path as tags) when the text is not of that type. `warn` reports a quirk as
+a `VoxcadWarning`.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+import xml.etree.ElementTree as ET
+
+from sim.errors import RobotFileError
+from sim.voxcad.format import VoxcadWarning
+
+
+def find_element(parent: ET.Element | None, path: str) -> ET.Element | None:
+    """The element at `path` below `parent`; None when either is absent."""
+    return None if parent is None else parent.find(path)
+
+
+def find_elements(parent: ET.Element | None, path: str) -> list[ET.Element]:
+    """Every element at `path` below `parent`; none when `parent` is absent."""
+    return [] if parent is None else parent.findall(path)
+
+
+def tag_path(path: str) -> str:
+    """A path as tags for messages: "Gravity/GravAcc" -> "<Gravity><GravAcc>"."""
+    return "".join(f"<{tag}>" for tag in path.split("/"))
+
+
+def optional_number(parent: ET.Element | None, path: str, where: str) -> float | None:
+    """The finite number at `path`; None when the tag is absent."""
+    element = find_element(parent, path)
+    if element is None:
+        return None
+    text = (element.text or "").strip()
+    try:
+        value = float(text)
+    except ValueError:
+        raise RobotFileError(f"{where} {tag_path(path)}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise RobotFileError(f"{where} {tag_path(path)}: {text!r} is not finite")
+    return value
+
+
+def number(parent: ET.Element | None, path: str, default: float, where: str) -> float:
+    """The finite number at `path`; `default` when the tag is absent."""
+    value = optional_number(parent, path, where)
+    return default if value is None else value
+
+
+def integer(parent: ET.Element | None, path: str, default: int, where: str) -> int:
+    """The integer at `path` (a number without fraction); `default` when the tag is absent."""
+    value = number(parent, path, default, where)
+    if value != int(value):
+        raise RobotFileError(f"{where} {tag_path(path)}: {value!r} is not an integer")
+    return int(value)
+
+
+def flag(parent: ET.Element | None, path: str, where: str) -> bool:
+    """A switch: 0 / 1 (or true / false, which evosoro writes too); absent = off."""
+    element = find_element(parent, path)
+    word = "" if element is None else (element.text or "").strip().lower()
+    if word in ("true", "false"):
+        return word == "true"
+    return number(parent, path, 0.0, where) != 0.0
+
+
+def warn(message: str) -> None:
+    """Report a quirk of the file as a `VoxcadWarning`."""
+    warnings.warn(message, VoxcadWarning, stacklevel=4)
