@@ -11,13 +11,10 @@ from functools import partial
 
 import numpy as np
 
-from analysis.information import (
-    discrete_continuous_mi,
-    gaussian_mi,
-    ksg_mi,
-    surrogate_test,
-)
+from analysis.information import gaussian_mi
+from analysis.neighbours import discrete_continuous_mi, ksg_mi
 from analysis.patterns import find_patterns, pattern_surrogates
+from analysis.surrogates import surrogate_test
 
 N_STEPS = 200
 N_MOTORS = 3

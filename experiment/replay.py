@@ -25,13 +25,10 @@ from functools import partial
 
 import numpy as np
 
-from analysis.information import (
-    discrete_continuous_mi,
-    discrete_entropy,
-    nats_to_bits,
-    surrogate_test,
-)
+from analysis.information import discrete_entropy, nats_to_bits
+from analysis.neighbours import discrete_continuous_mi
 from analysis.patterns import symbolise
+from analysis.surrogates import surrogate_test
 from analysis.travel import body_axis
 from exploration.robots import load_robot
 from sim.body import BodyParams, SimBody
@@ -42,7 +39,7 @@ so more mostly cost time)."""
 
 REPLAY_MI_ESTIMATOR = "ross"
 """The estimator of the replay MI: Ross's discrete–continuous nearest-neighbour estimate
-(`analysis.information.discrete_continuous_mi`), motor symbols against sensor samples."""
+(`analysis.neighbours.discrete_continuous_mi`), motor symbols against sensor samples."""
 
 SENSOR_RESOLUTION = 1e-4
 """Channels (g or strain) whose spread over the replays stays below this are left out of the MI:
