@@ -33,8 +33,9 @@ from server.schemas import PatternPublic
 from server.sessions import SessionManager
 from server.states import LIVE
 from web.access import ViewerAccess, guard_handshakes
-from web.dashboard import PLOT_STEPS, Dashboard
+from web.dashboard import Dashboard
 from web.playback import Playback, Pose
+from web.plots import PLOT_STEPS
 from web.scene import RobotLook, SessionScene, add_floor, robot_look
 
 logger = logging.getLogger(__name__)
