@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import viser
-import viser.uplot
 from pydantic import ValidationError
 
 from exploration.errors import validation_message
