@@ -19,10 +19,10 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from experiment.runs import RunRecord
 from exploration.builder import check_parameters, simulated_exploration
 from exploration.loop import Exploration, StepRecord
 from exploration.parameters import ExplorationParameters
+from exploration.records import RunRecord
 from exploration.robots import VOXCAD_SUFFIXES, load_robot
 from sim.robots import ROBOT_NAMES
 
@@ -105,9 +105,8 @@ def run_exploration(settings: ExploreSettings, progress: Progress | None = None)
     finally:
         exploration.body.close()
     params = settings.as_dict() | {
+        "controller": "tipi",
         "wall_time_s": time.perf_counter() - started,
-        "sensor_channels": [name for name, *_ in exploration.body.sensor_channels],
-        "motor_channels": [name for name, *_ in exploration.body.motor_channels],
     }
     stat_names = sorted(records[0].stats)
     return RunRecord(
@@ -120,4 +119,6 @@ def run_exploration(settings: ExploreSettings, progress: Progress | None = None)
         com_position_m=np.array([r.com_position_m for r in records]),
         stats={name: np.array([r.stats[name] for r in records]) for name in stat_names},
         start_com_position_m=start_com,
+        sensor_channels=exploration.body.sensor_channels,
+        motor_channels=exploration.body.motor_channels,
     )

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from experiment.explore import ExploreSettings
-from experiment.runs import STEPS_FILE, RunDirError, read_run, write_run
+from experiment.runs import PARAMS_FILE, STEPS_FILE, RunDirError, read_run, write_run
 from tests.experiment.conftest import motor_run
 
 
@@ -105,3 +108,31 @@ def test_tipi_from_the_ring_start_crawls_and_from_the_identity_start_holds():
 
     assert abs(travel_mm(1.0)) > 5.0  # ten travelling-wave cycles' worth: ~0.5 mm per cycle
     assert abs(travel_mm(0.0)) < 1.5
+
+
+def test_a_run_directory_holds_one_self_describing_steps_file(tmp_path):
+    record = motor_run(np.ones((4, 3)), seed=6)
+    write_run(tmp_path / "run", record)
+
+    exported = tmp_path / "session.parquet"
+    exported.write_bytes((tmp_path / "run" / STEPS_FILE).read_bytes())  # as if downloaded
+
+    back = read_run(exported)
+    np.testing.assert_array_equal(back.motors, record.motors)
+    assert back.params == record.params
+    params = json.loads((tmp_path / "run" / PARAMS_FILE).read_text())
+    assert params["robot"] == "inchworm" and params["seed"] == 6
+    assert params["parameters"] == {"steps": 4, "control_interval_s": 2.0}
+
+
+def test_the_metadata_reads_back_into_explore_settings(tmp_path):
+    settings = ExploreSettings(robot="legged", steps=4, seed=3, eps_c=2.5, noise=0.2)
+    record = motor_run(np.ones((4, 3)))
+    write_run(tmp_path / "run", replace(record, params=settings.as_dict() | {"wall_time_s": 2.0}))
+    assert ExploreSettings.from_dict(read_run(tmp_path / "run").params) == settings
+
+
+def test_a_file_that_is_not_a_parquet_export_is_refused(tmp_path):
+    (tmp_path / "steps.csv").write_text("step,time_s\n1,0.5\n")
+    with pytest.raises(RunDirError, match=r"neither a run directory nor an exported \.parquet"):
+        read_run(tmp_path / "steps.csv")
