@@ -1,60 +1,57 @@
-"""Recorded steps as a table, one column per channel named from the channel tables.
+"""A stored session as a recorded run (`exploration.records`), for the CSV and Parquet exports.
 
-Columns: `step`, `time_s`, `com_x_m`, `com_y_m`, `com_z_m`, then `motor <name>`,
-`sensor <name> [unit]`, `input <name>` (the scaled value the controller saw) and `stat <name>`.
+The exports are the one recorded-run format of the batch pipeline's run directories: columns
+`step`, `time_s`, `com_x_m`, `com_y_m`, `com_z_m`, then `motor <name>`, `sensor <name> [unit]`,
+`input <name>` (the scaled value the controller saw) and `stat <name>`, named from the session's
+channel tables. The Parquet file also carries the session's metadata (robot, seed, controller,
+parameters, channel tables, COM at reset, session id, backend), so `voxplore analyse` reads it.
 """
 
 from __future__ import annotations
 
-import csv
-import io
+import math
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
+from exploration.body import Channel
+from exploration.records import RunRecord, to_csv, to_parquet
 from server.records import SessionRecord, StepArrays
 
+__all__ = ["run_record", "to_csv", "to_parquet"]
 
-def step_columns(session: SessionRecord, steps: StepArrays) -> dict[str, np.ndarray]:
-    """Named columns of every recorded step, in export order."""
-    columns: dict[str, np.ndarray] = {
-        "step": steps.step,
-        "time_s": steps.time_s,
-        "com_x_m": steps.com_position_m[:, 0],
-        "com_y_m": steps.com_position_m[:, 1],
-        "com_z_m": steps.com_position_m[:, 2],
-    }
-    count = len(steps.step)
 
-    def channels(prefix: str, table: list[list[Any]], values: np.ndarray, unit: bool) -> None:
-        for index, (name, channel_unit, *_) in enumerate(table):
-            label = f"{prefix} {name} [{channel_unit}]" if unit else f"{prefix} {name}"
-            columns[label] = values[:, index] if count else np.zeros(0)
-
-    channels("motor", session.motor_channels, steps.motors, unit=False)
-    channels("sensor", session.sensor_channels, steps.sensors, unit=True)
-    channels("input", session.sensor_channels, steps.controller_input, unit=False)
+def run_record(session: SessionRecord, steps: StepArrays) -> RunRecord:
+    """The session and its recorded steps as one `RunRecord`."""
+    n_steps = len(steps.step)
+    n_sensors, n_motors = len(session.sensor_channels), len(session.motor_channels)
     names = sorted({name for stats in steps.stats for name in stats})
-    for name in names:
-        columns[f"stat {name}"] = np.array([s.get(name, np.nan) for s in steps.stats], dtype=float)
-    return columns
+    start = session.start_com_m if session.start_com_m is not None else [math.nan] * 3
+    return RunRecord(
+        params={
+            "robot": session.robot,
+            "seed": session.seed,
+            "controller": session.controller,
+            **session.parameters,
+            "session_id": session.id,
+            "backend": session.backend,
+        },
+        step=steps.step,
+        time_s=steps.time_s,
+        motors=steps.motors.reshape(n_steps, n_motors),
+        sensors=steps.sensors.reshape(n_steps, n_sensors),
+        controller_input=steps.controller_input.reshape(n_steps, n_sensors),
+        com_position_m=steps.com_position_m.reshape(n_steps, 3),
+        stats={
+            name: np.array([s.get(name, np.nan) for s in steps.stats], dtype=np.float64)
+            for name in names
+        },
+        start_com_position_m=np.asarray(start, dtype=np.float64),
+        sensor_channels=_channels(session.sensor_channels),
+        motor_channels=_channels(session.motor_channels),
+    )
 
 
-def to_csv(columns: dict[str, np.ndarray]) -> str:
-    """CSV text with a header row; floats at full (round-trip) precision."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer)
-    writer.writerow(columns)
-    for row in zip(*(column.tolist() for column in columns.values()), strict=True):
-        writer.writerow(row)
-    return buffer.getvalue()
-
-
-def to_parquet(columns: dict[str, np.ndarray]) -> bytes:
-    """A Parquet file's bytes."""
-    table = pa.table({name: pa.array(values) for name, values in columns.items()})
-    buffer = io.BytesIO()
-    pq.write_table(table, buffer)
-    return buffer.getvalue()
+def _channels(rows: list[list[Any]]) -> tuple[Channel, ...]:
+    """Stored channel rows (lists, from JSON) as the (name, unit, low, high) tuples of a table."""
+    return tuple((str(name), str(unit), float(low), float(high)) for name, unit, low, high in rows)

@@ -12,7 +12,7 @@ from fastapi.concurrency import run_in_threadpool
 from exploration.parameters import ExplorationParameters
 from server import session_analysis as analysis
 from server.dependencies import CHANGES, WITH_BODY, Authorised, Manager, errors
-from server.export import step_columns, to_csv, to_parquet
+from server.export import run_record, to_csv, to_parquet
 from server.records import SessionRecord, StoredStep
 from server.routers.robots import channels_public
 from server.schemas import (
@@ -167,9 +167,9 @@ def list_steps(
 )
 def export_csv(session_id: str, manager: Manager) -> Response:
     """Every recorded step as CSV, one column per channel."""
-    columns = step_columns(manager.get(session_id), manager.storage.step_arrays(session_id))
+    record = run_record(manager.get(session_id), manager.storage.step_arrays(session_id))
     return Response(
-        to_csv(columns),
+        to_csv(record),
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="{session_id}.csv"'},
     )
@@ -181,10 +181,12 @@ def export_csv(session_id: str, manager: Manager) -> Response:
     responses={200: {"content": {"application/vnd.apache.parquet": {}}}, **errors(404)},
 )
 def export_parquet(session_id: str, manager: Manager) -> Response:
-    """Every recorded step as Parquet, one column per channel."""
-    columns = step_columns(manager.get(session_id), manager.storage.step_arrays(session_id))
+    """Every recorded step as Parquet, one column per channel, with the session's metadata
+    (robot, seed, controller, parameters, channel tables) in the file: `voxplore analyse` reads
+    it."""
+    record = run_record(manager.get(session_id), manager.storage.step_arrays(session_id))
     return Response(
-        to_parquet(columns),
+        to_parquet(record),
         media_type="application/vnd.apache.parquet",
         headers={"Content-Disposition": f'attachment; filename="{session_id}.parquet"'},
     )
