@@ -1,8 +1,12 @@
 """The `explore`, `analyse` and `reproduce` sub-commands of `voxplore` (the paper's experiment).
 
     voxplore explore --robot inchworm --steps 200 --seed 1 [--eps-c 5 --noise 0.05 ...]
-    voxplore analyse RUN_DIR [--out DIR --replays 3 --replay-interval 0.5 --workers 2]
+    voxplore analyse SOURCE [--service URL --robot PATH --out DIR --replays 3 --workers 2]
     voxplore reproduce [--robot inchworm --seeds 5 --steps 200 --out DIR --workers 2]
+
+`analyse` reads a recorded run (`exploration.records`): SOURCE is a run directory written by
+`explore`, a `steps.parquet` exported by the service, or, with `--service URL`, the id of a
+session on that running service (downloaded from `GET URL/sessions/{id}/steps.parquet`).
 
 `server.cli` registers them with `add_commands`. Bad input ends with a one-line
 ``error: ...`` on stderr and exit status 1 (2 for arguments argparse refuses), never a traceback.
@@ -12,8 +16,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +28,11 @@ from pydantic import ValidationError
 
 from experiment.explore import ExploreSettings
 from experiment.replay import ReplaySettings
+from exploration.errors import ExplorationError
 from exploration.loop import StepRecord
+from exploration.records import RunRecord
+from exploration.robots import load_robot
+from sim.robots import ROBOT_NAMES
 
 PROGRESS_WIDTH = 30
 """Characters of the progress bar."""
@@ -66,10 +76,31 @@ def add_commands(commands: Any) -> None:
     explore_cmd.set_defaults(run=explore)
 
     analyse_cmd = commands.add_parser(
-        "analyse", help="patterns, replays, MI, figures and report of a run directory"
+        "analyse", help="patterns, replays, MI, figures and report of a recorded run"
     )
-    analyse_cmd.add_argument("run_dir", type=Path, help="a directory written by `explore`")
-    analyse_cmd.add_argument("--out", type=Path, help="report folder (default RUN_DIR/analysis)")
+    analyse_cmd.add_argument(
+        "source",
+        help="a run directory written by `explore`, a steps.parquet exported by the service, "
+        "or with --service the id of a session",
+    )
+    analyse_cmd.add_argument(
+        "--service",
+        metavar="URL",
+        help="analyse session SOURCE of the service at URL (token from $VOXPLORE_API_TOKEN)",
+    )
+    analyse_cmd.add_argument(
+        "--robot",
+        type=Path,
+        metavar="PATH",
+        help="VoxCAD file of the run's robot for the replays, when it is not a built-in one "
+        "(e.g. the file of a robot uploaded to the service)",
+    )
+    analyse_cmd.add_argument(
+        "--out",
+        type=Path,
+        help="report folder (default RUN_DIR/analysis, FILE_STEM-analysis beside an exported "
+        "file, or analysis-SESSION_ID with --service)",
+    )
     _add_replay_options(analyse_cmd)
     analyse_cmd.set_defaults(run=analyse)
 
@@ -210,16 +241,49 @@ def explore(args: argparse.Namespace) -> int:
 
 @_guarded
 def analyse(args: argparse.Namespace) -> int:
-    """Analyse a run directory: figures and report."""
-    from experiment.reproduce import analyse_run_dir
-    from experiment.runs import read_run
+    """Analyse a recorded run (directory, exported file or service session): figures, report."""
+    from experiment.reproduce import analyse_run
 
-    run = read_run(args.run_dir)
+    run, default_out = _recorded_run(args.source, args.service)
+    run = _with_loadable_robot(run, args.robot)
     settings = ExploreSettings.from_dict(run.params)
-    out = args.out or args.run_dir / "analysis"
-    report = analyse_run_dir(args.run_dir, _replay_settings(args, settings), out, args.workers)
+    out = args.out or default_out
+    report = analyse_run(run, _replay_settings(args, settings), out, args.workers)
     _print_summary(report, out)
     return 0
+
+
+def _recorded_run(source: str, service_url: str | None) -> tuple[RunRecord, Path]:
+    """The run `analyse` was given and the default folder of its report."""
+    if service_url is not None:
+        from experiment.remote import fetch_session_run
+
+        folder = re.sub(r"[^A-Za-z0-9_.-]", "_", source).lstrip(".")  # an id, never a path
+        return fetch_session_run(service_url, source), Path(f"analysis-{folder}")
+    from experiment.runs import read_run
+
+    path = Path(source)
+    run = read_run(path)
+    return run, path / "analysis" if path.is_dir() else path.with_name(f"{path.stem}-analysis")
+
+
+def _with_loadable_robot(run: RunRecord, robot_file: Path | None) -> RunRecord:
+    """The run with a robot the replays can load: `--robot PATH` when given, else its own."""
+    if robot_file is not None:
+        load_robot(str(robot_file))  # refused here, with its reason, rather than in a replay
+        return replace(run, params=run.params | {"robot": str(robot_file)})
+    robot = str(run.params.get("robot", _default("robot")))
+    if robot in ROBOT_NAMES:
+        return run
+    try:
+        load_robot(robot)
+    except ExplorationError as error:
+        raise ValueError(
+            f"the run's robot {robot!r} is not a built-in robot ({', '.join(ROBOT_NAMES)}) and "
+            f"cannot be loaded ({error}); give its VoxCAD file with --robot PATH (for a robot "
+            "uploaded to the service, the file that was uploaded)"
+        ) from None
+    return run
 
 
 @_guarded

@@ -4,8 +4,8 @@
               replay=ReplaySettings(control_interval_s=0.5), out_dir=Path("out"), workers=2)
 
 Explorations (one per seed) and replays (one job per pattern and replay) run in a process pool
-of `workers` processes (1 = in this process). `analyse_run_dir` does the analysis and report of
-one run directory written by `voxplore explore`.
+of `workers` processes (1 = in this process). `analyse_run` does the analysis and report of
+one recorded run (`analyse_run_dir`: of a run directory written by `voxplore explore`).
 
 When the replays use a shorter control interval than the exploration, the pattern that travels
 furthest is replayed once more at the exploration's interval and both distances per cycle go
@@ -27,7 +27,7 @@ from experiment.explore import ExploreSettings, run_exploration
 from experiment.replay import ReplaySettings, replay_pattern
 from experiment.report import write_report
 from experiment.run_analysis import Mapper, RunAnalysis, analyse_runs
-from experiment.runs import read_run, write_run
+from experiment.runs import RunRecord, read_run, write_run
 
 
 @contextmanager
@@ -70,9 +70,16 @@ def reproduce(
 def analyse_run_dir(
     run_dir: Path, replay: ReplaySettings, out_dir: Path, workers: int = 2
 ) -> dict[str, Any]:
-    """Analyse one run directory and write its figures and report into `out_dir`."""
+    """Analyse one run directory (or exported `.parquet` file) and write its figures and report
+    into `out_dir`."""
+    return analyse_run(read_run(run_dir), replay, out_dir, workers)
+
+
+def analyse_run(
+    run: RunRecord, replay: ReplaySettings, out_dir: Path, workers: int = 2
+) -> dict[str, Any]:
+    """Analyse one recorded run and write its figures and report into `out_dir`."""
     started = time.perf_counter()
-    run = read_run(run_dir)
     settings = ExploreSettings.from_dict(run.params)
     with worker_pool(workers) as mapper:
         analyses = analyse_runs([run], replay, mapper)
