@@ -268,7 +268,8 @@ def read_parquet(source: Path | bytes) -> RunRecord:
     if raw is None:
         raise RecordError(
             f"cannot read {where}: it has no `{FORMAT_NAME}` metadata, so it is not a run "
-            "written by `voxplore explore` or exported by the service (GET .../steps.parquet)"
+            "written by `voxplore explore` or exported by the service (GET .../steps.parquet); "
+            "a run directory of an older voxplore (columns motor_0, ...) must be explored again"
         )
     try:
         metadata = json.loads(raw)
