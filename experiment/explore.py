@@ -84,16 +84,11 @@ def build_exploration(settings: ExploreSettings) -> Exploration:
     )
 
 
-def reset_exploration(exploration: Exploration, settings: ExploreSettings) -> None:
-    """Reset body, noise and controller (to its initial C)."""
-    exploration.reset(seed=settings.seed)
-
-
 def run_exploration(settings: ExploreSettings, progress: Progress | None = None) -> RunRecord:
     """Run one exploration from rest and return everything it recorded."""
     exploration = build_exploration(settings)
     started = time.perf_counter()
-    reset_exploration(exploration, settings)
+    exploration.reset(seed=settings.seed)
     start_com = np.asarray(exploration.start_info["com_position_m"], dtype=np.float64)
     records = []
     try:
