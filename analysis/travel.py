@@ -49,3 +49,17 @@ def body_axis(voxel_position_m: np.ndarray, rest_x_m: np.ndarray) -> np.ndarray:
     if np.dot(horizontal @ axis, rest_x_m - rest_x_m.mean()) < 0:
         axis = -axis
     return np.array([axis[0], axis[1], 0.0])
+
+
+def net_travel_m(com_position_m: np.ndarray, start_com_m: np.ndarray) -> float:
+    """Horizontal distance from the start to the end of a run (m); NaN for a run of no steps."""
+    if len(com_position_m) == 0:
+        return float("nan")
+    return horizontal_distance_m(com_position_m[-1] - np.asarray(start_com_m))
+
+
+def path_length_m(com_position_m: np.ndarray, start_com_m: np.ndarray) -> float:
+    """Horizontal length of the centre of mass's path, step by step, from the start (m): an
+    explorer that turns back nets ≈ 0 but still walks its path."""
+    points = np.vstack([np.asarray(start_com_m)[None, :], com_position_m])[:, :2]
+    return float(np.sum(np.hypot(*np.diff(points, axis=0).T)))

@@ -108,7 +108,18 @@ def add_commands(commands: Any) -> None:
         "reproduce", help="the paper's experiment: explorations over seeds, analysis, report"
     )
     reproduce_cmd.add_argument("--robot", default=_default("robot"), help=ROBOT_HELP)
-    reproduce_cmd.add_argument("--seeds", type=int, default=5, help="seeds 1..N")
+    reproduce_cmd.add_argument(
+        "--seeds",
+        type=seed_list,
+        default=seed_list("5"),
+        help="a count (5: seeds 1..5), a range (101-105) or a list (3,7,11); default 5",
+    )
+    reproduce_cmd.add_argument(
+        "--no-controls",
+        dest="controls",
+        action="store_false",
+        help="skip the learning-off control run of each seed",
+    )
     reproduce_cmd.add_argument("--out", type=Path, help="output folder (default reproduce-ROBOT)")
     _add_explore_options(reproduce_cmd)
     _add_replay_options(reproduce_cmd)
@@ -141,6 +152,28 @@ def _add_replay_options(parser: argparse.ArgumentParser) -> None:
         help=f"control interval of the replays (s, default {REPLAY_INTERVAL_S})",
     )
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+
+
+def seed_list(text: str) -> list[int]:
+    """Seeds from `--seeds`: a count N (1..N), a range A-B (both included) or a list A,B,C."""
+    try:
+        if "," in text:
+            seeds = [int(part) for part in text.split(",")]
+        elif "-" in text.strip("-"):
+            first, last = (int(part) for part in text.split("-", 1))
+            seeds = list(range(first, last + 1))
+        else:
+            seeds = list(range(1, int(text) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--seeds {text!r}: give a count (5), a range (101-105) or a list (3,7,11)"
+        ) from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(
+            f"--seeds {text!r} gives no seeds, a negative one or one twice: "
+            "--seeds must be at least 1 seed, each ≥ 0 and distinct"
+        )
+    return seeds
 
 
 def _default(name: str) -> Any:
@@ -291,12 +324,10 @@ def reproduce_command(args: argparse.Namespace) -> int:
     """The paper's experiment over seeds 1..N."""
     from experiment.reproduce import reproduce
 
-    if args.seeds < 1:
-        raise ValueError(f"--seeds must be at least 1, got {args.seeds}")
-    settings = _explore_settings(args, seed=1)
+    settings = _explore_settings(args, seed=args.seeds[0])
     replay = _replay_settings(args, settings)
-    out = args.out or Path(f"reproduce-{settings.robot}")
-    report = reproduce(settings, list(range(1, args.seeds + 1)), replay, out, args.workers)
+    out = args.out or Path(f"reproduce-{Path(settings.robot).stem}")
+    report = reproduce(settings, args.seeds, replay, out, args.workers, args.controls)
     _print_summary(report, out)
     return 0
 
@@ -304,7 +335,7 @@ def reproduce_command(args: argparse.Namespace) -> int:
 def _print_summary(report: dict[str, Any], out: Path) -> None:
     for run in report["runs"]:
         print(
-            f"seed {run['seed']}: {run['patterns_found']} patterns "
+            f"seed {run['seed']}: {run['patterns']} patterns "
             f"(cycles {run['cycle_lengths']}), {run['travelling_patterns']} travel"
         )
     print(f"wrote {out / 'report.md'} and {out / 'report.json'} in {report['wall_time_s']:.0f} s")

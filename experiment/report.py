@@ -17,6 +17,7 @@ from typing import Any
 
 from analysis.summary import IN_RUN_MI_ESTIMATOR
 from experiment import figures
+from experiment.claims import claims
 from experiment.explore import ExploreSettings
 from experiment.replay import REPLAY_MI_ESTIMATOR, ReplaySettings
 from experiment.run_analysis import (
@@ -35,22 +36,48 @@ def write_report(
     replay: ReplaySettings,
     out_dir: Path,
     extra: dict[str, Any],
+    controls: list[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """Write report.json, report.md and the PNG figures into `out_dir`; return the report."""
+    """Write report.json, report.md and the PNG figures into `out_dir`; return the report.
+
+    `controls` are the learning-off controls' summaries (`control_summary`), one per seed; each
+    run's entry gets them as `control_*` keys (None without a control)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     all_patterns = [p for a in analyses for p in a.patterns]
+    by_seed = {control["seed"]: control for control in controls or []}
+    runs = [with_control(a.as_dict(), by_seed) for a in analyses]
+    pooled = information_vs_travel(all_patterns)
     report = {
         "robot": settings.robot,
         "exploration": settings.as_dict() | {"seed": None},
         "replay": asdict(replay),
         "travel_threshold_mm_per_cycle": 1e3 * TRAVEL_THRESHOLD_M_PER_CYCLE,
-        "runs": [a.as_dict() for a in analyses],
-        "pooled_information_vs_travel": information_vs_travel(all_patterns),
+        "runs": runs,
+        "claims": claims(runs, pooled),
+        "pooled_information_vs_travel": pooled,
         "figures": _figures(analyses, out_dir),
     } | extra
     (out_dir / REPORT_JSON).write_text(json.dumps(_jsonable(report), indent=2) + "\n")
     (out_dir / REPORT_MARKDOWN).write_text(markdown_report(report))
     return report
+
+
+CONTROL_KEYS = (
+    "net_travel_mm",
+    "path_mm",
+    "patterns",
+    "markov_p",
+    "tipi_first",
+    "tipi_last",
+    "fell_over_step",
+)
+"""What a run's entry states of its control, as `control_<key>`."""
+
+
+def with_control(run: dict[str, Any], controls: dict[Any, dict[str, Any]]) -> dict[str, Any]:
+    """A run's entry with its control's summary beside it (None where it has none)."""
+    control = controls.get(run["seed"], {})
+    return run | {f"control_{key}": control.get(key) for key in CONTROL_KEYS}
 
 
 def _figures(analyses: list[RunAnalysis], out_dir: Path) -> list[str]:
@@ -123,22 +150,26 @@ def _summary_table(runs: list[dict[str, Any]]) -> list[str]:
     rows = [
         "## Per seed",
         "",
-        "| seed | patterns | shuffled (p) | Markov (p) | cycle lengths | travelling | "
-        "TiPI 20–40 → last 20 (nats) | run displacement x (mm) | Spearman MI vs abs(distance) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| seed | patterns (control) | shuffled (p) | Markov (p; control p) | cycle lengths | "
+        "travelling | TiPI first → last 20 learning steps (nats; control) | net travel mm "
+        "(control) | path mm | fell at step | Spearman MI vs abs(distance) |",
+        "|" + " --- |" * 11,
     ]
     for run in runs:
         s, info = run["surrogates"], run["information_vs_travel"]
         rows.append(
-            f"| {run['seed']} | {run['patterns_found']} | "
+            f"| {run['seed']} | {run['patterns']} ({_number(run['control_patterns'])}) | "
             f"{_number(s.get('shuffled_patterns_mean'))} ± {_number(s.get('shuffled_patterns_sd'))}"
             f" ({_number(s.get('shuffled_p_value'), 3)}) | "
             f"{_number(s.get('markov_patterns_mean'))} ± {_number(s.get('markov_patterns_sd'))}"
-            f" ({_number(s.get('markov_p_value'), 3)}) | "
+            f" ({_number(run['markov_p'], 3)}; {_number(run['control_markov_p'], 3)}) | "
             f"{', '.join(map(str, run['cycle_lengths'])) or '–'} | "
-            f"{run['travelling_patterns']} of {run['patterns_found']} | "
-            f"{_number(run['tipi_first_20_mean_nats'])} → {_number(run['tipi_last_20_mean_nats'])}"
-            f" | {_number(run['displacement_mm'][0])} | {_number(info.get('spearman_rho'))} |"
+            f"{run['travelling_patterns']} of {run['patterns']} | "
+            f"{_number(run['tipi_first'])} → {_number(run['tipi_last'])} "
+            f"({_number(run['control_tipi_first'])} → {_number(run['control_tipi_last'])}) | "
+            f"{_number(run['net_travel_mm'])} ({_number(run['control_net_travel_mm'])}) | "
+            f"{_number(run['path_mm'])} | {_number(run['fell_over_step'])} | "
+            f"{_number(info.get('spearman_rho'))} |"
         )
     return rows
 
@@ -153,7 +184,7 @@ def _pattern_table(runs: list[dict[str, Any]]) -> list[str]:
         "|" + " --- |" * 15,
     ]
     for run in runs:
-        for index, p in enumerate(run["patterns"], start=1):
+        for index, p in enumerate(run["pattern_table"], start=1):
             rows.append(
                 f"| {run['seed']} | {index} | {'-'.join(map(str, p['key']))} | "
                 f"{p['period_steps']} | {p['total_cycles']} | "
@@ -170,7 +201,7 @@ def _pattern_table(runs: list[dict[str, Any]]) -> list[str]:
 
 def _claims(report: dict[str, Any]) -> list[str]:
     runs = report["runs"]
-    found = sum(r["patterns_found"] for r in runs)
+    found = sum(r["patterns"] for r in runs)
     travelling = sum(r["travelling_patterns"] for r in runs)
     above_chance = sum(1 for r in runs if (r["surrogates"].get("markov_p_value") or 1.0) < 0.05)
     lengths = sorted({n for r in runs for n in r["cycle_lengths"]})
@@ -178,8 +209,15 @@ def _claims(report: dict[str, Any]) -> list[str]:
     rows = [
         "## The paper's claims, checked",
         "",
+        "| claim | holds | value |",
+        "| --- | --- | --- |",
+        *[
+            f"| {c['statement']} (`{c['id']}`) | **{_number(c['holds'])}** | {c['value']} |"
+            for c in report["claims"]
+        ],
+        "",
         f"* Paper: six periodic patterns in 200 steps. Here: {found} patterns in {len(runs)} "
-        f"run(s) ({', '.join(str(r['patterns_found']) for r in runs)} per seed); more than the "
+        f"run(s) ({', '.join(str(r['patterns']) for r in runs)} per seed); more than the "
         f"Markov surrogates (p < 0.05) in {above_chance} of {len(runs)} run(s).",
         f"* Paper: cycles of 3 to 11 steps. Here: cycle lengths {lengths or 'none'}.",
         f"* Paper: 4 of 6 patterns travel. Here: {travelling} of {found} travel (more than "

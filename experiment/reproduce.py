@@ -3,9 +3,11 @@
     reproduce(ExploreSettings(robot="inchworm", steps=200), seeds=[1, 2, 3, 4, 5],
               replay=ReplaySettings(control_interval_s=0.5), out_dir=Path("out"), workers=2)
 
-Explorations (one per seed) and replays (one job per pattern and replay) run in a process pool
-of `workers` processes (1 = in this process). `analyse_run` does the analysis and report of
-one recorded run (`analyse_run_dir`: of a run directory written by `voxplore explore`).
+Every seed runs twice: TiPI learning, and its learning-off control (eps_c = eps_a = 0, the same
+seed, noise and start), so the report can state what learning adds. Explorations and replays
+(one job per pattern and replay) run in a process pool of `workers` processes (1 = in this
+process). `analyse_run` does the analysis and report of one recorded run (`analyse_run_dir`: of
+a run directory written by `voxplore explore`).
 
 When the replays use a shorter control interval than the exploration, the pattern that travels
 furthest is replayed once more at the exploration's interval and both distances per cycle go
@@ -26,7 +28,7 @@ from typing import Any
 from experiment.explore import ExploreSettings, run_exploration
 from experiment.replay import ReplaySettings, replay_pattern
 from experiment.report import write_report
-from experiment.run_analysis import Mapper, RunAnalysis, analyse_runs
+from experiment.run_analysis import Mapper, RunAnalysis, analyse_runs, control_summary
 from experiment.runs import RunRecord, read_run, write_run
 
 
@@ -48,23 +50,32 @@ def reproduce(
     replay: ReplaySettings,
     out_dir: Path,
     workers: int = 2,
+    controls: bool = True,
 ) -> dict[str, Any]:
-    """Run one exploration per seed, analyse them all, write runs, figures and report."""
+    """Run one exploration per seed, and with `controls` its learning-off control (eps_c =
+    eps_a = 0, the same seed, noise and start); analyse them; write runs, figures and report."""
     started = time.perf_counter()
+    learning = [settings.replace(seed=seed) for seed in seeds]
+    control = [run.replace(eps_c=0.0, eps_a=0.0) for run in learning] if controls else []
     with worker_pool(workers) as mapper:
-        runs = list(mapper(run_exploration, [settings.replace(seed=s) for s in seeds]))
+        runs = list(mapper(run_exploration, learning + control))
         explored = time.perf_counter()
         _log(f"explored {len(runs)} runs in {explored - started:.0f} s; replaying patterns")
-        for run in runs:
+        learned_runs, control_runs = runs[: len(learning)], runs[len(learning) :]
+        for run in learned_runs:
             write_run(out_dir / f"run-seed{run.params['seed']}", run)
-        analyses = analyse_runs(runs, replay, mapper)
+        for run in control_runs:
+            write_run(out_dir / f"run-seed{run.params['seed']}-control", run)
+        analyses = analyse_runs(learned_runs, replay, mapper)
     check = replay_interval_check(analyses, settings, replay)
-    timing = {
+    extra = {
         "wall_time_s": time.perf_counter() - started,
         "exploration_wall_time_s": explored - started,
         "workers": workers,
+        "check": check,
     }
-    return write_report(analyses, settings, replay, out_dir, timing | {"check": check})
+    summaries = [control_summary(run) for run in control_runs]
+    return write_report(analyses, settings, replay, out_dir, extra, summaries)
 
 
 def analyse_run_dir(

@@ -18,8 +18,11 @@ from typing import Any
 import numpy as np
 from scipy.stats import spearmanr
 
+from analysis.gaits import gait_kind
 from analysis.patterns import Pattern, find_patterns, pattern_surrogates
+from analysis.posture import fell_over_step
 from analysis.summary import IN_RUN_MI_ESTIMATOR, PatternSummary, summarise
+from analysis.travel import net_travel_m, path_length_m
 from experiment.replay import (
     REPLAY_MI_ESTIMATOR,
     Replay,
@@ -150,23 +153,53 @@ class RunAnalysis:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain values for the JSON report."""
-        displacement = self.run.displacement_m()[-1] if self.run.n_steps else np.zeros(3)
+        run = self.run
+        displacement = run.displacement_m()[-1] if run.n_steps else np.zeros(3)
         return {
-            "seed": self.run.params.get("seed"),
-            "robot": self.run.params.get("robot"),
-            "steps": self.run.n_steps,
-            "exploration_wall_time_s": self.run.params.get("wall_time_s"),
-            "tipi_first_20_mean_nats": _mean(self.run.tipi[20:40]),
-            "tipi_last_20_mean_nats": _mean(self.run.tipi[-20:]),
+            "seed": run.params.get("seed"),
+            "robot": run.params.get("robot"),
+            "steps": run.n_steps,
+            "exploration_wall_time_s": run.params.get("wall_time_s"),
+            "net_travel_mm": 1e3 * net_travel_m(run.com_position_m, run.start_com_position_m),
+            "path_mm": 1e3 * path_length_m(run.com_position_m, run.start_com_position_m),
             "displacement_mm": (1e3 * displacement).tolist(),
-            "motor_sign_changes": int(np.sum(np.diff(self.run.motors > 0, axis=0))),
-            "patterns_found": len(self.patterns),
+            "patterns": len(self.patterns),
+            "travelling_patterns": sum(p.travels for p in self.patterns),
+            "markov_p": self.surrogate_patterns.get("markov_p_value"),
+            "tipi_first": learning_tipi(run.tipi)[0],
+            "tipi_last": learning_tipi(run.tipi)[1],
+            "fell_over_step": fell_over_step(acceleration_g(run), first_step=1),
+            "motor_sign_changes": int(np.sum(np.diff(run.motors > 0, axis=0))),
             "surrogates": self.surrogate_patterns,
             "cycle_lengths": [p.pattern.period for p in self.patterns],
-            "travelling_patterns": sum(p.travels for p in self.patterns),
+            "gaits": [gait_kind(p.pattern.motor_prototype) for p in self.patterns],
             "information_vs_travel": information_vs_travel(self.patterns),
-            "patterns": [p.as_dict() for p in self.patterns],
+            "pattern_table": [p.as_dict() for p in self.patterns],
         }
+
+
+TIPI_WARMUP_STEPS = 20
+"""TiPI learns from its 21st step on (tipi.md §3: calls 0–19 are the warm-up)."""
+
+TIPI_SUMMARY_STEPS = 20
+"""Steps averaged for the TiPI at the start and at the end of learning."""
+
+
+def learning_tipi(tipi: np.ndarray) -> tuple[float | None, float | None]:
+    """Mean online TiPI (nats) over the first and over the last `TIPI_SUMMARY_STEPS` learning
+    steps (None where the run has none)."""
+    start = TIPI_WARMUP_STEPS
+    first = tipi[start : start + TIPI_SUMMARY_STEPS]
+    last = tipi[max(start, len(tipi) - TIPI_SUMMARY_STEPS) :]
+    return _mean(first), _mean(last)
+
+
+def acceleration_g(run: RunRecord) -> np.ndarray:
+    """(n_steps, 3) the accelerometer channels (unit g) of a run, NaN if it has none."""
+    columns = [i for i, (_, unit, _, _) in enumerate(run.sensor_channels) if unit == "g"]
+    if len(columns) != 3:
+        return np.full((run.n_steps, 3), np.nan)
+    return run.sensors[:, columns]
 
 
 def analyse_runs(
@@ -217,6 +250,26 @@ def _replay_jobs(run: RunRecord, pattern: Pattern, settings: ReplaySettings) -> 
 def _replay_job(job: ReplayJob) -> Replay:
     robot, cycle, settings, seed = job
     return replay_pattern(robot, cycle, settings, seed=seed)
+
+
+def control_summary(run: RunRecord, seed: int = 1) -> dict[str, Any]:
+    """What the report states of a learning-off control run: its net travel and path, its
+    patterns against the Markov chance level, its TiPI, whether it fell (no replays: a control's
+    patterns are counted, not measured)."""
+    found = find_patterns(run.motors) if run.n_steps else []
+    surrogates = _surrogate_counts(run, np.random.default_rng(seed))
+    tipi_first, tipi_last = learning_tipi(run.tipi)
+    return {
+        "seed": run.params.get("seed"),
+        "net_travel_mm": 1e3 * net_travel_m(run.com_position_m, run.start_com_position_m),
+        "path_mm": 1e3 * path_length_m(run.com_position_m, run.start_com_position_m),
+        "patterns": len(found),
+        "cycle_lengths": [pattern.period for pattern in found],
+        "markov_p": surrogates.get("markov_p_value"),
+        "tipi_first": tipi_first,
+        "tipi_last": tipi_last,
+        "fell_over_step": fell_over_step(acceleration_g(run), first_step=1),
+    }
 
 
 def _surrogate_counts(run: RunRecord, rng: np.random.Generator) -> dict[str, Any]:

@@ -105,7 +105,7 @@ def test_a_file_a_run_directory_and_the_service_give_the_same_report(
     assert run["seed"] == 3 and run["robot"] == "inchworm" and run["steps"] == 16
     # Three whole cycles of a 5-step sine: one pattern of period 5, replayed.
     assert run["cycle_lengths"] == [5]
-    assert run["patterns"][0]["distance_per_cycle_replays_mm"]
+    assert run["pattern_table"][0]["distance_per_cycle_replays_mm"]
     assert from_file["exploration"]["sine_period_steps"] == 5.0
     assert "Traceback" not in capsys.readouterr().err
 

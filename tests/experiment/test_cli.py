@@ -36,7 +36,7 @@ def test_analyse_writes_figures_and_reports(tmp_path, capsys):
     assert main(["analyse", str(tmp_path / "run"), *QUICK_REPLAY_ARGS]) == 0
     out = tmp_path / "run" / "analysis"
     report = json.loads((out / "report.json").read_text())
-    assert report["runs"][0]["patterns_found"] == 1
+    assert report["runs"][0]["patterns"] == 1
     assert report["runs"][0]["cycle_lengths"] == [3]
     assert "claims, checked" in (out / "report.md").read_text()
     for name in (*FIGURES, "patterns_seed1.png"):
@@ -64,7 +64,7 @@ def test_reproduce_runs_the_whole_experiment(tmp_path):
         (["explore", "--steps", "-3"], 1, "steps: input should be greater than or equal to 1"),
         (["explore", "--noise", "nan"], 2, "not a finite number"),
         (["explore", "--eps-c", "fast"], 2, "not a float"),
-        (["reproduce", "--seeds", "0"], 1, "--seeds must be at least 1"),
+        (["reproduce", "--seeds", "0"], 2, "--seeds must be at least 1"),
         (["reproduce", "--workers", "0", "--seeds", "1"], 1, "--workers must be at least 1"),
     ],
 )

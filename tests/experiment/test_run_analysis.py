@@ -26,7 +26,7 @@ def test_the_injected_gait_is_the_only_pattern_and_it_travels(analysis):
 
 def test_the_report_states_counts_against_surrogates(analysis):
     report = analysis.as_dict()
-    assert report["patterns_found"] == 1 and report["cycle_lengths"] == [3]
+    assert report["patterns"] == 1 and report["cycle_lengths"] == [3]
     assert report["travelling_patterns"] == 1
     surrogates = report["surrogates"]
     assert surrogates["observed_patterns"] == 1
@@ -34,7 +34,7 @@ def test_the_report_states_counts_against_surrogates(analysis):
     assert 0.0 < surrogates["markov_p_value"] <= 1.0
     # The in-situ distance comes from the run's own straight COM path: 1 mm over 17 steps.
     per_step = 1e-3 / (len(analysis.run.step) - 1)
-    assert report["patterns"][0]["in_situ_distance_per_cycle_mm"] == pytest.approx(
+    assert report["pattern_table"][0]["in_situ_distance_per_cycle_mm"] == pytest.approx(
         3 * per_step * 1e3, rel=0.2
     )
 
