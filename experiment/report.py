@@ -240,7 +240,10 @@ def _claims(report: dict[str, Any]) -> list[str]:
             f"mean |distance| {_number(high, 3)} mm/cycle above the median MI vs "
             f"{_number(low, 3)} at or below; travelling share "
             f"{_number(pooled.get('high_mi_travelling_share'))} vs "
-            f"{_number(pooled.get('low_mi_travelling_share'))}: **{verdict}**."
+            f"{_number(pooled.get('low_mi_travelling_share'))}: **{verdict}**. With the in-run MI "
+            f"of the patterns' own occurrences ({IN_RUN_MI_ESTIMATOR}): Spearman ρ = "
+            f"{_number(pooled.get('in_situ_spearman_rho'))} (p = "
+            f"{_number(pooled.get('in_situ_spearman_p_value'), 3)})."
         )
     ratio = pooled.get("median_mi_over_entropy")
     if ratio is not None and ratio > 0.9:

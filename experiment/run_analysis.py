@@ -173,9 +173,32 @@ class RunAnalysis:
             "surrogates": self.surrogate_patterns,
             "cycle_lengths": [p.pattern.period for p in self.patterns],
             "gaits": [gait_kind(p.pattern.motor_prototype) for p in self.patterns],
+            "period_two_patterns": period_two_rows(run),
             "information_vs_travel": information_vs_travel(self.patterns),
             "pattern_table": [p.as_dict() for p in self.patterns],
         }
+
+
+def period_two_rows(run: RunRecord) -> list[dict[str, Any]]:
+    """Alternations of two motor states (period 2): reported in their own rows, since the
+    paper's patterns are cycles of 3 or more steps (`analysis.patterns.MIN_PERIOD`)."""
+    if run.n_steps < 4:
+        return []
+    rows = []
+    for pattern in find_patterns(run.motors, min_period=2, max_period=2):
+        summary = summarise(
+            pattern, run.motors, run.sensors, run.com_position_m, run.start_com_position_m
+        )
+        rows.append(
+            {
+                "key": list(pattern.key),
+                "total_cycles": pattern.total_cycles,
+                "occurrences": len(pattern.occurrences),
+                "in_situ_distance_per_cycle_mm": _mm(summary.travel_per_cycle_m),
+                "gait": gait_kind(pattern.motor_prototype),
+            }
+        )
+    return rows
 
 
 TIPI_WARMUP_STEPS = 20
@@ -296,7 +319,9 @@ def information_vs_travel(patterns: Iterable[PatternResult]) -> dict[str, Any]:
     """Do high-MI patterns travel further? Rank correlation and a median split.
 
     `spearman_rho` between MI (bits) and |distance per cycle| (`normalised_spearman_rho`: the
-    same with MI / H(M)); `high_mi_*` and `low_mi_*` are the mean |distance| (mm per cycle) and
+    same with MI / H(M); `in_situ_spearman_rho`: with the in-run MI of the pattern's own noisy
+    occurrences, which can differ from H(M)); `high_mi_*` and `low_mi_*` are the mean |distance|
+    (mm per cycle) and
     the share of travelling patterns above and at or below the median MI. Fewer than 3 patterns,
     or no spread, give no correlation (None).
     """
@@ -309,6 +334,9 @@ def information_vs_travel(patterns: Iterable[PatternResult]) -> dict[str, Any]:
     summary: dict[str, Any] = {"n_patterns": len(results)}
     normalised = np.array([p.information.normalised for p in results])
     summary |= _rank_correlation("", mi, distance)
+    # The same question on the noisy closed-loop occurrences, where MI can differ from H(M).
+    in_situ = np.array([np.nan if p.in_run.mi_bits is None else p.in_run.mi_bits for p in results])
+    summary |= _rank_correlation("in_situ_", in_situ, distance)
     # MI is capped by H(M); MI / H(M) tells whether the sensors say more than the cycle length.
     summary |= _rank_correlation("normalised_", normalised, distance)
     summary["median_mi_over_entropy"] = _median(normalised)

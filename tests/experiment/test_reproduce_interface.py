@@ -110,3 +110,14 @@ def test_without_controls_the_comparing_claims_do_not_hold() -> None:
     assert checked["learning_beats_control"]["value"] is None
     assert not checked["tipi_rises"]["holds"]
     assert not checked["high_mi_travels_further"]["holds"]
+
+
+def test_a_two_state_alternation_has_a_row_of_its_own() -> None:
+    from experiment.run_analysis import period_two_rows
+    from tests.experiment.conftest import motor_run
+
+    rocking = np.tile([[1.0, 1.0, 1.0], [-1.0, -1.0, -1.0]], (5, 1))  # all cells, period 2
+    (row,) = period_two_rows(motor_run(rocking))
+    assert row["total_cycles"] == 5 and row["gait"] == "synchronous"
+    # The straight COM path: 1 mm over 10 steps from x = 0 (start) to 1 mm, i.e. per 2 steps:
+    assert row["in_situ_distance_per_cycle_mm"] == pytest.approx(1.0 / 5)
