@@ -187,6 +187,10 @@ class AnalysisPublic(BaseModel):
         description="sensor-motor mutual information over every step (bits), by `mi_estimator`"
     )
     mi_estimator: Literal["gaussian"]
+    fell_over_step: int | None = Field(
+        description="the first step of a sustained tilt past 60° of the body's up axis "
+        "(analysis.posture): the robot fell over; null if it never did"
+    )
     pattern_count: int
     patterns: list[PatternPublic]
 

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from analysis.patterns import Pattern
+from analysis.posture import fell_over_step
 from analysis.summary import (
     IN_RUN_MI_ESTIMATOR,
     PatternSummary,
@@ -76,8 +77,21 @@ def pattern_public(row: PatternSummary, steps: StepArrays) -> PatternPublic:
     )
 
 
-def analyse(steps: StepArrays, start_com_m: list[float] | None) -> AnalysisPublic:
-    """TiPI over time, travel, sensor-motor MI and the patterns of a run."""
+def fell_over(steps: StepArrays, sensor_units: list[str]) -> int | None:
+    """The step at which the robot fell over (`analysis.posture`), from its accelerometer
+    channels (unit g), or None (never, or no accelerometer)."""
+    columns = [index for index, unit in enumerate(sensor_units) if unit == "g"]
+    if len(columns) != 3 or len(steps.step) == 0:
+        return None
+    row = fell_over_step(steps.sensors[:, columns], first_step=0)
+    return None if row is None else int(steps.step[row])
+
+
+def analyse(
+    steps: StepArrays, start_com_m: list[float] | None, sensor_units: list[str] | None = None
+) -> AnalysisPublic:
+    """TiPI over time, travel, sensor-motor MI, the fall (if any) and the patterns of a run;
+    `sensor_units` are the units of the session's sensor channels, in order."""
     count = len(steps.step)
     start = np.array(start_com_m if start_com_m is not None else [np.nan] * 3, dtype=np.float64)
     displacement = steps.com_position_m[-1] - start if count else np.full(3, np.nan)
@@ -93,6 +107,7 @@ def analyse(steps: StepArrays, start_com_m: list[float] | None) -> AnalysisPubli
         tipi_curve=[[int(steps.step[i]), _finite(tipi[i])] for i in range(0, count, every)],
         sensor_motor_mi_bits=in_run_mi_bits(steps.motors, steps.sensors) if count else None,
         mi_estimator=IN_RUN_MI_ESTIMATOR,
+        fell_over_step=fell_over(steps, sensor_units or []),
         pattern_count=len(patterns),
         patterns=patterns,
     )

@@ -203,7 +203,8 @@ def list_patterns(session_id: str, manager: Manager) -> PatternsPublic:
 def analyse_session(session_id: str, manager: Manager) -> AnalysisPublic:
     """TiPI over time, travel distance, sensor-motor MI and the patterns of the session."""
     record = manager.get(session_id)
-    return analysis.analyse(manager.storage.step_arrays(session_id), record.start_com_m)
+    units = [row[1] for row in record.sensor_channels]
+    return analysis.analyse(manager.storage.step_arrays(session_id), record.start_com_m, units)
 
 
 @router.post(

@@ -175,3 +175,21 @@ def test_pattern_travel_is_the_com_distance_per_whole_cycle():
     assert pattern.period == 4 and pattern.total_cycles == 5
     assert pattern.occurrences[0].start_step == 1 and pattern.occurrences[0].end_step == 21
     assert pattern.travel_per_cycle_m == pytest.approx(0.04)
+
+
+def test_the_analysis_says_when_the_robot_fell_over():
+    n_steps = 12
+    upright, on_side = [0.0, 0.0, 1.0], [0.0, 1.0, 0.1]
+    accelerations = np.array([upright] * 7 + [on_side] * 5)
+    steps = StepArrays(
+        step=np.arange(1, n_steps + 1),
+        time_s=2.0 * np.arange(1, n_steps + 1),
+        motors=np.zeros((n_steps, 3)),
+        sensors=np.hstack([accelerations, np.zeros((n_steps, 3))]),
+        controller_input=np.zeros((n_steps, 6)),
+        com_position_m=np.zeros((n_steps, 3)),
+        stats=[{}] * n_steps,
+    )
+    units = ["g", "g", "g", "1", "1", "1"]
+    assert analysis.analyse(steps, [0.0, 0.0, 0.0], units).fell_over_step == 8
+    assert analysis.analyse(steps, [0.0, 0.0, 0.0], ["1"] * 6).fell_over_step is None
