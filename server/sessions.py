@@ -141,13 +141,14 @@ class SessionManager:
             entry = self.catalog.get(robot)
             sensors, motors = _rows(entry.sensor_channels, entry.motor_channels)
         created = now_utc()
+        session_id = secrets.token_hex(6)
         record = SessionRecord(
-            id=secrets.token_hex(6),
+            id=session_id,
             robot=robot,
             backend=backend,
             controller=controller,
             state=SessionState.CREATED,
-            message=message,
+            message=message.replace("{id}", session_id),
             parameters=parameters.model_dump(),
             seed=secrets.randbelow(2**32) if seed is None else seed,
             steps_done=0,

@@ -138,3 +138,8 @@ def test_the_close_code_of_an_unknown_sessions_stream_reaches_the_client(client)
     ):
         socket.receive_json()
     assert closed.value.code == 4404 and "nope" in closed.value.reason
+
+
+def test_no_stored_message_holds_a_placeholder(client) -> None:
+    session = client.post("/sessions", json=session_body()).json()
+    assert "{id}" not in session["message"] and session["id"] in session["message"]
