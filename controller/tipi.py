@@ -11,6 +11,11 @@ Usage::
     ctrl.params = ctrl.params.replace(eps_c=0.3)
     ctrl.stats["tipi"]                   # online TiPI estimate after this step
 
+The online estimate is a statistic beside the rule, never read by learning: the Gaussian TiPI
+(:mod:`controller.tipi_estimate`) of the last W = max(50, 4n) samples of the **unclipped**
+propagated error δx_t and of ξ_t, taken at every call from call 20 + tau − 1 on, with learning
+on or off (tipi.md §6, correction). The ±0.1 clip of δx belongs to the learning step only.
+
 The controller adds no noise; put a :mod:`controller.noise` stage in front of it. The step itself
 runs in the compiled kernel of :mod:`controller.tipi_kernel` (it releases the GIL); this module
 validates input, keeps the state and exposes it. The first step on a machine compiles the
@@ -29,9 +34,10 @@ from controller.base import ControllerBase
 from controller.errors import ParameterError, StateError
 from controller.flat_state import prefixed, unprefixed
 from controller.params import Params
-from controller.tipi_estimate import gaussian_tipi
+from controller.tipi_estimate import windowed_tipi
 from controller.tipi_kernel import (
     BUFFER_SIZE,
+    ESTIMATE_STEPS_PER_SENSOR,
     KernelParams,
     TipiState,
     initial_state,
@@ -67,8 +73,6 @@ class TipiParams(Params):
         extended_model: learn S (otherwise S stays 0.05·I, still used in ξ and L).
         exact_gradient: for tau ≥ 3, back-propagate with the exact chain rule (L at t−l+1)
             instead of the reference implementation's L at t−l (pitfall P6). Off = reference.
-        tipi_estimate_rate: rate of the running covariances behind ``stats["tipi"]``, in (0, 1].
-            Only affects that statistic, never learning.
     """
 
     eps_c: float = 0.1
@@ -84,7 +88,6 @@ class TipiParams(Params):
     sensor_smoothing: int = 1
     extended_model: bool = False
     exact_gradient: bool = False
-    tipi_estimate_rate: float = 0.01
 
     def _checked(self) -> dict[str, Any]:
         rates = ("eps_c", "eps_a", "sense", "damping", "causeaware", "factor_h")
@@ -92,9 +95,6 @@ class TipiParams(Params):
             name: checks.real_in_range(name, getattr(self, name), low=0.0) for name in rates
         }
         values["eps_sigma"] = checks.real_in_range("eps_sigma", self.eps_sigma, 0.0, 1.0)
-        values["tipi_estimate_rate"] = checks.positive_real(
-            "tipi_estimate_rate", self.tipi_estimate_rate, 1.0
-        )
         values["tau"] = checks.integer_in_range("tau", self.tau, TAU_MIN, TAU_MAX)
         values["sensor_smoothing"] = checks.integer_in_range(
             "sensor_smoothing", self.sensor_smoothing, 1, SMOOTHING_MAX
@@ -168,15 +168,16 @@ class TipiController(ControllerBase[TipiParams]):
         """Act on ``sensors`` (n values), learn, and return the motors (m values in (−1, 1)).
 
         Raises :class:`~controller.errors.SensorError` for a wrong size or non-finite values and
-        :class:`~controller.errors.StateError` if learning would produce non-finite values; in
-        both cases the controller's state is left exactly as it was.
+        :class:`~controller.errors.StateError` if learning or the TiPI estimate would produce
+        non-finite values; in both cases the controller's state is left exactly as it was.
         """
         x = checks.sensor_vector(sensors, self._n_sensors)
         motors = np.empty(self._n_motors)
         if not tipi_step(self._kernel_params, self._flat, self._spare, x, motors):
             raise StateError(
-                "learning produced non-finite values (are the sensor values far too large?); "
-                "the controller state was left unchanged. Scale sensors to roughly unit range"
+                "learning or the TiPI estimate produced non-finite values (are the sensor "
+                "values far too large?); the controller state was left unchanged. Scale "
+                "sensors to roughly unit range"
             )
         self._flat, self._spare = self._spare, self._flat
         self._state, self._spare_state = self._spare_state, self._state
@@ -186,15 +187,19 @@ class TipiController(ControllerBase[TipiParams]):
     def stats(self) -> dict[str, float]:
         """Statistics after the last step.
 
-        ``tipi``: online TiPI estimate (nats, tipi.md §6); ``prediction_error``: ‖ξ_t‖;
-        ``delta_x_norm``: ‖δx_t‖; ``c_norm``, ``h_norm``: Frobenius norms of C and h;
-        ``l_max_singular`` and ``l_spectral_radius``: largest singular value and eigenvalue
-        modulus of the loop Jacobian L; ``learning``: 1 once learning has started, else 0.
-        The ξ, δx and L values are those of the last learning call (zero before call 20).
+        ``tipi``: online TiPI estimate in nats (tipi.md §6): :func:`windowed_tipi` of the
+        :meth:`estimate_window`, the last W = max(50, 4n) samples of the **unclipped** δx_t and
+        of ξ_t (one sample per call from call 20 + tau − 1 on, learning on or off); 0 until
+        the window holds 4n samples. A conditional mutual information: ≥ 0 up to estimation
+        noise. ``prediction_error``: ‖ξ_t‖; ``delta_x_norm``: ‖δx_t‖ (clipped, as learning
+        uses it); ``c_norm``, ``h_norm``: Frobenius norms of C and h; ``l_max_singular`` and
+        ``l_spectral_radius``: largest singular value and eigenvalue modulus of the loop
+        Jacobian L; ``learning``: 1 once learning has started, else 0. The ξ, δx and L values
+        are those of the last learning call (zero before call 20).
         """
         state = self._state
         return {
-            "tipi": gaussian_tipi(state.delta_x_covariance, state.error_covariance),
+            "tipi": self._tipi_estimate(),
             "prediction_error": float(np.linalg.norm(state.prediction_error)),
             "delta_x_norm": float(np.linalg.norm(state.delta_x)),
             "c_norm": float(np.linalg.norm(state.C)),
@@ -203,6 +208,38 @@ class TipiController(ControllerBase[TipiParams]):
             "l_spectral_radius": float(np.max(np.abs(np.linalg.eigvals(state.jacobian)))),
             "learning": float(state.calls[0] > BUFFER_SIZE),
         }
+
+    def _tipi_estimate(self) -> float:
+        if self.estimate_samples < ESTIMATE_STEPS_PER_SENSOR * self._n_sensors:
+            return 0.0
+        return windowed_tipi(*self.estimate_window())
+
+    def estimate_window(self) -> tuple[np.ndarray, np.ndarray]:
+        """The samples behind ``stats["tipi"]``, oldest first: (T, n) unclipped δx_t and (T, n)
+        ξ_t of the last T = min(:attr:`estimate_samples`, W) sampled calls (copies)."""
+        state = self._state
+        window = state.estimate_delta_x_window.shape[0]
+        taken = self.estimate_samples
+        order = np.arange(max(taken - window, 0), taken) % window
+        return state.estimate_delta_x_window[order], state.estimate_error_window[order]
+
+    @property
+    def estimate_samples(self) -> int:
+        """Number of samples the TiPI estimate has taken since construction or reset."""
+        return int(self._state.estimate_samples[0])
+
+    @property
+    def estimate_delta_x(self) -> np.ndarray:
+        """The TiPI estimate's last sample of δx_t: propagated through the window like
+        :attr:`delta_x` but **not clipped** (copy; zeros before the first sample)."""
+        return self._state.estimate_delta_x.copy()
+
+    @property
+    def estimate_error(self) -> np.ndarray:
+        """ξ_t of the TiPI estimate's last sample (copy; zeros before the first sample). With
+        learning on it equals :attr:`prediction_error`; with learning off it is computed the
+        same way from the unchanging model."""
+        return self._state.estimate_error.copy()
 
     @property
     def delta_x(self) -> np.ndarray:
@@ -285,6 +322,7 @@ class TipiController(ControllerBase[TipiParams]):
             name: array.copy() for name, array in self._state._asdict().items()
         }
         saved["calls"] = self.calls
+        saved["estimate_samples"] = self.estimate_samples
         saved["n_sensors"] = self._n_sensors
         saved["n_motors"] = self._n_motors
         saved["init_feedback_strength"] = self._init_feedback_strength
@@ -292,7 +330,13 @@ class TipiController(ControllerBase[TipiParams]):
         return saved
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Resume from :meth:`state_dict` output (arrays or nested lists, e.g. from JSON)."""
+        """Resume from :meth:`state_dict` output (arrays or nested lists, e.g. from JSON).
+
+        A state saved before the TiPI estimate kept its own samples (it has
+        ``params.tipi_estimate_rate`` and no ``estimate_*`` fields) loads with the learning
+        state exactly and an estimate without samples, whose buffers of ξ and L start as the
+        learning rule's (the same values while learning was on).
+        """
         dims = (state.get("n_sensors"), state.get("n_motors"))
         if dims != (self._n_sensors, self._n_motors):
             raise StateError(
@@ -301,16 +345,24 @@ class TipiController(ControllerBase[TipiParams]):
             )
         flat = initial_state(self._n_sensors, self._n_motors, 0.0)
         reference = state_views(flat, self._n_sensors, self._n_motors)._asdict()
-        missing = sorted(set(reference) - set(state))
+        legacy = _LEGACY_PARAMETER in state
+        missing = sorted(
+            name
+            for name in set(reference) - set(state)
+            if not (legacy and name.startswith(_ESTIMATE_PREFIX))
+        )
         if missing:
             raise StateError(f"the state lacks {missing}; pass a dict written by state_dict()")
         loaded = {
-            name: np.array([_call_count(state[name])], dtype=np.float64)
-            if name == "calls"
+            name: np.array([_count(name, state[name])], dtype=np.float64)
+            if name in _COUNTERS
             else checks.finite_array(name, state[name], value.shape)
             for name, value in reference.items()
+            if name in state
         }
-        params = TipiParams.from_dict(unprefixed("params", state))
+        saved_params = unprefixed("params", state)
+        saved_params.pop(_LEGACY_PARAMETER.removeprefix("params."), None)
+        params = TipiParams.from_dict(saved_params)
         self._init_feedback_strength = checks.real_in_range(
             "init_feedback_strength",
             state.get("init_feedback_strength", self._init_feedback_strength),
@@ -318,11 +370,21 @@ class TipiController(ControllerBase[TipiParams]):
         self.params = params
         for name, value in loaded.items():
             reference[name][...] = value
+        if legacy and "estimate_samples" not in state:
+            reference["estimate_error_buffer"][...] = reference["error_buffer"]
+            reference["estimate_jacobian_buffer"][...] = reference["jacobian_buffer"]
         self._use(flat)
 
 
-def _call_count(value: Any) -> int:
+_COUNTERS = ("calls", "estimate_samples")
+"""Saved fields that hold a count (an integer ≥ 0)."""
+_ESTIMATE_PREFIX = "estimate_"
+_LEGACY_PARAMETER = "params.tipi_estimate_rate"
+"""The rate of the running means the TiPI estimate used before it kept its own samples."""
+
+
+def _count(name: str, value: Any) -> int:
     try:
-        return checks.integer_in_range("calls", value, 0, 2**62)
+        return checks.integer_in_range(name, value, 0, 2**62)
     except ParameterError as error:
-        raise StateError(f"invalid saved call counter: {error}") from error
+        raise StateError(f"invalid saved counter {name}: {error}") from error

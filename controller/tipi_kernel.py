@@ -1,7 +1,9 @@
 """The compiled TiPI step: the state's array layout and the numba kernel that advances it.
 
 The kernel transcribes ``shared/specs/tipi.md`` §3 loop by loop; ``tests/controller/
-test_tipi_kernel.py`` holds a plain NumPy transcription that it is compared with. The Python
+test_tipi_kernel.py`` holds a plain NumPy transcription that it is compared with. Beside the
+rule, it records the samples of the online TiPI estimate (the unclipped δx_t and ξ_t, in
+buffers of their own that learning never reads, learning on or off; §6, correction). The Python
 shell (:mod:`controller.tipi`) validates input and owns two states: the kernel copies the current
 one into the spare, advances the spare and reports whether everything stayed finite, so a failed
 step never touches the current state.
@@ -40,6 +42,16 @@ S_DECAY_FACTOR = 10.0
 INITIAL_SIGMA = 0.01
 INITIAL_S = 0.05
 NATIVE_C_GAIN = 1.2
+ESTIMATE_WINDOW_STEPS = 50
+"""Samples (one per call) in the sliding window behind the online TiPI estimate, at least;
+:func:`estimate_window` widens it to 4·n for n sensors. A sliding window, not a running mean
+from the start: the untrained model's large ξ of the first learning calls leaves the estimate
+after W calls (50: within the first third of a 200-step inchworm run), while 50 samples still
+resolve the 1-D noise-floor TiPI of tipi.md §8.5 (about 0.1 nats of spread per window)."""
+ESTIMATE_STEPS_PER_SENSOR = 4
+"""Samples per sensor channel the estimate needs: its window is at least 4·n long, and
+``stats["tipi"]`` stays 0 until it holds 4·n samples, so that the n×n sample covariances are
+well determined."""
 
 
 class KernelParams(NamedTuple):
@@ -58,7 +70,6 @@ class KernelParams(NamedTuple):
     sensor_smoothing: int
     extended_model: bool
     exact_gradient: bool
-    tipi_estimate_rate: float
 
 
 class TipiState(NamedTuple):
@@ -76,8 +87,20 @@ class TipiState(NamedTuple):
         calls: (1,) number of steps taken (a float64 holding an integer).
         delta_x, prediction_error, jacobian: δx_t (clipped), ξ_t and L of the last learning
             call (zeros before the first).
-        delta_x_covariance, error_covariance: (n, n) running means of δx δxᵀ and ξ ξᵀ behind
-            the online TiPI estimate.
+
+    The online TiPI estimate keeps its own record, apart from the learning rule's buffers and
+    never read by learning: ξ and L at every call from call 20 on, learning on or off, and one
+    sample per call from call 20 + tau − 1 on (once δx_t has all the errors of its window);
+    W = :func:`estimate_window` (n):
+
+        estimate_error_buffer: (B, n) ξ by call index mod B.
+        estimate_jacobian_buffer: (B, n, n) L by call index mod B (slot k − 1 at call k, as in
+            ``jacobian_buffer``).
+        estimate_delta_x, estimate_error: (n,) the last sample: the **unclipped** δx_t
+            propagated through the window and the ξ_t of the same call (zeros before the first).
+        estimate_delta_x_window, estimate_error_window: (W, n) the samples by sample index
+            mod W.
+        estimate_samples: (1,) number of samples taken (a float64 holding an integer).
     """
 
     C: np.ndarray
@@ -98,17 +121,28 @@ class TipiState(NamedTuple):
     delta_x: np.ndarray
     prediction_error: np.ndarray
     jacobian: np.ndarray
-    delta_x_covariance: np.ndarray
-    error_covariance: np.ndarray
+    estimate_error_buffer: np.ndarray
+    estimate_jacobian_buffer: np.ndarray
+    estimate_delta_x: np.ndarray
+    estimate_error: np.ndarray
+    estimate_delta_x_window: np.ndarray
+    estimate_error_window: np.ndarray
+    estimate_samples: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def estimate_window(n_sensors: int) -> int:
+    """W, the samples behind the online TiPI estimate: max(50, 4·n) for n sensors."""
+    return max(ESTIMATE_WINDOW_STEPS, ESTIMATE_STEPS_PER_SENSOR * n_sensors)
 
 
 def state_size(n_sensors: int, n_motors: int) -> int:
     """Length of the flat float64 array that holds a whole :class:`TipiState`."""
-    n, m, B = n_sensors, n_motors, BUFFER_SIZE
-    matrices = 4 * m * n + 5 * n * n
-    vectors = m + 4 * n
-    buffers = B * (2 * n + 2 * m + n * n)
-    return matrices + vectors + buffers + 1
+    n, m, B, W = n_sensors, n_motors, BUFFER_SIZE, estimate_window(n_sensors)
+    matrices = 4 * m * n + 4 * n * n
+    vectors = m + 5 * n
+    buffers = B * (3 * n + 2 * m + 2 * n * n)
+    return matrices + vectors + buffers + 2 * W * n + 2
 
 
 @njit(cache=True, nogil=True)
@@ -137,8 +171,15 @@ def state_views(flat: np.ndarray, n: int, m: int) -> TipiState:
     delta_x, at = _view(flat, at, n, 1)
     prediction_error, at = _view(flat, at, n, 1)
     jacobian, at = _view(flat, at, n, n)
-    delta_x_covariance, at = _view(flat, at, n, n)
-    error_covariance, at = _view(flat, at, n, n)
+    estimate_error_buffer, at = _view(flat, at, B, n)
+    estimate_jacobian_buffer = flat[at : at + B * n * n].reshape((B, n, n))
+    at += B * n * n
+    estimate_delta_x, at = _view(flat, at, n, 1)
+    estimate_error, at = _view(flat, at, n, 1)
+    W = estimate_window(n)
+    estimate_delta_x_window, at = _view(flat, at, W, n)
+    estimate_error_window, at = _view(flat, at, W, n)
+    estimate_samples, at = _view(flat, at, 1, 1)
     return TipiState(
         C,
         h[:, 0],
@@ -158,8 +199,13 @@ def state_views(flat: np.ndarray, n: int, m: int) -> TipiState:
         delta_x[:, 0],
         prediction_error[:, 0],
         jacobian,
-        delta_x_covariance,
-        error_covariance,
+        estimate_error_buffer,
+        estimate_jacobian_buffer,
+        estimate_delta_x[:, 0],
+        estimate_error[:, 0],
+        estimate_delta_x_window,
+        estimate_error_window,
+        estimate_samples[:, 0],
     )
 
 
@@ -181,8 +227,6 @@ def initial_state(n_sensors: int, n_motors: int, init_feedback_strength: float) 
     state.C_native[:] = NATIVE_C_GAIN * np.eye(m, n)
     state.A_native[:] = np.eye(n, m)
     state.gain_buffer[:] = 1.0
-    state.delta_x_covariance[:] = INITIAL_SIGMA * np.eye(n)
-    state.error_covariance[:] = INITIAL_SIGMA * np.eye(n)
     return flat
 
 
@@ -197,13 +241,14 @@ def tipi_step(
     """One controller call (smooth, act, learn) from the flat ``state`` into ``following``.
 
     ``params`` is :func:`params_vector` output; ``state`` is only read. ``motors`` receives the
-    action, computed before learning (P9). Returns whether every value written is finite.
+    action, computed before learning (P9). Returns whether every value written is finite and
+    the TiPI estimate's sums over its window stay finite.
     """
     _copy(state, following)
     views = state_views(following, sensors.shape[0], motors.shape[0])
     _step(_unpacked(params), views, sensors, motors)
     # Every field is a view into the flat array, so one pass checks the whole new state.
-    return _all_finite(following) and _all_finite(motors)
+    return _all_finite(following) and _all_finite(motors) and _estimate_bounded(views)
 
 
 @njit(cache=True, nogil=True)
@@ -221,8 +266,16 @@ def _step(params: KernelParams, s: TipiState, sensors: np.ndarray, motors: np.nd
     for i in range(motors.shape[0]):
         motors[i] = math.tanh(drive[i] + s.h[i])
     _copy(motors, s.motor_buffer[slot])
-    if k >= BUFFER_SIZE and (params.eps_c != 0 or params.eps_a != 0):
-        _learn(params, s, k)
+    if k >= BUFFER_SIZE:
+        if params.eps_c != 0 or params.eps_a != 0:
+            _learn(params, s, k)
+            _sample_estimate(params.tau, s, k, s.prediction_error, s.jacobian)
+        else:
+            # Learning off: the reference does nothing here; the estimate still observes ξ and
+            # L, computed as learning would, without touching the learning rule's buffers.
+            _, gain = _recomputed_action(s, k)
+            jacobian = _loop_jacobian(s.A, gain, s.C, s.S)
+            _sample_estimate(params.tau, s, k, _prediction_error(s, k), jacobian)
     s.calls[0] = k + 1
 
 
@@ -247,32 +300,19 @@ def _unpacked(vector: np.ndarray) -> KernelParams:
         sensor_smoothing=int(vector[10]),
         extended_model=vector[11] != 0,
         exact_gradient=vector[12] != 0,
-        tipi_estimate_rate=vector[13],
     )
 
 
 @njit(cache=True, nogil=True)
 def _learn(params: KernelParams, s: TipiState, k: int) -> None:
     """Learning of call k from the transition (x̃_{k−1}, y_{k−1}) → x̃_k."""
-    n, m = s.A.shape
     previous, current = (k - 1) % BUFFER_SIZE, k % BUFFER_SIZE
     x_previous = s.sensor_buffer[previous]
-    y_previous = s.motor_buffer[previous]
-    x_current = s.sensor_buffer[current]
     # ξ uses the stored action; the gains and the model update use the action recomputed with
     # the current C and h (pitfall P2).
-    motor_effect = _matvec(s.A, y_previous)
-    sensor_effect = _matvec(s.S, x_previous)
-    error = np.empty(n)
-    for i in range(n):
-        error[i] = x_current[i] - ((motor_effect[i] + s.b[i]) + sensor_effect[i])
+    error = _prediction_error(s, k)
     _copy(error, s.error_buffer[current])
-    drive = _matvec(s.C, x_previous)
-    y_recomputed = np.empty(m)
-    gain = np.empty(m)
-    for i in range(m):
-        y_recomputed[i] = math.tanh(drive[i] + s.h[i])
-        gain[i] = GAIN_OFFSET - y_recomputed[i] * y_recomputed[i]
+    y_recomputed, gain = _recomputed_action(s, k)
     _copy(gain, s.gain_buffer[previous])
     jacobian = _loop_jacobian(s.A, gain, s.C, s.S)
     _copy_matrix(jacobian, s.jacobian_buffer[previous])
@@ -290,8 +330,63 @@ def _learn(params: KernelParams, s: TipiState, k: int) -> None:
     _copy(deltas[0], s.delta_x)
     _copy(error, s.prediction_error)
     _copy_matrix(jacobian, s.jacobian)
-    _update_covariance(s.delta_x_covariance, deltas[0], params.tipi_estimate_rate)
-    _update_covariance(s.error_covariance, error, params.tipi_estimate_rate)
+
+
+@njit(cache=True, nogil=True)
+def _prediction_error(s: TipiState, k: int) -> np.ndarray:
+    """ξ_k = x̃_k − (A y_{k−1} + b + S x̃_{k−1}) with the stored action y_{k−1}."""
+    previous, current = (k - 1) % BUFFER_SIZE, k % BUFFER_SIZE
+    x_previous = s.sensor_buffer[previous]
+    x_current = s.sensor_buffer[current]
+    motor_effect = _matvec(s.A, s.motor_buffer[previous])
+    sensor_effect = _matvec(s.S, x_previous)
+    error = np.empty(x_current.shape[0])
+    for i in range(error.shape[0]):
+        error[i] = x_current[i] - ((motor_effect[i] + s.b[i]) + sensor_effect[i])
+    return error
+
+
+@njit(cache=True, nogil=True)
+def _recomputed_action(s: TipiState, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """tanh(C x̃_{k−1} + h) with the current C and h, and its regularised g' (P1, P2)."""
+    drive = _matvec(s.C, s.sensor_buffer[(k - 1) % BUFFER_SIZE])
+    m = drive.shape[0]
+    y_recomputed = np.empty(m)
+    gain = np.empty(m)
+    for i in range(m):
+        y_recomputed[i] = math.tanh(drive[i] + s.h[i])
+        gain[i] = GAIN_OFFSET - y_recomputed[i] * y_recomputed[i]
+    return y_recomputed, gain
+
+
+@njit(cache=True, nogil=True)
+def _sample_estimate(
+    tau: int, s: TipiState, k: int, error: np.ndarray, jacobian: np.ndarray
+) -> None:
+    """Record call k's ξ_k and L_{k−1} for the TiPI estimate and, once ``tau`` errors are
+    recorded, its sample: the unclipped δx_k of the tau-step window and ξ_k.
+
+    The same recursion as :func:`_propagated_errors`, on the estimate's own buffers and
+    without the clip, which belongs to learning only (tipi.md §6, correction).
+    """
+    n = error.shape[0]
+    _copy(error, s.estimate_error_buffer[k % BUFFER_SIZE])
+    _copy_matrix(jacobian, s.estimate_jacobian_buffer[(k - 1) % BUFFER_SIZE])
+    if k - BUFFER_SIZE + 1 < tau:
+        return  # δx_k would miss errors from before the first call that records them
+    delta_x = np.zeros(n)
+    for lag in range(tau - 1, -1, -1):
+        propagated = _matvec(s.estimate_jacobian_buffer[(k - lag - 1) % BUFFER_SIZE], delta_x)
+        errors = s.estimate_error_buffer[(k - lag) % BUFFER_SIZE]
+        for i in range(n):
+            delta_x[i] = propagated[i] + errors[i]
+    taken = int(s.estimate_samples[0])
+    row = taken % s.estimate_delta_x_window.shape[0]
+    _copy(delta_x, s.estimate_delta_x_window[row])
+    _copy(error, s.estimate_error_window[row])
+    _copy(delta_x, s.estimate_delta_x)
+    _copy(error, s.estimate_error)
+    s.estimate_samples[0] = taken + 1
 
 
 @njit(cache=True, nogil=True)
@@ -548,6 +643,16 @@ def _copy(source: np.ndarray, target: np.ndarray) -> None:
 def _copy_matrix(source: np.ndarray, target: np.ndarray) -> None:
     for i in range(source.shape[0]):
         _copy(source[i], target[i])
+
+
+@njit(cache=True, nogil=True)
+def _estimate_bounded(s: TipiState) -> bool:
+    """Whether W·(‖δx‖² + ‖ξ‖²) of the newest TiPI sample is finite, which keeps every entry
+    of the window's second-moment sums finite."""
+    total = 0.0
+    for i in range(s.estimate_delta_x.shape[0]):
+        total += s.estimate_delta_x[i] ** 2 + s.estimate_error[i] ** 2
+    return math.isfinite(total * s.estimate_delta_x_window.shape[0])
 
 
 @njit(cache=True, nogil=True)

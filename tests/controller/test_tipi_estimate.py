@@ -1,5 +1,5 @@
-"""The TiPI estimates against closed-form values, and the per-step statistics against the
-reference trajectory E."""
+"""The TiPI estimates against closed-form values, and the per-step statistics (the online
+estimate included, rebuilt from the recorded rows) against the reference trajectory E."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from controller.tipi import TipiController
-from controller.tipi_estimate import gaussian_tipi, windowed_tipi
+from controller.tipi_estimate import RELATIVE_RIDGE, gaussian_tipi, windowed_tipi
+from controller.tipi_kernel import ESTIMATE_STEPS_PER_SENSOR, ESTIMATE_WINDOW_STEPS
 
 
 def test_windowed_tipi_of_a_scalar_window_two_process_is_half_log_one_plus_a_squared():
@@ -35,7 +36,9 @@ def test_step_statistics_follow_the_reference_trajectory(reference_dir):
     data = np.loadtxt(path, delimiter=",", skiprows=1)
     row = {name: data[:, i] for i, name in enumerate(header)}
     ctrl = TipiController(1, 1)
-    delta_cov = error_cov = 0.01
+    window = max(ESTIMATE_WINDOW_STEPS, ESTIMATE_STEPS_PER_SENSOR)
+    samples: list[tuple[float, float]] = []  # (unclipped δx_t, ξ_t) from the recorded rows
+    previous_xi = 0.0
     for t, x in enumerate(row["x_00"]):
         ctrl.step(np.array([x]))
         stats = ctrl.stats
@@ -49,8 +52,17 @@ def test_step_statistics_follow_the_reference_trajectory(reference_dir):
         xi = x - (prediction + row["S_00"][before] * row["x_00"][before])
         assert stats["prediction_error"] == pytest.approx(abs(xi), abs=1e-12)
         assert stats["l_max_singular"] == pytest.approx(abs(row["L_00"][t]), abs=1e-12)
-        delta_cov += 0.01 * (row["ds0_00"][t] ** 2 - delta_cov)
-        error_cov += 0.01 * (xi**2 - error_cov)
-        expected = 0.5 * np.log((delta_cov + 1e-4) / (error_cov + 1e-4))
-        assert stats["tipi"] == pytest.approx(expected, abs=1e-9)
         assert stats["learning"] == 1.0
+        if t > 20:  # from call 21 the window holds ξ_{t−1} and ξ_t
+            delta_x = row["L_00"][t] * previous_xi + xi  # recorded L_{t−1}, not clipped
+            assert np.clip(delta_x, -0.1, 0.1) == pytest.approx(row["ds0_00"][t], abs=1e-12)
+            samples.append((delta_x, xi))
+        previous_xi = xi
+        recent = np.array(samples[-window:])
+        if len(recent) < ESTIMATE_STEPS_PER_SENSOR:
+            assert stats["tipi"] == 0.0
+            continue
+        delta_variance, error_variance = np.mean(recent**2, axis=0)
+        ridge = RELATIVE_RIDGE * max(delta_variance, error_variance)
+        expected = 0.5 * np.log((delta_variance + ridge) / (error_variance + ridge))
+        assert stats["tipi"] == pytest.approx(expected, abs=1e-9)

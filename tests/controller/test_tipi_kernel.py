@@ -36,7 +36,9 @@ def _updated_covariance(covariance: np.ndarray, sample: np.ndarray, rate: float)
 def _reference_state(ctrl: TipiController) -> SimpleNamespace:
     saved = ctrl.state_dict()
     fields = {k: v for k, v in saved.items() if isinstance(v, np.ndarray)}
-    return SimpleNamespace(**fields, calls=saved["calls"])
+    return SimpleNamespace(
+        **fields, calls=saved["calls"], estimate_samples=saved["estimate_samples"]
+    )
 
 
 def reference_advance(
@@ -58,10 +60,48 @@ def reference_advance(
     state.sensor_buffer[slot] = state.smoothed_sensors
     motors = np.tanh(state.C @ state.smoothed_sensors + state.h)
     state.motor_buffer[slot] = motors
-    if k >= BUFFER_SIZE and (params.eps_c != 0 or params.eps_a != 0):
-        _learn(params, state, k)
+    if k >= BUFFER_SIZE:
+        if params.eps_c != 0 or params.eps_a != 0:
+            _learn(params, state, k)
+            _sample_estimate(params, state, k, state.prediction_error, state.jacobian)
+        else:
+            # Learning off: the learning state stays as it is; the estimate still samples.
+            previous = (k - 1) % BUFFER_SIZE
+            x_previous = state.sensor_buffer[previous]
+            error = state.sensor_buffer[slot] - (
+                state.A @ state.motor_buffer[previous] + state.b + state.S @ x_previous
+            )
+            gain = GAIN_OFFSET - np.tanh(state.C @ x_previous + state.h) ** 2
+            jacobian = state.A @ (gain[:, None] * state.C) + state.S
+            _sample_estimate(params, state, k, error, jacobian)
     state.calls = k + 1
     return motors
+
+
+def _sample_estimate(
+    params: TipiParams,
+    state: SimpleNamespace,
+    k: int,
+    error: np.ndarray,
+    jacobian: np.ndarray,
+) -> None:
+    """The TiPI estimate's record of call k: ξ_k and L_{k−1} in its own buffers, then the
+    sample (unclipped δx_k, ξ_k) once tau errors are recorded, by the product form
+    δx_k = Σ_{j<τ} (L_{k−1} ⋯ L_{k−j}) ξ_{k−j}."""
+    state.estimate_error_buffer[k % BUFFER_SIZE] = error
+    state.estimate_jacobian_buffer[(k - 1) % BUFFER_SIZE] = jacobian
+    if k - BUFFER_SIZE + 1 < params.tau:
+        return
+    delta_x, product = np.zeros_like(error), np.eye(len(error))
+    for lag in range(params.tau):
+        delta_x = delta_x + product @ state.estimate_error_buffer[(k - lag) % BUFFER_SIZE]
+        product = product @ state.estimate_jacobian_buffer[(k - lag - 1) % BUFFER_SIZE]
+    row = state.estimate_samples % len(state.estimate_delta_x_window)
+    state.estimate_delta_x_window[row] = delta_x
+    state.estimate_error_window[row] = error
+    state.estimate_delta_x = delta_x
+    state.estimate_error = error.copy()
+    state.estimate_samples += 1
 
 
 def _learn(params: TipiParams, state: SimpleNamespace, k: int) -> None:
@@ -93,9 +133,6 @@ def _learn(params: TipiParams, state: SimpleNamespace, k: int) -> None:
     state.delta_x = deltas[0]
     state.prediction_error = error
     state.jacobian = jacobian
-    rate = params.tipi_estimate_rate
-    state.delta_x_covariance = _updated_covariance(state.delta_x_covariance, deltas[0], rate)
-    state.error_covariance = _updated_covariance(state.error_covariance, error, rate)
 
 
 def _propagated_errors(state: SimpleNamespace, k: int, window: int) -> list[np.ndarray]:
@@ -241,6 +278,7 @@ def test_kernel_matches_the_numpy_reference(options, n, m):
                     np.testing.assert_allclose(
                         value, getattr(reference, name), rtol=0, atol=TOLERANCE, err_msg=name
                     )
+            assert ctrl.estimate_samples == reference.estimate_samples
         x = np.tanh(plant @ motors) + rng.uniform(-0.05, 0.05, n)
 
 

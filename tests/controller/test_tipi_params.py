@@ -53,7 +53,6 @@ def test_defaults_are_those_of_the_spec():
         {"sensor_smoothing": 20},
         {"metric": "yes"},
         {"use_sigma": 2},
-        {"tipi_estimate_rate": 0.0},
     ],
 )
 def test_bad_parameters_raise_a_parameter_error_naming_the_parameter(changes):
