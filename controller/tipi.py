@@ -25,6 +25,7 @@ kernel (some seconds; cached on disk afterwards).
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -189,9 +190,9 @@ class TipiController(ControllerBase[TipiParams]):
 
         ``tipi``: online TiPI estimate in nats (tipi.md §6): :func:`windowed_tipi` of the
         :meth:`estimate_window`, the last W = max(50, 4n) samples of the **unclipped** δx_t and
-        of ξ_t (one sample per call from call 20 + tau − 1 on, learning on or off); 0 until
-        the window holds 4n samples. A conditional mutual information: ≥ 0 up to estimation
-        noise. ``prediction_error``: ‖ξ_t‖; ``delta_x_norm``: ‖δx_t‖ (clipped, as learning
+        of ξ_t (one sample per call from call 20 + tau − 1 on, learning on or off); NaN (no
+        estimate yet) until the window holds 4n samples. A conditional mutual information: ≥ 0
+        up to estimation noise. ``prediction_error``: ‖ξ_t‖; ``delta_x_norm``: ‖δx_t‖ (clipped, as learning
         uses it); ``c_norm``, ``h_norm``: Frobenius norms of C and h; ``l_max_singular`` and
         ``l_spectral_radius``: largest singular value and eigenvalue modulus of the loop
         Jacobian L; ``learning``: 1 once learning has started, else 0. The ξ, δx and L values
@@ -211,7 +212,7 @@ class TipiController(ControllerBase[TipiParams]):
 
     def _tipi_estimate(self) -> float:
         if self.estimate_samples < ESTIMATE_STEPS_PER_SENSOR * self._n_sensors:
-            return 0.0
+            return math.nan  # too few samples for an n×n covariance: no estimate, not a zero
         return windowed_tipi(*self.estimate_window())
 
     def estimate_window(self) -> tuple[np.ndarray, np.ndarray]:

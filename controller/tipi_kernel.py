@@ -50,8 +50,8 @@ after W calls (50: within the first third of a 200-step inchworm run), while 50 
 resolve the 1-D noise-floor TiPI of tipi.md §8.5 (about 0.1 nats of spread per window)."""
 ESTIMATE_STEPS_PER_SENSOR = 4
 """Samples per sensor channel the estimate needs: its window is at least 4·n long, and
-``stats["tipi"]`` stays 0 until it holds 4·n samples, so that the n×n sample covariances are
-well determined."""
+``stats["tipi"]`` is NaN (no estimate) until it holds 4·n samples, so that the n×n sample
+covariances are well determined."""
 
 
 class KernelParams(NamedTuple):

@@ -210,11 +210,11 @@ TIPI_SUMMARY_STEPS = 20
 
 def learning_tipi(tipi: np.ndarray) -> tuple[float | None, float | None]:
     """Mean online TiPI (nats) over the first and over the last `TIPI_SUMMARY_STEPS` learning
-    steps (None where the run has none)."""
-    start = TIPI_WARMUP_STEPS
-    first = tipi[start : start + TIPI_SUMMARY_STEPS]
-    last = tipi[max(start, len(tipi) - TIPI_SUMMARY_STEPS) :]
-    return _mean(first), _mean(last)
+    steps that have an estimate (the controller reports none, NaN, until its window has enough
+    samples); None where the run has none."""
+    learning = np.asarray(tipi[TIPI_WARMUP_STEPS:], dtype=np.float64)
+    estimated = learning[np.isfinite(learning)]
+    return _mean(estimated[:TIPI_SUMMARY_STEPS]), _mean(estimated[-TIPI_SUMMARY_STEPS:])
 
 
 def acceleration_g(run: RunRecord) -> np.ndarray:

@@ -3,6 +3,8 @@ estimate included, rebuilt from the recorded rows) against the reference traject
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -44,7 +46,7 @@ def test_step_statistics_follow_the_reference_trajectory(reference_dir):
         stats = ctrl.stats
         assert stats["c_norm"] == pytest.approx(abs(row["C_00"][t]), abs=1e-12)
         if t < 20:
-            assert stats["tipi"] == 0.0 and stats["learning"] == 0.0
+            assert math.isnan(stats["tipi"]) and stats["learning"] == 0.0
             continue
         # ξ_t = x_t − (A y_{t−1} + b + S x_{t−1}) with the model as it stood after call t−1.
         before = t - 1
@@ -60,7 +62,7 @@ def test_step_statistics_follow_the_reference_trajectory(reference_dir):
         previous_xi = xi
         recent = np.array(samples[-window:])
         if len(recent) < ESTIMATE_STEPS_PER_SENSOR:
-            assert stats["tipi"] == 0.0
+            assert math.isnan(stats["tipi"])
             continue
         delta_variance, error_variance = np.mean(recent**2, axis=0)
         ridge = RELATIVE_RIDGE * max(delta_variance, error_variance)

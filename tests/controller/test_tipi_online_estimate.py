@@ -9,6 +9,7 @@ The estimate is the windowed Gaussian TiPI of the last W = max(50, 4n) samples o
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -162,7 +163,7 @@ def test_the_estimate_resumes_bit_for_bit_and_starts_over_on_reset():
         straight.step(x)
         assert resumed.stats == straight.stats
     resumed.reset()
-    assert resumed.estimate_samples == 0 and resumed.stats["tipi"] == 0.0
+    assert resumed.estimate_samples == 0 and math.isnan(resumed.stats["tipi"])
 
 
 def test_a_state_saved_before_the_estimate_had_its_samples_loads_with_a_fresh_estimate():

@@ -21,13 +21,17 @@ FIGURES = ("tipi.png", "mi_vs_distance.png", "pattern_counts.png")
 
 def test_explore_writes_a_run_directory(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["explore", "--seed", "2", "--out", str(out), "--eps-c", "3", *TINY]) == 0
+    args = ["explore", "--seed", "2", "--out", str(out), "--eps-c", "3", "--interval", "0.1"]
+    assert main([*args, "--steps", "50"]) == 0
     run = read_run(out)
-    assert run.n_steps == 22 and run.motors.shape == (22, 3)
+    assert run.n_steps == 50 and run.motors.shape == (50, 3)
     assert run.params["eps_c"] == 3.0 and run.params["seed"] == 2
-    assert np.all(np.isfinite(run.tipi))
+    # No TiPI estimate during the 20 warm-up steps and until 4 samples per sensor (6) are in.
+    first_estimate = 20 + 4 * 6
+    assert np.all(np.isnan(run.tipi[: first_estimate - 1]))
+    assert np.all(np.isfinite(run.tipi[first_estimate:]))
     captured = capsys.readouterr()
-    assert "step 22/22" in captured.err and "TiPI" in captured.err and "distance" in captured.err
+    assert "step 50/50" in captured.err and "TiPI" in captured.err and "distance" in captured.err
 
 
 def test_analyse_writes_figures_and_reports(tmp_path, capsys):
