@@ -192,11 +192,11 @@ class TipiController(ControllerBase[TipiParams]):
         :meth:`estimate_window`, the last W = max(50, 4n) samples of the **unclipped** δx_t and
         of ξ_t (one sample per call from call 20 + tau − 1 on, learning on or off); NaN (no
         estimate yet) until the window holds 4n samples. A conditional mutual information: ≥ 0
-        up to estimation noise. ``prediction_error``: ‖ξ_t‖; ``delta_x_norm``: ‖δx_t‖ (clipped, as learning
-        uses it); ``c_norm``, ``h_norm``: Frobenius norms of C and h; ``l_max_singular`` and
-        ``l_spectral_radius``: largest singular value and eigenvalue modulus of the loop
-        Jacobian L; ``learning``: 1 once learning has started, else 0. The ξ, δx and L values
-        are those of the last learning call (zero before call 20).
+        up to estimation noise. ``prediction_error``: ‖ξ_t‖; ``delta_x_norm``: ‖δx_t‖
+        (clipped, as learning uses it); ``c_norm``, ``h_norm``: Frobenius norms of C and h;
+        ``l_max_singular`` and ``l_spectral_radius``: largest singular value and eigenvalue
+        modulus of the loop Jacobian L; ``learning``: 1 once learning has started, else 0.
+        The ξ, δx and L values are those of the last learning call (zero before call 20).
         """
         state = self._state
         return {
