@@ -119,7 +119,7 @@ def test_a_slider_and_a_patch_go_through_the_same_update(
         wait_for(lambda: noise.value == pytest.approx(stored), TIMEOUT_S, "the stored noise")
         # A browser moving the slider: viser sets the value, then calls back with a client.
         noise.value = 0.3
-        gui._slid(SimpleNamespace(client=object()), "noise")
+        gui._slid(SimpleNamespace(client=object(), client_id=1), "noise")
         assert manager.get(session.id).parameters["noise"] == pytest.approx(0.3)
         # A PATCH (manager.update_parameters) shows on the slider.
         gui._touched_at.clear()
@@ -140,7 +140,7 @@ def test_an_invalid_slider_value_is_refused_with_the_managers_message(
         stored = manager.get(session.id).parameters["noise"]
         gui = viewer._dashboard
         gui.sliders["noise"].value = 0.5
-        gui._slid(SimpleNamespace(client=object()), "noise")
+        gui._slid(SimpleNamespace(client=object(), client_id=1), "noise")
         assert "cannot change" in gui.notice.content
         assert manager.get(session.id).parameters["noise"] == pytest.approx(stored)
     finally:
