@@ -13,6 +13,7 @@ The domain errors of the service and of the layers below are answered in one han
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -35,6 +36,7 @@ from server.routers import landing, rig, robots, sessions
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import Storage
+from server.streams import StreamHub
 from sim.errors import DescriptionError, RobotFileError
 
 VERSION = "0.1.0"
@@ -75,10 +77,15 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
         try:
             manager.start()
             app.state.manager = manager
+            app.state.streams = StreamHub(
+                manager.bus, functools.partial(sessions.streamed, manager)
+            )
             if viewer is not None and settings.viewer_enabled:
                 app.state.viewer = viewer(manager, settings)
             yield
         finally:
+            if getattr(app.state, "streams", None) is not None:
+                app.state.streams.close()  # every stream ends: its clients are told at once
             if getattr(app.state, "viewer", None) is not None:
                 app.state.viewer.stop()  # first: it reads the bus the workers publish to
             try:

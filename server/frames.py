@@ -9,14 +9,19 @@ waits for them:
     bus.latest(session_id)                  # newest frame of a session, or None
     subscription = bus.subscribe()          # every session; bus.subscribe(session_id): one
     frames = subscription.wait(timeout=1)   # newest unseen frame of each session, [] on timeout
+    stop = bus.listen(callback)             # callback(frame) after each publish (must not block)
+    frame.json_text(voxels=False)           # the stream's message: encoded once, then cached
 """
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -89,6 +94,23 @@ class Frame:
             message["voxel_orientation"] = _finite_list(self.voxel_orientation)
         return message
 
+    def json_text(self, voxels: bool = False) -> str:
+        """`to_json(voxels)` as JSON text, encoded on first use and then cached on the frame, so
+        a frame sent to many stream clients is encoded once (twice with and without voxels)."""
+        return self._text_with_voxels if voxels else self._text
+
+    @cached_property
+    def _text(self) -> str:
+        return _encode(self.to_json(voxels=False))
+
+    @cached_property
+    def _text_with_voxels(self) -> str:
+        return _encode(self.to_json(voxels=True))
+
+
+def _encode(message: dict[str, Any]) -> str:
+    return json.dumps(message, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+
 
 def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
@@ -97,6 +119,8 @@ def _finite(value: float) -> float | None:
 def _finite_list(array: np.ndarray) -> list[Any]:
     if array.ndim == 0:
         return _finite(float(array))  # type: ignore[return-value]
+    if np.isfinite(array).all():
+        return array.tolist()
     return [_finite_list(row) if array.ndim > 1 else _finite(float(row)) for row in array]
 
 
@@ -107,13 +131,31 @@ class FrameBus:
         self._changed = threading.Condition()
         self._latest: dict[str, Frame] = {}
         self._version: dict[str, int] = {}
+        self._listeners: tuple[Callable[[Frame], None], ...] = ()
 
     def publish(self, frame: Frame) -> None:
-        """Make `frame` its session's newest frame (replacing any unread one)."""
+        """Make `frame` its session's newest frame (replacing any unread one), then call the
+        listeners with it."""
         with self._changed:
             self._latest[frame.session_id] = frame
             self._version[frame.session_id] = self._version.get(frame.session_id, 0) + 1
             self._changed.notify_all()
+            listeners = self._listeners
+        for listener in listeners:
+            listener(frame)
+
+    def listen(self, listener: Callable[[Frame], None]) -> Callable[[], None]:
+        """Call `listener(frame)` on the publishing thread after each publish, until the
+        returned function is called. A listener must return at once and never raise (e.g.
+        hand the frame to an event loop with `loop.call_soon_threadsafe`)."""
+        with self._changed:
+            self._listeners = (*self._listeners, listener)
+
+        def stop() -> None:
+            with self._changed:
+                self._listeners = tuple(x for x in self._listeners if x is not listener)
+
+        return stop
 
     def latest(self, session_id: str) -> Frame | None:
         """The newest frame of a session, or None if it has published none."""

@@ -27,14 +27,18 @@ from server.schemas import (
     StepPublic,
     StepsPublic,
 )
+from server.sessions import SessionManager
 from server.states import LIVE, SessionState
+from server.streams import Watch
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
 Offset = Annotated[int, Query(ge=0, le=2**62, description="items to skip")]
 Limit = Annotated[int, Query(ge=1, le=10_000, description="items to return")]
-STREAM_POLL_S = 0.02
-STREAM_STATE_CHECK_S = 0.5
+STREAMED = {SessionState.CREATED, *LIVE}
+"""The states in which a session's stream stays open for new frames."""
+STREAM_SEND_TIMEOUT_S = 30.0
+"""A stream client that takes no frame for this long (its buffers full) is dropped."""
 
 
 def session_public(record: SessionRecord) -> SessionPublic:
@@ -240,21 +244,47 @@ async def stream(websocket: WebSocket, session_id: str, voxels: bool = False) ->
         await websocket.close(code=4404, reason=f"no session {session_id!r}")
         return
     await websocket.accept()
-    subscription = manager.bus.subscribe(session_id)
-    loop = asyncio.get_running_loop()
-    checked_at = loop.time()
     try:
-        while True:
-            for frame in subscription.wait(0):
-                await websocket.send_json(frame.to_json(voxels))
-            if loop.time() - checked_at > STREAM_STATE_CHECK_S:
-                checked_at = loop.time()
-                record = await run_in_threadpool(manager.storage.session, session_id)
-                if record is None or record.state not in {SessionState.CREATED, *LIVE}:
-                    for frame in subscription.wait(0):
-                        await websocket.send_json(frame.to_json(voxels))
-                    await websocket.close(code=1000, reason="the session is not running")
-                    return
-            await asyncio.sleep(STREAM_POLL_S)
+        if record.state not in STREAMED:  # over already: its last frame, if the bus has it
+            frame = manager.bus.latest(session_id)
+            if frame is not None:
+                await websocket.send_text(frame.json_text(voxels))
+        else:
+            async with websocket.app.state.streams.watch(session_id) as watch:
+                if not await _send_until_ended(websocket, watch, voxels):
+                    return  # the client left, or took no frame in STREAM_SEND_TIMEOUT_S
+        await websocket.close(code=1000, reason="the session is not running")
     except WebSocketDisconnect:
         return
+
+
+def streamed(manager: SessionManager, session_id: str) -> bool:
+    """Whether a session's stream stays open (blocking: reads the storage)."""
+    record = manager.storage.session(session_id)
+    return record is not None and record.state in STREAMED
+
+
+async def _send_until_ended(websocket: WebSocket, watch: Watch, voxels: bool) -> bool:
+    """Send the watch's frames, one at a time, until it ends (True) or the client leaves or
+    stalls (False). Frames that come while a send is in flight replace each other."""
+    listener = asyncio.create_task(_until_disconnect(websocket, watch))
+    try:
+        while (frame := await watch.next()) is not None:
+            text = frame.json_text(voxels)  # encoded once per frame, whoever sends it
+            try:
+                await asyncio.wait_for(websocket.send_text(text), STREAM_SEND_TIMEOUT_S)
+            except TimeoutError:
+                return False
+        return not listener.done()
+    finally:
+        listener.cancel()
+
+
+async def _until_disconnect(websocket: WebSocket, watch: Watch) -> None:
+    """Read (and drop) what the client sends until it leaves; then cancel its watch."""
+    try:
+        while (await websocket.receive())["type"] != "websocket.disconnect":
+            pass
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    watch.cancel()
