@@ -14,9 +14,9 @@ import time
 from collections import deque
 from typing import Literal, TypeVar
 
-from hardware.driver_types import ReceivedSample, RigConfig, RigEvent, RigStatus
+from hardware.driver_types import LinkState, ReceivedSample, RigConfig, RigEvent, RigStatus
 from hardware.link_facts import LinkFacts
-from hardware.protocol import DeviceFlag
+from hardware.protocol import DeviceFlag, EventCode
 
 EVENT_LOG_SIZE = 1024
 
@@ -32,6 +32,7 @@ class DriverLog:
         self._events: deque[RigEvent] = deque(maxlen=EVENT_LOG_SIZE)
         self.sample_total = 0  # samples received so far: the index of the next one
         self.event_total = 0
+        self._event_total_at_sample = 0  # events logged before the latest sample arrived
 
     # -- writing and peeking (the caller holds the lock) ---------------------------------------
 
@@ -39,10 +40,15 @@ class DriverLog:
         """Append a sample (no notify: the I/O thread notifies once per read)."""
         self._samples.append(received)
         self.sample_total += 1
+        self._event_total_at_sample = self.event_total
 
     def latest_sample_locked(self) -> ReceivedSample | None:
         """The newest sample in the history, if any."""
         return self._samples[-1] if self._samples else None
+
+    def events_since_sample_locked(self) -> list[RigEvent]:
+        """The events logged after the newest sample arrived, oldest first."""
+        return _tail(self._events, self.event_total - self._event_total_at_sample)
 
     def add_event_locked(
         self,
@@ -123,7 +129,7 @@ def build_status_locked(
         pressure_kpa=tuple(p / 10 for p in sample.pressure_dkpa) if sample else None,
         accel_g=_accel_g(sample.accel_mg) if sample else None,
         bend_adc=sample.bend_adc if sample else None,
-        device_flags=_flag_names(sample.flags) if sample else (),
+        device_flags=_flag_names(_device_flags_locked(facts, log, latest)),
         samples_received=log.sample_total,
         samples_lost=counters.samples_lost,
         stream_gap_warnings=counters.stream_gap_warnings,
@@ -135,6 +141,41 @@ def build_status_locked(
         device_resets=counters.device_resets,
         round_trip_s=facts.round_trip_s,
     )
+
+
+_VENTED = {
+    EventCode.WDOG_VENT: DeviceFlag.WDOG,
+    EventCode.SENSOR_FAULT: DeviceFlag.SENSOR_FAULT,
+    EventCode.DUR_EXPIRED: DeviceFlag(0),
+}
+"""Device events that vent every chamber (the pump stops), with the flag each one sets."""
+
+
+def _device_flags_locked(
+    facts: LinkFacts, log: DriverLog, latest: ReceivedSample | None
+) -> DeviceFlag:
+    """The device's flags as far as the host knows them now: those of the latest sample of this
+    link, updated by the device's events since (an event arrives before the sample that shows
+    its effect, 1/stream rate later, or never if samples are lost); none while the link is
+    down or before its first sample, when the device's state is unknown (it vents on host
+    silence, and HELLO vents and disarms it)."""
+    if latest is None or facts.state is not LinkState.READY:
+        return DeviceFlag(0)
+    if latest.link_epoch != facts.link_epoch:
+        return DeviceFlag(0)
+    flags = DeviceFlag(latest.sample.flags)
+    for event in log.events_since_sample_locked():
+        if event.source != "device":
+            continue
+        if event.code == EventCode.BOOT:
+            flags = DeviceFlag(0)  # a reset: vented, disarmed, nothing latched
+        elif event.code == EventCode.ESTOP:
+            flags = (flags | DeviceFlag.ESTOP) & ~(DeviceFlag.ARMED | DeviceFlag.PUMP)
+        elif event.code == EventCode.OVERP:
+            flags |= DeviceFlag.OVERP  # one chamber vented; another may still inflate
+        elif event.code in _VENTED:
+            flags = (flags | _VENTED[EventCode(event.code)]) & ~DeviceFlag.PUMP
+    return flags
 
 
 def _tail(items: deque[T], count: int) -> list[T]:

@@ -136,7 +136,7 @@ class RigStatus:
     pressure_kpa: tuple[float, ...] | None
     accel_g: tuple[float, float, float] | None
     bend_adc: tuple[int, ...] | None
-    device_flags: tuple[str, ...]
+    device_flags: tuple[str, ...]  # latest sample's, updated by the device's events since
     samples_received: int
     samples_lost: int
     stream_gap_warnings: int

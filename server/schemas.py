@@ -255,7 +255,11 @@ class RigPublic(BaseModel):
     pressure_kpa: list[float] | None = Field(description="gauge pressure of each chamber (kPa)")
     accel_g: list[float] | None
     bend_adc: list[int] | None
-    device_flags: list[str] = Field(description="WDOG, OVERP, ESTOP, SENSOR_FAULT, ARMED, PUMP")
+    device_flags: list[str] = Field(
+        description="the device's flags now (WDOG, OVERP, ESTOP, SENSOR_FAULT, ARMED, PUMP): its "
+        "latest sample's, updated by the device's events since (an ESTOP event clears ARMED and "
+        "PUMP, a vent clears PUMP); empty while the link is not up (the device's state unknown)"
+    )
     samples_received: int
     samples_lost: int
     frames_bad: int

@@ -22,7 +22,7 @@ from fastapi.testclient import TestClient
 from hardware.cli import rig_check
 from hardware.device_model import DeviceSnapshot, RigPhysics
 from hardware.emulator import EmulatedRig
-from hardware.protocol import Action
+from hardware.protocol import Action, DeviceFlag
 from server.cli import main as voxplore
 from tests.conftest import REPO_ROOT
 from tests.server.conftest import all_steps, wait_state, wait_until
@@ -156,6 +156,47 @@ def test_unplugging_the_rig_fails_the_session_and_keeps_its_steps(
     assert rig_client.get("/health").status_code == 200
     refused = rig_client.post(f"/sessions/{create_rig_session(rig_client)['id']}/start")
     assert refused.status_code == 409 and "POST /rig/connect first" in refused.text
+
+
+def device_flag_names(snapshot: DeviceSnapshot) -> set[str]:
+    return {flag.name or "" for flag in DeviceFlag if snapshot.flags & flag}
+
+
+def test_the_rig_flags_follow_the_devices_events_when_no_sample_shows_them(
+    rig_client: TestClient, rig: EmulatedRig
+):
+    session = create_rig_session(rig_client, controller="sine", parameters={"steps": 500})
+    start(rig_client, session["id"])
+    rig_status_when(rig_client, lambda s: {"ARMED", "PUMP"} <= set(s["device_flags"]))
+    rig.set_link_faults(drop_sample_probability=1.0)  # no later sample shows the device's flags
+
+    rig_client.post("/rig/estop", headers=TOKEN)
+
+    status = rig_status_when(
+        rig_client,
+        lambda s: any(e["code"] == "ESTOP" and e["source"] == "device" for e in s["events"]),
+    )
+    device = rig.snapshot()
+    assert device.estop_latched and not device.armed and vented(device)
+    assert set(status["device_flags"]) == device_flag_names(device)
+    assert "ESTOP" in status["device_flags"] and not {"ARMED", "PUMP"} & set(status["device_flags"])
+
+
+def test_the_rig_flags_are_not_the_last_samples_once_the_link_is_lost(
+    rig_client: TestClient, rig: EmulatedRig
+):
+    session = create_rig_session(rig_client, controller="sine", parameters={"steps": 500})
+    start(rig_client, session["id"])
+    rig_status_when(rig_client, lambda s: {"ARMED", "PUMP"} <= set(s["device_flags"]))
+
+    rig.unplug()
+
+    status = rig_status_when(rig_client, lambda s: not s["connected"])
+    assert not rig.snapshot().powered and rig.snapshot().flags == 0  # vented, nothing armed
+    assert status["device_flags"] == [] and status["sensors_stale"]
+    wait_state(rig_client, session["id"], "failed")  # it lets go of the rig
+    disconnected = rig_client.post("/rig/disconnect", headers=TOKEN).json()
+    assert disconnected["state"] == "disconnected" and disconnected["device_flags"] == []
 
 
 @pytest.mark.parametrize(
