@@ -17,7 +17,7 @@ import functools
 import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
-from typing import Protocol
+from typing import Any, Protocol
 
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
@@ -126,7 +126,33 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
         app.add_exception_handler(error_type, domain_error)
     app.add_exception_handler(RequestValidationError, invalid_request)
     app.add_exception_handler(Exception, internal_error)
+    schema_of = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            describe_limits(schema_of(), settings)
+        return app.openapi_schema or {}
+
+    app.openapi = openapi  # type: ignore[method-assign]
     return app
+
+
+def describe_limits(schema: dict[str, Any], settings: Settings) -> None:
+    """Write this server's settings into its OpenAPI schema where they narrow a field: `steps`
+    at most `max_steps` (VOXPLORE_MAX_STEPS). The schema of a stored session's parameters (a
+    response too) only says so: a session made under a higher limit keeps its steps."""
+    limit = settings.max_steps
+    note = f"; this server allows at most {limit} (VOXPLORE_MAX_STEPS), more is a 422"
+    components = schema.get("components", {}).get("schemas", {})
+    stored = components.get("ExplorationParameters", {}).get("properties", {}).get("steps")
+    if stored is not None:
+        stored["description"] = stored.get("description", "control steps to run") + note
+    change = components.get("ParametersUpdate", {}).get("properties", {}).get("steps")
+    if change is not None:
+        change["description"] = change.get("description", "control steps to run") + note
+        for option in change.get("anyOf", [change]):
+            if option.get("type") == "integer":
+                option["maximum"] = min(option.get("maximum", limit), limit)
 
 
 def health() -> dict[str, str]:

@@ -52,6 +52,22 @@ def test_more_steps_than_the_server_allows_is_refused(make_client):
     assert "limit of 50" in message(response) and "VOXPLORE_MAX_STEPS" in message(response)
 
 
+def test_the_openapi_schema_states_the_servers_steps_limit(make_client):
+    client = make_client(max_steps=1234)
+
+    schema = client.get("/openapi.json").json()["components"]["schemas"]
+
+    stored = schema["ExplorationParameters"]["properties"]["steps"]
+    assert "at most 1234" in stored["description"] and "VOXPLORE_MAX_STEPS" in stored["description"]
+    change = schema["ParametersUpdate"]["properties"]["steps"]
+    assert "at most 1234" in change["description"]
+    assert [o.get("maximum") for o in change["anyOf"] if o.get("type") == "integer"] == [1234]
+    assert "at most 1234" in client.get("/openapi.json").text  # the same schema every time
+    session = client.post("/sessions", json={"controller": "sine"}).json()
+    refused = client.patch(f"/sessions/{session['id']}/parameters", json={"steps": 1235})
+    assert refused.status_code == 422  # as the schema says
+
+
 def test_a_bad_live_change_is_refused_and_changes_nothing(client):
     session = create(client)
 

@@ -30,6 +30,7 @@ from tests.server.conftest import all_steps, wait_state, wait_until
 RIG_SETTINGS = {"rig_settle_s": 0.1, "rig_command_margin_s": 0.2}
 RIG_SESSION = {"steps": 20, "control_interval_s": 0.1}
 TOKEN = {"Authorization": "Bearer s3cret"}
+JSON = {"Content-Type": "application/json"}
 DEADLINE_S = 5.0
 
 
@@ -291,6 +292,26 @@ def test_a_rig_session_refuses_a_too_short_interval_change(client: TestClient):
         f"/sessions/{session['id']}/parameters", json={"control_interval_s": 0.02}
     )
     assert response.status_code == 422 and "too short for the rig" in response.text
+
+
+@pytest.mark.parametrize("body", [b"null", b"{}", b'{"port": null}', b""])
+def test_a_connect_without_a_port_uses_the_configured_one(
+    make_client: Callable[..., TestClient], rig: EmulatedRig, body: bytes
+):
+    client = make_client(rig_port=rig.port, api_token="s3cret", **RIG_SETTINGS)
+    headers = {**TOKEN, "Content-Type": "application/json"}
+
+    response = client.post("/rig/connect", content=body, headers=headers)
+
+    assert response.status_code == 200, response.text
+    assert response.json()["connected"] and response.json()["port"] == rig.port
+    assert rig.snapshot().configured  # the emulator was handshaken and configured
+
+
+def test_a_null_connect_without_any_port_says_which_to_set(client: TestClient):
+    response = client.post("/rig/connect", content=b"null", headers=JSON)
+    assert response.status_code == 422 and "VOXPLORE_RIG_PORT" in response.text
+    assert response.json()["detail"][0]["loc"] == ["body", "port"]
 
 
 def test_bad_connects_are_answered_with_a_message(client: TestClient):
