@@ -74,18 +74,18 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
         rig_manager = RigManager(settings)
         manager = SessionManager(storage, FrameBus(), settings, rig_manager)
         app.state.rig = rig_manager
+        streams: StreamHub | None = None
         try:
             manager.start()
             app.state.manager = manager
-            app.state.streams = StreamHub(
-                manager.bus, functools.partial(sessions.streamed, manager)
-            )
+            streams = StreamHub(manager.bus, functools.partial(sessions.streamed, manager))
+            app.state.streams = streams
             if viewer is not None and settings.viewer_enabled:
                 app.state.viewer = viewer(manager, settings)
             yield
         finally:
-            if getattr(app.state, "streams", None) is not None:
-                app.state.streams.close()  # every stream ends: its clients are told at once
+            if streams is not None:
+                streams.close()  # every stream ends: its clients are told at once
             if getattr(app.state, "viewer", None) is not None:
                 app.state.viewer.stop()  # first: it reads the bus the workers publish to
             try:
