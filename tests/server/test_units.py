@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
@@ -88,6 +89,39 @@ def test_frames_are_read_only_copies_and_json_has_no_nan():
     assert message["stats"] == {"tipi": None}
     assert message["voxel_position_m"] == [[0.0, 0.0, 0.0]] * 2
     assert "voxel_position_m" not in made.to_json()
+
+
+def test_a_frames_json_text_is_its_json_encoded_once_with_non_finite_numbers_as_null():
+    made = Frame.of(
+        "a",
+        3,
+        0.3,
+        sensors=[1.0, np.inf],
+        motors=np.zeros(2),
+        stats={"tipi": np.nan},
+        com_position_m=[0.0, -np.inf, 1.0],
+        voxel_position_m=[[np.nan, 1.0, 2.0]],
+        voxel_orientation=np.ones((1, 4)),
+    )
+
+    plain, voxels = made.json_text(), made.json_text(voxels=True)
+
+    assert json.loads(plain) == made.to_json() and json.loads(voxels) == made.to_json(True)
+    assert json.loads(plain)["sensors"] == [1.0, None] and "NaN" not in voxels
+    assert json.loads(voxels)["voxel_position_m"] == [[None, 1.0, 2.0]]
+    assert made.json_text() is plain and made.json_text(voxels=True) is voxels  # cached
+
+
+def test_bus_listeners_are_called_after_each_publish_until_stopped():
+    bus = FrameBus()
+    heard: list[tuple[int, int | None]] = []
+    stop = bus.listen(lambda f: heard.append((f.step, bus.latest("a").step)))
+    bus.publish(frame("a", 1))
+    bus.publish(frame("a", 2))
+    stop()
+    bus.publish(frame("a", 3))
+
+    assert heard == [(1, 1), (2, 2)]  # the frame is the newest on the bus when it is heard
 
 
 def test_storage_keeps_steps_exactly_and_in_order(tmp_path):
