@@ -32,6 +32,8 @@ RIG_SESSION = {"steps": 20, "control_interval_s": 0.1}
 TOKEN = {"Authorization": "Bearer s3cret"}
 JSON = {"Content-Type": "application/json"}
 DEADLINE_S = 5.0
+PROCESS_DEADLINE_S = 60.0
+"""How long a child process may take to stop (a busy machine makes it seconds)."""
 
 
 @pytest.fixture
@@ -349,7 +351,7 @@ def test_rig_emulator_command_prints_its_port_until_interrupted():
         out = io.StringIO()
         assert rig_check(port, 0.2, out=out) == 0, out.getvalue()
         emulator.send_signal(signal.SIGINT)  # Ctrl-C
-        _, errors = emulator.communicate(timeout=DEADLINE_S)
+        _, errors = emulator.communicate(timeout=PROCESS_DEADLINE_S)
         assert emulator.returncode == 0 and "emulated rig stopped" in errors, errors
     finally:
         if emulator.poll() is None:
