@@ -22,7 +22,7 @@ from fastapi.testclient import TestClient
 from hardware.cli import rig_check
 from hardware.device_model import DeviceSnapshot, RigPhysics
 from hardware.emulator import EmulatedRig
-from hardware.protocol import Action
+from hardware.protocol import Action, DeviceFlag
 from server.cli import main as voxplore
 from tests.conftest import REPO_ROOT
 from tests.server.conftest import all_steps, wait_state, wait_until
@@ -30,7 +30,10 @@ from tests.server.conftest import all_steps, wait_state, wait_until
 RIG_SETTINGS = {"rig_settle_s": 0.1, "rig_command_margin_s": 0.2}
 RIG_SESSION = {"steps": 20, "control_interval_s": 0.1}
 TOKEN = {"Authorization": "Bearer s3cret"}
+JSON = {"Content-Type": "application/json"}
 DEADLINE_S = 5.0
+PROCESS_DEADLINE_S = 60.0
+"""How long a child process may take to stop (a busy machine makes it seconds)."""
 
 
 @pytest.fixture
@@ -158,6 +161,47 @@ def test_unplugging_the_rig_fails_the_session_and_keeps_its_steps(
     assert refused.status_code == 409 and "POST /rig/connect first" in refused.text
 
 
+def device_flag_names(snapshot: DeviceSnapshot) -> set[str]:
+    return {flag.name or "" for flag in DeviceFlag if snapshot.flags & flag}
+
+
+def test_the_rig_flags_follow_the_devices_events_when_no_sample_shows_them(
+    rig_client: TestClient, rig: EmulatedRig
+):
+    session = create_rig_session(rig_client, controller="sine", parameters={"steps": 500})
+    start(rig_client, session["id"])
+    rig_status_when(rig_client, lambda s: {"ARMED", "PUMP"} <= set(s["device_flags"]))
+    rig.set_link_faults(drop_sample_probability=1.0)  # no later sample shows the device's flags
+
+    rig_client.post("/rig/estop", headers=TOKEN)
+
+    status = rig_status_when(
+        rig_client,
+        lambda s: any(e["code"] == "ESTOP" and e["source"] == "device" for e in s["events"]),
+    )
+    device = rig.snapshot()
+    assert device.estop_latched and not device.armed and vented(device)
+    assert set(status["device_flags"]) == device_flag_names(device)
+    assert "ESTOP" in status["device_flags"] and not {"ARMED", "PUMP"} & set(status["device_flags"])
+
+
+def test_the_rig_flags_are_not_the_last_samples_once_the_link_is_lost(
+    rig_client: TestClient, rig: EmulatedRig
+):
+    session = create_rig_session(rig_client, controller="sine", parameters={"steps": 500})
+    start(rig_client, session["id"])
+    rig_status_when(rig_client, lambda s: {"ARMED", "PUMP"} <= set(s["device_flags"]))
+
+    rig.unplug()
+
+    status = rig_status_when(rig_client, lambda s: not s["connected"])
+    assert not rig.snapshot().powered and rig.snapshot().flags == 0  # vented, nothing armed
+    assert status["device_flags"] == [] and status["sensors_stale"]
+    wait_state(rig_client, session["id"], "failed")  # it lets go of the rig
+    disconnected = rig_client.post("/rig/disconnect", headers=TOKEN).json()
+    assert disconnected["state"] == "disconnected" and disconnected["device_flags"] == []
+
+
 @pytest.mark.parametrize(
     "fault",
     [
@@ -252,6 +296,26 @@ def test_a_rig_session_refuses_a_too_short_interval_change(client: TestClient):
     assert response.status_code == 422 and "too short for the rig" in response.text
 
 
+@pytest.mark.parametrize("body", [b"null", b"{}", b'{"port": null}', b""])
+def test_a_connect_without_a_port_uses_the_configured_one(
+    make_client: Callable[..., TestClient], rig: EmulatedRig, body: bytes
+):
+    client = make_client(rig_port=rig.port, api_token="s3cret", **RIG_SETTINGS)
+    headers = {**TOKEN, "Content-Type": "application/json"}
+
+    response = client.post("/rig/connect", content=body, headers=headers)
+
+    assert response.status_code == 200, response.text
+    assert response.json()["connected"] and response.json()["port"] == rig.port
+    assert rig.snapshot().configured  # the emulator was handshaken and configured
+
+
+def test_a_null_connect_without_any_port_says_which_to_set(client: TestClient):
+    response = client.post("/rig/connect", content=b"null", headers=JSON)
+    assert response.status_code == 422 and "VOXPLORE_RIG_PORT" in response.text
+    assert response.json()["detail"][0]["loc"] == ["body", "port"]
+
+
 def test_bad_connects_are_answered_with_a_message(client: TestClient):
     no_port = client.post("/rig/connect")
     assert no_port.status_code == 422 and "VOXPLORE_RIG_PORT" in no_port.text
@@ -287,7 +351,7 @@ def test_rig_emulator_command_prints_its_port_until_interrupted():
         out = io.StringIO()
         assert rig_check(port, 0.2, out=out) == 0, out.getvalue()
         emulator.send_signal(signal.SIGINT)  # Ctrl-C
-        _, errors = emulator.communicate(timeout=DEADLINE_S)
+        _, errors = emulator.communicate(timeout=PROCESS_DEADLINE_S)
         assert emulator.returncode == 0 and "emulated rig stopped" in errors, errors
     finally:
         if emulator.poll() is None:
