@@ -44,3 +44,8 @@ def sine_motors(n_motors: int, steps: int, amplitude: float, period: float, lag:
 def sine_controller(n_sensors: int, n_motors: int) -> SineController:
     """A sine baseline with default parameters (for shape checks)."""
     return SineController(n_sensors, n_motors, SineParams())
+
+
+def as_shown(stats: dict[str, float]) -> dict[str, float | None]:
+    """A step's statistics as the API shows them: a value not yet estimated (NaN) is null."""
+    return {name: value if np.isfinite(value) else None for name, value in stats.items()}

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import REPO_ROOT
-from tests.server.reference import tipi_run
+from tests.server.reference import as_shown, tipi_run
 
 STARTUP_DEADLINE_S = 90.0
 RUN_DEADLINE_S = 120.0
@@ -123,4 +123,4 @@ def test_a_killed_server_shows_the_run_interrupted_and_resumes_it_exactly(tmp_pa
     for stored, expected in zip(resumed, uninterrupted, strict=True):
         assert np.array_equal(stored["motors"], expected.motors)
         assert np.array_equal(stored["sensors"], expected.sensors)
-        assert stored["stats"] == expected.stats
+        assert stored["stats"] == as_shown(expected.stats)

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from tests.server.conftest import all_steps, create, wait_state, wait_until
-from tests.server.reference import sine_motors, tipi_run
+from tests.server.reference import as_shown, sine_motors, tipi_run
 
 
 def assert_same_run(steps: list[dict], reference: list) -> None:
@@ -21,7 +21,7 @@ def assert_same_run(steps: list[dict], reference: list) -> None:
         assert np.array_equal(stored["controller_input"], expected.controller_input)
         assert np.array_equal(stored["com_position_m"], expected.com_position_m)
         assert stored["time_s"] == expected.time_s
-        assert stored["stats"] == expected.stats
+        assert stored["stats"] == as_shown(expected.stats)
 
 
 def test_lifecycle_records_exactly_what_the_loop_did(client):
@@ -58,7 +58,8 @@ def test_exports_have_one_column_per_channel_with_the_recorded_values(client):
     assert [float(r[f"motor {first_cell}"]) for r in rows] == [s["motors"][0] for s in steps]
     column = table.column("sensor acceleration z [g]").to_pylist()
     assert column == [s["sensors"][2] for s in steps]
-    assert table.column("stat tipi").to_pylist() == [s["stats"]["tipi"] for s in steps]
+    tipi = [None if np.isnan(value) else value for value in table.column("stat tipi").to_pylist()]
+    assert tipi == [s["stats"]["tipi"] for s in steps]
 
 
 def test_pause_then_resume_continues_the_same_run(client):

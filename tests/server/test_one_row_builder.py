@@ -67,7 +67,7 @@ def test_rest_the_viewer_and_the_report_show_identical_rows(client) -> None:
     rest = client.get(f"/sessions/{session['id']}/patterns").json()["data"]
     viewer = [row.model_dump() for row in manager.patterns(session["id"])]
     (analysis,) = analyse_runs([run], TINY_REPLAY)
-    report = analysis.as_dict()["patterns"]
+    report = analysis.as_dict()["pattern_table"]
 
     assert len(rest) == 1 and rest == viewer
     (row,) = rest
