@@ -22,6 +22,74 @@ EMPTY = 0
 PASSIVE = -1
 """Cell id of a voxel that belongs to no actuated cell."""
 
+
+@dataclass(frozen=True)
+class Range:
+    """The values a number of the description may take: finite, within [low, high] (or the
+    open interval where `open_ends`), in `unit`. The limits keep every derived quantity of the
+    model (masses, stiffnesses, the time step) finite and physically meaningful."""
+
+    low: float
+    high: float
+    unit: str = ""
+    open_ends: bool = False
+
+    def __str__(self) -> str:
+        left, right = ("(", ")") if self.open_ends else ("[", "]")
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{left}{self.low:g}, {self.high:g}{right}{unit}"
+
+    def allows(self, value: float) -> bool:
+        """Whether `value` is finite and within the range."""
+        if not np.isfinite(value):
+            return False
+        if self.open_ends:
+            return bool(self.low < value < self.high)
+        return bool(self.low <= value <= self.high)
+
+    def problem(self, value: float) -> str | None:
+        """None when the range allows `value`, else what is wrong with it."""
+        if self.allows(value):
+            return None
+        if not np.isfinite(value):
+            return f"{value!r} is not finite"
+        return f"{value:g} is outside {self}"
+
+
+MATERIAL_RANGES: dict[str, Range] = {
+    # From VoxCAD's sample file (1 Pa) to diamond (1.2e12 Pa).
+    "youngs_modulus_pa": Range(1.0, 1e13, "Pa"),
+    # From the lightest aerogels (0.16 kg/m³) to evosoro's 1e6 kg/m³ time-step trick, with room.
+    "density_kg_m3": Range(0.1, 1e7, "kg/m³"),
+    "poisson_ratio": Range(-1.0, 0.5, open_ends=True),
+    "cte_per_c": Range(-1.0, 1.0, "1/°C"),
+    "static_friction": Range(0.0, 10.0),
+    "kinetic_friction": Range(0.0, 10.0),
+    "bond_damping_ratio": Range(0.0, 10.0),
+    "global_damping_ratio": Range(0.0, 10.0),
+    "collision_damping_ratio": Range(0.0, 10.0),
+}
+"""The range of each number of a `Material` (Poisson's ratio: the open interval of isotropic
+solids; friction coefficients and damping ratios far beyond real ones, which stay below 2)."""
+
+COLOUR_RANGE = Range(0.0, 1.0)
+"""Each component of a material's colour."""
+
+VOXEL_SIZE_RANGE = Range(1e-6, 10.0, "m")
+"""The lattice pitch: from a micrometre to ten metres."""
+
+ENVIRONMENT_RANGES: dict[str, Range] = {
+    "gravity_g": Range(0.0, 100.0, "g"),
+    "temperature_amplitude_c": Range(-1000.0, 1000.0, "°C"),
+    "temperature_period_s": Range(0.0, 1e6, "s"),
+}
+"""The range of each number of an `Environment` (`dt_fraction`: (0, 10], checked on its own)."""
+
+MIN_TEMPERATURE_PERIOD_S = 1e-6
+"""The shortest thermal period (s) other than 0 (off): shorter ones have no meaning at any time
+step the simulator can take."""
+
+
 # Fixed-degree-of-freedom bits, as in VoxCAD's `DofFixed`.
 FIX_X, FIX_Y, FIX_Z = 0x01, 0x02, 0x04
 FIX_RX, FIX_RY, FIX_RZ = 0x08, 0x10, 0x20
@@ -62,22 +130,16 @@ class Material:
     colour_rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
 
     def __post_init__(self) -> None:
-        checks = {
-            "youngs_modulus_pa": self.youngs_modulus_pa > 0,
-            "density_kg_m3": self.density_kg_m3 > 0,
-            "poisson_ratio": -1.0 < self.poisson_ratio < 0.5,
-            "static_friction": self.static_friction >= 0,
-            "kinetic_friction": self.kinetic_friction >= 0,
-            "bond_damping_ratio": self.bond_damping_ratio >= 0,
-            "global_damping_ratio": self.global_damping_ratio >= 0,
-            "collision_damping_ratio": self.collision_damping_ratio >= 0,
-        }
-        for name, ok in checks.items():
-            value = getattr(self, name)
-            if not (np.isfinite(value) and ok):
-                raise DescriptionError(
-                    f"material {self.name!r}: {name} = {value!r} is out of range"
-                )
+        for name, allowed in MATERIAL_RANGES.items():
+            problem = allowed.problem(getattr(self, name))
+            if problem is not None:
+                raise DescriptionError(f"material {self.name!r}: {name} = {problem}")
+        if len(self.colour_rgba) != 4:
+            raise DescriptionError(f"material {self.name!r}: colour_rgba must have 4 components")
+        for component in self.colour_rgba:
+            problem = COLOUR_RANGE.problem(component)
+            if problem is not None:
+                raise DescriptionError(f"material {self.name!r}: colour_rgba component {problem}")
 
 
 @dataclass(frozen=True)
@@ -121,8 +183,15 @@ class Environment:
     def __post_init__(self) -> None:
         if not (0.0 < self.dt_fraction <= 10.0 and np.isfinite(self.dt_fraction)):
             raise DescriptionError(f"dt_fraction = {self.dt_fraction!r} must be in (0, 10]")
-        if not (np.isfinite(self.gravity_g) and self.gravity_g >= 0):
-            raise DescriptionError(f"gravity_g = {self.gravity_g!r} must be >= 0")
+        for name, allowed in ENVIRONMENT_RANGES.items():
+            problem = allowed.problem(getattr(self, name))
+            if problem is not None:
+                raise DescriptionError(f"{name} = {problem}")
+        if 0.0 < self.temperature_period_s < MIN_TEMPERATURE_PERIOD_S:
+            raise DescriptionError(
+                f"temperature_period_s = {self.temperature_period_s:g} is neither 0 (off) nor at "
+                f"least {MIN_TEMPERATURE_PERIOD_S:g} s"
+            )
 
 
 @dataclass(frozen=True)
@@ -159,8 +228,9 @@ class RobotDescription:
             raise DescriptionError(f"robot {self.name!r}: material_grid must be a 3-D array")
         if not np.issubdtype(grid.dtype, np.integer):
             raise DescriptionError(f"robot {self.name!r}: material_grid must hold integers")
-        if not (np.isfinite(self.voxel_size_m) and self.voxel_size_m > 0):
-            raise DescriptionError(f"robot {self.name!r}: voxel_size_m must be > 0")
+        problem = VOXEL_SIZE_RANGE.problem(self.voxel_size_m)
+        if problem is not None:
+            raise DescriptionError(f"robot {self.name!r}: voxel_size_m = {problem}")
         if grid.min() < 0 or grid.max() > len(self.materials):
             raise DescriptionError(
                 f"robot {self.name!r}: material ids must be in 0..{len(self.materials)}, "

@@ -11,7 +11,13 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from sim.description import FIX_ALL, BoundaryCondition, Environment
+from sim.description import (
+    ENVIRONMENT_RANGES,
+    FIX_ALL,
+    MIN_TEMPERATURE_PERIOD_S,
+    BoundaryCondition,
+    Environment,
+)
 from sim.errors import DescriptionError, RobotFileError
 from sim.model import STANDARD_GRAVITY_M_S2
 from sim.voxcad.format import (
@@ -23,6 +29,7 @@ from sim.voxcad.format import (
     box_region,
 )
 from sim.voxcad.values import (
+    checked,
     find_element,
     find_elements,
     flag,
@@ -33,6 +40,10 @@ from sim.voxcad.values import (
 )
 
 PRIMITIVE_NAMES = {1: "cylinder", 2: "sphere", 3: "mesh"}
+
+MAX_REGIONS = 100
+"""The most `<FRegion>` boxes a file may hold: each becomes a full-grid mask (VoxCAD files have a
+handful)."""
 
 
 def read_environment(simulator: ET.Element | None, environment: ET.Element | None) -> Environment:
@@ -47,7 +58,7 @@ def read_environment(simulator: ET.Element | None, environment: ET.Element | Non
             temperature_amplitude_c=amplitude_c,
             temperature_period_s=period_s,
         )
-    except DescriptionError as error:
+    except DescriptionError as error:  # the other numbers are checked as they are read
         raise RobotFileError(f"<Simulator> <Integration> <DtFrac>: {error}") from error
 
 
@@ -64,20 +75,36 @@ def _read_gravity(gravity: ET.Element | None) -> float:
     exact = optional_number(gravity, GRAVITY_G_TAG, where)
     # voxplore's own exact value, unless GravAcc was edited since voxplore wrote both.
     if exact is not None and -exact * STANDARD_GRAVITY_M_S2 == acceleration:
-        return exact
-    return -acceleration / STANDARD_GRAVITY_M_S2
+        gravity_g = exact
+    else:
+        gravity_g = -acceleration / STANDARD_GRAVITY_M_S2
+    allowed = ENVIRONMENT_RANGES["gravity_g"]
+    if not allowed.allows(gravity_g):
+        raise RobotFileError(
+            f"{where} <GravAcc>: {acceleration:g} m/s² is {gravity_g:g} g, outside {allowed}"
+        )
+    return gravity_g
 
 
 def _read_thermal(thermal: ET.Element | None) -> tuple[float, float]:
     where = "<Environment> <Thermal>"
     base_c = number(thermal, "TempBase", DEFAULT_TEMPERATURE_BASE_C, where)
     amplitude_c = optional_number(thermal, "TempAmplitude", where)
+    amplitude_where = f"{where} <TempAmplitude> (°C)"
     if amplitude_c is None:
         legacy_c = optional_number(thermal, "TempAmp", where)
         amplitude_c = 0.0 if legacy_c is None else legacy_c - base_c
+        amplitude_where = f"{where} <TempAmp> − <TempBase> (°C)"
     period_s = number(thermal, "TempPeriod", DEFAULT_TEMPERATURE_PERIOD_S, where)
     enabled = flag(thermal, "TempEnabled", where)
     if enabled and flag(thermal, "VaryTempEnabled", where):
+        checked(amplitude_c, ENVIRONMENT_RANGES["temperature_amplitude_c"], amplitude_where)
+        checked(period_s, ENVIRONMENT_RANGES["temperature_period_s"], f"{where} <TempPeriod>")
+        if 0.0 < period_s < MIN_TEMPERATURE_PERIOD_S:
+            raise RobotFileError(
+                f"{where} <TempPeriod>: {period_s:g} s is neither 0 (off) nor at least "
+                f"{MIN_TEMPERATURE_PERIOD_S:g} s"
+            )
         return amplitude_c, period_s
     if enabled and amplitude_c != 0.0:
         warn(
@@ -90,11 +117,19 @@ def _read_thermal(thermal: ET.Element | None) -> tuple[float, float]:
 def read_boundary_conditions(
     environment: ET.Element | None, shape: tuple[int, int, int]
 ) -> tuple[BoundaryCondition, ...]:
-    """One condition per `<FRegion>`, of `Boundary_Conditions`, then the older blocks."""
+    """One condition per `<FRegion>`, of `Boundary_Conditions`, then the older blocks; at most
+    `MAX_REGIONS` of them."""
+    blocks = ("Boundary_Conditions", "Fixed_Regions", "Forced_Regions")
+    regions = {block: find_elements(environment, f"{block}/FRegion") for block in blocks}
+    count = sum(len(found) for found in regions.values())
+    if count > MAX_REGIONS:
+        raise RobotFileError(
+            f"<Environment>: {count} <FRegion> boundary conditions, over the limit of {MAX_REGIONS}"
+        )
     return tuple(
         _read_region(region, shape, f"<{block}> <FRegion> {index}")
-        for block in ("Boundary_Conditions", "Fixed_Regions", "Forced_Regions")
-        for index, region in enumerate(find_elements(environment, f"{block}/FRegion"), start=1)
+        for block in blocks
+        for index, region in enumerate(regions[block], start=1)
     )
 
 

@@ -52,8 +52,12 @@ BOND_DAMPING_TAG, COLLISION_DAMPING_TAG, GLOBAL_DAMPING_TAG = (
     "SlowDampingZ",
 )
 
-# Largest grid the reader accepts (positions), so a hostile upload cannot exhaust memory.
+# Largest grid the reader accepts (positions), so a hostile upload cannot exhaust memory; a
+# caller (the service) may set a lower limit.
 MAX_GRID_POSITIONS = 256**3
+
+# The largest magnitude of an integer in a per-voxel layer (a cell id; a C int).
+MAX_LAYER_INTEGER = 2**31 - 1
 
 
 class VoxcadWarning(UserWarning):
@@ -138,9 +142,12 @@ def _integer(entry: str, where: str) -> int:
     if entry == "":
         return -1
     try:
-        return int(entry)
-    except ValueError:
-        raise RobotFileError(f"{where}: value {entry!r} is not an integer") from None
+        value = int(entry)
+    except ValueError:  # also past Python's 4300-digit limit
+        raise RobotFileError(f"{where}: value {entry[:40]!r} is not an integer") from None
+    if abs(value) > MAX_LAYER_INTEGER:
+        raise RobotFileError(f"{where}: value {entry[:40]!r} is beyond ±{MAX_LAYER_INTEGER}")
+    return value
 
 
 def _finite(entry: str, where: str) -> float:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from typing import NamedTuple
 
-from sim.description import Material
+from sim.description import COLOUR_RANGE, MATERIAL_RANGES, Material
 from sim.errors import DescriptionError, RobotFileError
 from sim.voxcad.format import (
     BOND_DAMPING_TAG,
@@ -23,7 +23,15 @@ from sim.voxcad.format import (
     DEFAULT_MATERIAL_NAME,
     GLOBAL_DAMPING_TAG,
 )
-from sim.voxcad.values import find_elements, flag, integer, number, optional_number, warn
+from sim.voxcad.values import (
+    checked,
+    find_elements,
+    flag,
+    integer,
+    number,
+    optional_number,
+    warn,
+)
 
 # Denser than any solid (osmium is 22.6e3 kg/m³): evosoro's 1e6 lengthens the time step √1000×.
 HEAVY_DENSITY_KG_M3 = 1e5
@@ -32,6 +40,19 @@ DAMPING_DEFAULTS = {
     BOND_DAMPING_TAG: DEFAULT_BOND_DAMPING,
     COLLISION_DAMPING_TAG: DEFAULT_COLLISION_DAMPING,
     GLOBAL_DAMPING_TAG: DEFAULT_GLOBAL_DAMPING,
+}
+
+# The `Material` field of each number of <Mechanical> (damping: the tags above).
+MECHANICAL_FIELDS = {
+    "Elastic_Mod": "youngs_modulus_pa",
+    "Density": "density_kg_m3",
+    "Poissons_Ratio": "poisson_ratio",
+    "CTE": "cte_per_c",
+    "uStatic": "static_friction",
+    "uDynamic": "kinetic_friction",
+    BOND_DAMPING_TAG: "bond_damping_ratio",
+    COLLISION_DAMPING_TAG: "collision_damping_ratio",
+    GLOBAL_DAMPING_TAG: "global_damping_ratio",
 }
 
 
@@ -99,32 +120,46 @@ def _read_material(
     if model != 0:
         warn(f"{where}: MatModel {model} (nonlinear or failing) is simulated as linear elastic")
 
+    def in_range(tag: str, value: float, where_tag: str) -> float:
+        return checked(value, MATERIAL_RANGES[MECHANICAL_FIELDS[tag]], where_tag)
+
     def required(tag: str) -> float:
         value = optional_number(mechanical, tag, where_mechanical)
         if value is None:
             raise RobotFileError(f"{where_mechanical}: <{tag}> is missing (VoxCAD would read 0)")
-        return value
+        return in_range(tag, value, f"{where_mechanical} <{tag}>")
 
     def optional(tag: str) -> float:
-        return number(mechanical, tag, 0.0, where_mechanical)
+        return in_range(
+            tag, number(mechanical, tag, 0.0, where_mechanical), f"{where_mechanical} <{tag}>"
+        )
 
     damping: dict[str, float] = {}
     global_defaulted = False
     for tag, default in DAMPING_DEFAULTS.items():
         value = optional_number(mechanical, tag, where_mechanical)
+        source = f"{where_mechanical} <{tag}>"
         if value is None:
             value = global_damping[tag]
+            source = f"<Simulator> <Damping><{tag}> (for {where})"
         if value is None:
             value = default
             global_defaulted |= tag == GLOBAL_DAMPING_TAG
-        damping[tag] = value
+        damping[tag] = in_range(tag, value, source)
     display = element.find("Display")
     red, green, blue, alpha = (
-        number(display, tag, default, f"{where} <Display>")
+        checked(
+            number(display, tag, default, f"{where} <Display>"),
+            COLOUR_RANGE,
+            f"{where} <Display> <{tag}>",
+        )
         for tag, default in zip(("Red", "Green", "Blue", "Alpha"), DEFAULT_COLOUR_RGBA, strict=True)
     )
     colour = (red, green, blue, alpha)
-    poisson = optional("Poissons_Ratio")
+    # Kept only with volume effects (else VoxCAD ignores it, and so does the description).
+    poisson = number(mechanical, "Poissons_Ratio", 0.0, where_mechanical)
+    if volume_effects:
+        in_range("Poissons_Ratio", poisson, f"{where_mechanical} <Poissons_Ratio>")
     try:
         material = Material(
             name=name,
@@ -141,4 +176,5 @@ def _read_material(
         )
     except DescriptionError as error:
         raise RobotFileError(f"{where}: {error}") from error
-    return PaletteEntry(material, optional("MaterialTempPhase"), poisson, global_defaulted)
+    phase_rad = number(mechanical, "MaterialTempPhase", 0.0, where_mechanical)
+    return PaletteEntry(material, phase_rad, poisson, global_defaulted)

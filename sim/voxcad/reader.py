@@ -38,6 +38,13 @@ of 10⁶ kg/m³, the default global damping of 1, and features voxplore does not
 temperature, angular displacements, other per-voxel layers such as evosoro's `Stiffness`).
 A malformed file raises `RobotFileError` naming the element and what is wrong.
 
+Limits, so that no file costs more than its size allows or holds a value the model cannot use:
+no `<!DOCTYPE>` (hence no entity declarations); at most `element_limit(max_positions)` XML
+elements, counted before a tree is built; a declared grid of at most `max_positions` positions
+(never more than 256³), checked before any layer is decoded; at most 100 `<FRegion>`s; integer
+tags within ±(2³¹ − 1); every number within the ranges of `sim.description` (`MATERIAL_RANGES`,
+`VOXEL_SIZE_RANGE`, `ENVIRONMENT_RANGES`), the message naming the tag and the range.
+
 This module reads the document and assembles the description; its parts are read by
 `sim.voxcad.palette` (materials), `sim.voxcad.structure` (voxel grids and cells) and
 `sim.voxcad.environment` (environment and boundary conditions), with the typed tag values of
@@ -47,11 +54,12 @@ This module reads the document and assembles the description; its parts are read
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from xml.parsers import expat
 
-from sim.description import RobotDescription
+from sim.description import VOXEL_SIZE_RANGE, RobotDescription
 from sim.errors import DescriptionError, RobotFileError
 from sim.voxcad.environment import read_boundary_conditions, read_environment
-from sim.voxcad.format import DEFAULT_LATTICE_DIM_M
+from sim.voxcad.format import DEFAULT_LATTICE_DIM_M, MAX_GRID_POSITIONS
 from sim.voxcad.palette import read_palette
 from sim.voxcad.structure import (
     STRUCTURE_TAGS,
@@ -61,11 +69,26 @@ from sim.voxcad.structure import (
     read_phase,
     read_shape,
 )
-from sim.voxcad.values import find_element, flag, number, tag_path, warn
+from sim.voxcad.values import checked, find_element, flag, number, tag_path, warn
 
-__all__ = ["DEFAULT_ROBOT_NAME", "derive_cells", "loads_vxa"]
+__all__ = ["DEFAULT_ROBOT_NAME", "derive_cells", "element_limit", "loads_vxa"]
 
 DEFAULT_ROBOT_NAME = "voxcad robot"
+
+ELEMENTS_PER_POSITION = 5
+ELEMENTS_BESIDES_POSITIONS = 10_000
+
+
+def element_limit(max_positions: int) -> int:
+    """The most XML elements a document of a grid of at most `max_positions` may have.
+
+    Per z a grid needs at most three `<Layer>`s (materials, phase offsets, cells), and a
+    `<Cells>` list two elements per cell; the palette, the settings and the boundary conditions
+    need a few thousand. A document of more is refused before it is parsed into a tree (tiny
+    elements cost about 90 bytes of memory each, 20 times their size in the file).
+    """
+    return ELEMENTS_PER_POSITION * max_positions + ELEMENTS_BESIDES_POSITIONS
+
 
 # Switches of VoxCAD features voxplore does not simulate: (path from <VXA>, what it is).
 UNSUPPORTED_SWITCHES = (
@@ -84,24 +107,80 @@ CUBIC_LATTICE = (
 )
 
 
-def loads_vxa(text: str | bytes, *, name: str = DEFAULT_ROBOT_NAME) -> RobotDescription:
+def loads_vxa(
+    text: str | bytes,
+    *,
+    name: str = DEFAULT_ROBOT_NAME,
+    max_positions: int = MAX_GRID_POSITIONS,
+) -> RobotDescription:
     """The robot of a `.vxa` or `.vxc` document (its root element decides which).
 
+    Args:
+        text: the document.
+        name: the robot's name.
+        max_positions: the most grid positions (X_Voxels·Y_Voxels·Z_Voxels) to accept; the
+            declared size is checked before any layer is decoded, and the document's element
+            count (`element_limit`) before it is parsed into a tree.
+
     Raises:
-        RobotFileError: the document is malformed; the message names the element.
+        RobotFileError: the document is malformed, declares a DTD or entities, or is too large;
+            the message names the element.
     """
-    root = _parse(text)
+    root = _parse(text, element_limit(min(max_positions, MAX_GRID_POSITIONS)))
     if root.tag == "VXA":
         vxc = root.find("VXC")
         if vxc is None:
             raise RobotFileError("<VXA> has no <VXC> element (the robot's object)")
-        return _read(root, vxc, name)
+        return _read(root, vxc, name, max_positions)
     if root.tag == "VXC":
-        return _read(None, root, name)
+        return _read(None, root, name, max_positions)
     raise RobotFileError(f"root element <{root.tag}> is neither <VXA> nor <VXC>")
 
 
-def _parse(text: str | bytes) -> ET.Element:
+class _TooManyElements(Exception):
+    pass
+
+
+def _scan(text: str | bytes, max_elements: int) -> None:
+    """Refuse a DTD (and with it every entity declaration: entities expand a small file into a
+    huge tree) and a document of more than `max_elements` elements, without building a tree.
+
+    Expat reads the document as `ET.fromstring` does (same encodings, same rules), and a
+    `<!DOCTYPE>` can only come before the root element, so a refused one stops it at once.
+    """
+    parser = expat.ParserCreate()
+    count = 0
+
+    def declaration(*_: object) -> None:
+        raise RobotFileError(
+            "the document declares a DTD (<!DOCTYPE>): entity declarations are not allowed "
+            "in a robot file (VoxCAD files have none)"
+        )
+
+    def element(*_: object) -> None:
+        nonlocal count
+        count += 1
+        if count > max_elements:
+            raise _TooManyElements
+
+    parser.StartDoctypeDeclHandler = declaration
+    parser.EntityDeclHandler = declaration
+    parser.StartElementHandler = element
+    try:
+        parser.Parse(text, True)
+    except expat.ExpatError as error:
+        raise RobotFileError(
+            f"not well-formed XML ({error}); is this a VoxCAD .vxa or .vxc file?"
+        ) from None
+    except _TooManyElements:
+        raise RobotFileError(
+            f"the document has more than {max_elements} XML elements, more than a robot within "
+            "this reader's grid limit needs"
+        ) from None
+
+
+def _parse(text: str | bytes, max_elements: int) -> ET.Element:
+    _scan(text, max_elements)
     try:
         return ET.fromstring(text)
     except ET.ParseError as error:
@@ -110,24 +189,30 @@ def _parse(text: str | bytes) -> ET.Element:
         ) from None
 
 
-def _read(vxa: ET.Element | None, vxc: ET.Element, name: str) -> RobotDescription:
+def _read(
+    vxa: ET.Element | None, vxc: ET.Element, name: str, max_positions: int
+) -> RobotDescription:
     structure = vxc.find("Structure")
     if structure is None:
         raise RobotFileError("<VXC> has no <Structure> element (the voxels)")
+    shape = read_shape(structure, max_positions)
     _warn_unsupported(vxa, vxc, structure)
     simulator = find_element(vxa, "Simulator")
     environment = find_element(vxa, "Environment")
 
     palette = read_palette(vxc, simulator)
     materials = tuple(entry.material for entry in palette)
-    shape = read_shape(structure)
     grid = read_material_grid(structure, vxc.get("Version", ""), shape, len(materials))
     phases = [entry.temperature_phase_rad for entry in palette]
     cell_grid, cell_names = read_cells(structure, shape, grid, materials)
     try:
         return RobotDescription(
             name=name,
-            voxel_size_m=number(vxc, "Lattice/Lattice_Dim", DEFAULT_LATTICE_DIM_M, "<VXC>"),
+            voxel_size_m=checked(
+                number(vxc, "Lattice/Lattice_Dim", DEFAULT_LATTICE_DIM_M, "<VXC>"),
+                VOXEL_SIZE_RANGE,
+                "<VXC> <Lattice><Lattice_Dim> (m)",
+            ),
             materials=materials,
             material_grid=grid,
             cell_grid=cell_grid,

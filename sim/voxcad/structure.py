@@ -48,17 +48,26 @@ def derive_cells(
     return (cells, tuple(names)) if names else (None, ())
 
 
-def read_shape(structure: ET.Element) -> tuple[int, int, int]:
-    """The grid shape (X_Voxels, Y_Voxels, Z_Voxels), each at least 1, within the size limit."""
+def read_shape(
+    structure: ET.Element, max_positions: int = MAX_GRID_POSITIONS
+) -> tuple[int, int, int]:
+    """The grid shape (X_Voxels, Y_Voxels, Z_Voxels), each at least 1, of at most
+    `max_positions` positions (and never more than `MAX_GRID_POSITIONS`).
+
+    Read before any layer is decoded, so an oversized grid costs nothing.
+    """
     nx, ny, nz = (
         integer(structure, tag, 1, "<Structure>") for tag in ("X_Voxels", "Y_Voxels", "Z_Voxels")
     )
     shape = (nx, ny, nz)
     if min(shape) < 1:
         raise RobotFileError(f"<Structure>: voxel counts {shape} must all be at least 1")
-    if math.prod(shape) > MAX_GRID_POSITIONS:
+    limit = min(max_positions, MAX_GRID_POSITIONS)
+    positions = math.prod(shape)
+    if positions > limit:
         raise RobotFileError(
-            f"<Structure>: a {shape} grid exceeds {MAX_GRID_POSITIONS} positions; not supported"
+            f"<Structure>: X_Voxels·Y_Voxels·Z_Voxels = {nx}·{ny}·{nz} = {positions} voxel "
+            f"positions, over the limit of {limit}"
         )
     return shape
 

@@ -12,8 +12,12 @@ import math
 import warnings
 import xml.etree.ElementTree as ET
 
+from sim.description import Range
 from sim.errors import RobotFileError
 from sim.voxcad.format import VoxcadWarning
+
+INTEGER_LIMIT = 2**31 - 1
+"""The largest magnitude of an integer tag (a C int, as VoxCAD reads them)."""
 
 
 def find_element(parent: ET.Element | None, path: str) -> ET.Element | None:
@@ -57,7 +61,19 @@ def integer(parent: ET.Element | None, path: str, default: int, where: str) -> i
     value = number(parent, path, default, where)
     if value != int(value):
         raise RobotFileError(f"{where} {tag_path(path)}: {value!r} is not an integer")
+    if abs(value) > INTEGER_LIMIT:
+        raise RobotFileError(
+            f"{where} {tag_path(path)}: {value:g} is beyond ±{INTEGER_LIMIT} (a C int)"
+        )
     return int(value)
+
+
+def checked(value: float, allowed: Range, where: str) -> float:
+    """`value`, or RobotFileError naming `where` (the tag) and the range it must lie in."""
+    problem = allowed.problem(value)
+    if problem is not None:
+        raise RobotFileError(f"{where}: {problem}")
+    return value
 
 
 def flag(parent: ET.Element | None, path: str, where: str) -> bool:

@@ -590,8 +590,8 @@ ratios = st.floats(0.0, 2.0)
 def any_material(draw) -> Material:
     return Material(
         name=draw(latin_names),
-        youngs_modulus_pa=draw(st.floats(1e-3, 1e12)),
-        density_kg_m3=draw(st.floats(1e-3, 1e7)),
+        youngs_modulus_pa=draw(st.floats(1.0, 1e12)),
+        density_kg_m3=draw(st.floats(0.1, 1e7)),
         poisson_ratio=draw(st.floats(-0.9, 0.49)),
         cte_per_c=draw(st.floats(-0.1, 0.1)),
         static_friction=draw(ratios),
@@ -631,7 +631,7 @@ def any_robot(draw) -> RobotDescription:
         floor_enabled=draw(st.booleans()),
         dt_fraction=draw(st.floats(0.01, 10.0)),
         temperature_amplitude_c=draw(st.floats(-50.0, 50.0)),
-        temperature_period_s=draw(st.floats(0.0, 2.0)),
+        temperature_period_s=draw(st.just(0.0) | st.floats(1e-3, 2.0)),
     )
     return RobotDescription(
         name="random",
@@ -723,7 +723,7 @@ def test_a_material_without_density_is_an_error():
 
 def test_an_out_of_range_material_value_is_an_error():
     materials = material_xml(mechanical="<Elastic_Mod>-5</Elastic_Mod><Density>1000</Density>")
-    with pytest.raises(RobotFileError, match=r"<Material> 1 .*youngs_modulus_pa"):
+    with pytest.raises(RobotFileError, match=r"<Material> 1 .*<Elastic_Mod>: -5 is outside \[1, "):
         loads_vxa(vxa(["1"], (1, 1, 1), materials=materials))
 
 
