@@ -40,7 +40,10 @@ UnitInterval = Annotated[float, Field(ge=0.0, le=1.0)]
 Period = Annotated[float, Field(ge=2.0, le=10_000.0, description="steps per sine cycle")]
 PhaseLag = Annotated[float, Field(ge=-1.0, le=1.0, description="lag between motors (cycles)")]
 HoldSteps = Annotated[int, Field(ge=1, le=10_000, description="steps each random command holds")]
-Scale = Annotated[float, Field(gt=0.0, le=1000.0, description="sensor scale seen as 1 by TiPI")]
+# At least 1e-6, so that the scaled sensors stay finite (a subnormal scale makes them infinite).
+Scale = Annotated[
+    float, Field(ge=1e-6, le=1000.0, description="sensor scale seen as 1 by the controller")
+]
 Coupling = Annotated[
     float,
     Field(ge=-10.0, le=10.0, description="initial TiPI gain, used when the controller starts"),

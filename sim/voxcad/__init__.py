@@ -23,7 +23,7 @@ import numpy as np
 from sim.control import Control
 from sim.description import RobotDescription
 from sim.errors import RobotFileError
-from sim.voxcad.format import Encoding, VoxcadWarning
+from sim.voxcad.format import MAX_GRID_POSITIONS, Encoding, VoxcadWarning
 from sim.voxcad.reader import DEFAULT_ROBOT_NAME, loads_vxa
 from sim.voxcad.structure import derive_cells
 from sim.voxcad.writer import dump_vxa, dump_vxc, write_vxa, write_vxc
@@ -44,7 +44,10 @@ __all__ = [
 
 
 def load_robot_file(
-    source: str | os.PathLike[str] | bytes, *, name: str | None = None
+    source: str | os.PathLike[str] | bytes,
+    *,
+    name: str | None = None,
+    max_positions: int = MAX_GRID_POSITIONS,
 ) -> RobotDescription:
     """The robot of a `.vxa` / `.vxc` file, from a path or from the file's content.
 
@@ -52,15 +55,17 @@ def load_robot_file(
         source: a path, or the content itself (bytes, or a str starting with '<'), e.g. an
             upload. Whether it is a `.vxa` or a `.vxc` is read from its root element.
         name: the robot's name; default the file's stem, or "voxcad robot" for content.
+        max_positions: the largest grid (X_Voxels·Y_Voxels·Z_Voxels) to accept, checked before
+            any layer is decoded (`loads_vxa`).
 
     Raises:
         RobotFileError: the file is malformed; the message names the element and the problem.
         OSError: the path cannot be read.
     """
     if isinstance(source, bytes) or (isinstance(source, str) and source.lstrip().startswith("<")):
-        return loads_vxa(source, name=name or DEFAULT_ROBOT_NAME)
+        return loads_vxa(source, name=name or DEFAULT_ROBOT_NAME, max_positions=max_positions)
     path = Path(source)
-    return loads_vxa(path.read_bytes(), name=name or path.stem)
+    return loads_vxa(path.read_bytes(), name=name or path.stem, max_positions=max_positions)
 
 
 def save_robot_file(
