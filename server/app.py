@@ -27,6 +27,7 @@ from fastapi.responses import JSONResponse
 from analysis.errors import AnalysisError
 from controller.errors import ControllerError
 from exploration.errors import BadParameters, BadRobotFile, ExplorationError, UnknownRobot
+from server.catalog import RobotCatalog
 from server.errors import InvalidInput, ServiceError
 from server.frames import FrameBus
 from server.guard import RequestGuard
@@ -70,7 +71,8 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         storage = Storage(settings.database_path)
         rig_manager = RigManager(settings)
-        manager = SessionManager(storage, FrameBus(), settings, rig_manager)
+        catalog = RobotCatalog(storage, settings.max_robot_voxels, settings.max_robot_cells)
+        manager = SessionManager(storage, FrameBus(), settings, rig_manager, catalog)
         app.state.rig = rig_manager
         try:
             manager.start()

@@ -1,12 +1,16 @@
 """The robot catalog: every robot a session can use, each parsed and built once.
 
-    catalog = RobotCatalog(storage)
+    catalog = RobotCatalog(storage, max_voxels=20_000, max_cells=64)
     robot = catalog.get("inchworm")        # or an uploaded robot's name; `NotFound` otherwise
     robot.description, robot.model, robot.sensor_channels
     catalog.add("my-robot", "walker.vxa", data)   # validated and built before it is stored
+    catalog.entries()                      # every robot, a stored one that fails as BrokenRobot
+    catalog.delete("my-robot")             # not a built-in one, nor one a session may still use
 
 Built-in robots are cached by name, uploaded ones by the SHA-256 of their file, so a robot is read
 and its model built once per process, whoever asks (sessions, workers, `GET /robots`, the viewer).
+A stored file that cannot be used (stored by an older version, or over a limit lowered since) is
+cached as its problem: it is listed as broken, and using it is a 422 naming the problem.
 """
 
 from __future__ import annotations
@@ -19,15 +23,24 @@ from typing import Literal
 
 from exploration.body import Channel
 from exploration.builder import sim_body
+from exploration.errors import BadRobotFile
 from exploration.parameters import ExplorationParameters
 from exploration.robots import read_robot_file
-from server.errors import NotFound
+from server.errors import InvalidInput, NotFound, WrongState
+from server.states import TERMINAL, SessionState
 from server.storage import Storage
 from sim.description import RobotDescription
 from sim.model import VoxelModel
 from sim.robots import ROBOT_NAMES, load_robot
 
 RobotSource = Literal["built-in", "upload"]
+
+MIN_TIME_STEP_S = 1e-7
+"""The shortest stable time step (s) a robot may have: below it, one 2 s control step would
+take over 2·10⁷ substeps (stiff, light materials on small voxels)."""
+
+UNENDED = frozenset(SessionState) - TERMINAL
+"""States of a session that may still run (and so still needs its robot)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,52 +64,153 @@ class CatalogRobot:
     motor_channels: tuple[Channel, ...]
 
 
-class RobotCatalog:
-    """The built-in robots and the uploaded ones of a storage; safe to use from any thread."""
+@dataclass(frozen=True)
+class BrokenRobot:
+    """A stored robot that cannot be used, and why.
 
-    def __init__(self, storage: Storage) -> None:
+    Attributes:
+        name: its name in the API.
+        problem: what is wrong with its file (the message an upload of it would get now).
+    """
+
+    name: str
+    problem: str
+    source: RobotSource = "upload"
+
+
+class RobotCatalog:
+    """The built-in robots and the uploaded ones of a storage; safe to use from any thread.
+
+    Args:
+        storage: where uploaded robots are kept.
+        max_voxels: the largest grid (positions) an uploaded file may declare.
+        max_cells: the most actuated cells an uploaded robot may have (None: no limit).
+    """
+
+    def __init__(
+        self, storage: Storage, max_voxels: int = 20_000, max_cells: int | None = 64
+    ) -> None:
         self._storage = storage
+        self._max_voxels = max_voxels
+        self._max_cells = max_cells
         self._lock = threading.Lock()
-        self._built: dict[str, CatalogRobot] = {}
+        self._built: dict[str, CatalogRobot | str] = {}  # content key → robot, or its problem
 
     def names(self) -> list[str]:
         """Every robot's name: the built-in ones, then the uploaded ones, oldest first."""
         return [*ROBOT_NAMES, *self._storage.robot_names()]
 
     def has(self, name: str) -> bool:
-        """Whether a robot of this name exists."""
+        """Whether a robot of this name exists (usable or not)."""
         return name in ROBOT_NAMES or self._storage.robot_file(name) is not None
 
-    def get(self, name: str) -> CatalogRobot:
-        """The robot of this name, or `NotFound`."""
+    def entries(self) -> list[CatalogRobot | BrokenRobot]:
+        """Every robot, in the order of `names`; one deleted meanwhile is left out."""
+        found = []
+        for name in self.names():
+            try:
+                found.append(self.entry(name))
+            except NotFound:
+                continue
+        return found
+
+    def entry(self, name: str) -> CatalogRobot | BrokenRobot:
+        """The robot of this name, `BrokenRobot` when its stored file cannot be used, or
+        `NotFound`."""
         if name in ROBOT_NAMES:
-            return self._cached(name, name, lambda: load_robot(name), "built-in")
+            built_in = self._cached(name, name, lambda: load_robot(name), "built-in")
+            if isinstance(built_in, str):  # never: the tests build every built-in robot
+                raise RuntimeError(f"built-in robot {name!r} cannot be used: {built_in}")
+            return built_in
         data = self._storage.robot_file(name)
         if data is None:
             raise NotFound(
                 f"unknown robot {name!r}; the built-in robots are {', '.join(ROBOT_NAMES)}, "
                 "and uploaded ones are listed by GET /robots"
             )
-        return self._cached(_content_key(data), name, lambda: read_robot_file(data), "upload")
+        known = self._cached(_content_key(data), name, lambda: self._read(data), "upload")
+        return BrokenRobot(name, known) if isinstance(known, str) else known
+
+    def get(self, name: str) -> CatalogRobot:
+        """The usable robot of this name; `NotFound`, or `InvalidInput` (422) naming the problem
+        of a stored robot that cannot be used."""
+        found = self.entry(name)
+        if isinstance(found, BrokenRobot):
+            raise InvalidInput(broken_message(found), ("body", "robot"))
+        return found
 
     def add(self, name: str, filename: str, data: bytes) -> CatalogRobot:
-        """Read and build an uploaded robot, then store it under `name`."""
-        robot = self._cached(_content_key(data), name, lambda: read_robot_file(data), "upload")
+        """Read and build an uploaded robot, then store it under `name`; `BadRobotFile` (and
+        nothing stored) when it cannot be used."""
+        key = _content_key(data)
+        with self._lock:
+            known = self._built.get(key)
+        if not isinstance(known, CatalogRobot):  # new, or stored broken: read it anew
+            try:
+                robot = _built(name, self._read(data), "upload")
+            except BadRobotFile:
+                raise
+            except (ValueError, ArithmeticError) as error:  # the model of a hostile file
+                raise BadRobotFile(f"cannot build the robot: {error}") from None
+            with self._lock:
+                self._built[key] = robot
+            known = robot
         self._storage.add_robot(name, filename, data)
-        return robot
+        return _renamed(known, name, "upload")
+
+    def delete(self, name: str) -> None:
+        """Remove an uploaded robot: `WrongState` (409) for a built-in one or one that a
+        session not yet ended uses, `NotFound` for an unknown one."""
+        if name in ROBOT_NAMES:
+            raise WrongState(
+                f"{name!r} is a built-in robot and cannot be deleted; only uploaded robots can"
+            )
+        data = self._storage.robot_file(name)
+        if data is None:
+            raise NotFound(f"no uploaded robot {name!r}; GET /robots lists the robots")
+        users = [
+            session_id
+            for session_id in self._storage.session_ids_in(UNENDED)
+            if (record := self._storage.session(session_id)) is not None and record.robot == name
+        ]
+        if users:
+            shown = ", ".join(users[:5]) + (f" and {len(users) - 5} more" if len(users) > 5 else "")
+            raise WrongState(
+                f"robot {name!r} is used by session {shown}, which may still run; stop it "
+                "(POST /sessions/{id}/stop), then delete the robot"
+            )
+        self._storage.delete_robot(name)
+        with self._lock:
+            self._built.pop(_content_key(data), None)
+
+    def _read(self, data: bytes) -> RobotDescription:
+        return read_robot_file(data, max_voxels=self._max_voxels, max_cells=self._max_cells)
 
     def _cached(
         self, key: str, name: str, read: Callable[[], RobotDescription], source: RobotSource
-    ) -> CatalogRobot:
+    ) -> CatalogRobot | str:
+        """The robot of `key`, read and built on first use; a stored file's problem instead
+        when it cannot be used (cached too, so a broken file is read once per process)."""
         with self._lock:
             known = self._built.get(key)
         if known is None:
-            known = _built(name, read(), source)
+            try:
+                known = _built(name, read(), source)
+            except BadRobotFile as error:
+                known = str(error)
+            except (ValueError, ArithmeticError) as error:
+                known = f"cannot build the robot: {error}"
             with self._lock:
                 known = self._built.setdefault(key, known)
-        if known.name != name:  # the same file uploaded under another name
-            known = CatalogRobot(name, source, *_parts(known))
-        return known
+        return known if isinstance(known, str) else _renamed(known, name, source)
+
+
+def broken_message(robot: BrokenRobot) -> str:
+    """What using a broken robot answers: its problem, and what to do."""
+    return (
+        f"robot {robot.name!r} is stored but cannot be used: {robot.problem}; DELETE "
+        f"/robots/{robot.name} removes it, then upload a fixed file"
+    )
 
 
 def _content_key(data: bytes) -> str:
@@ -106,12 +220,24 @@ def _content_key(data: bytes) -> str:
 def _built(name: str, description: RobotDescription, source: RobotSource) -> CatalogRobot:
     body, _ = sim_body(description, ExplorationParameters())
     body.close()
+    time_step_s = body.model.dt_s
+    if not time_step_s >= MIN_TIME_STEP_S:  # also NaN
+        raise BadRobotFile(
+            f"the robot's stable time step is {time_step_s:.3g} s (DtFrac × the stability "
+            f"step), under the limit of {MIN_TIME_STEP_S:g} s: one 2 s control step would take "
+            f"over {2.0 / MIN_TIME_STEP_S:.0e} substeps. The step grows with the voxel size "
+            "(Lattice_Dim), with √(Density/Elastic_Mod) and with DtFrac: use larger voxels, "
+            "softer or denser materials, or a larger DtFrac (up to 1)"
+        )
     return CatalogRobot(
         name, source, description, body.model, body.sensor_channels, body.motor_channels
     )
 
 
-def _parts(
-    robot: CatalogRobot,
-) -> tuple[RobotDescription, VoxelModel, tuple[Channel, ...], tuple[Channel, ...]]:
-    return robot.description, robot.model, robot.sensor_channels, robot.motor_channels
+def _renamed(robot: CatalogRobot, name: str, source: RobotSource) -> CatalogRobot:
+    """The same robot under another name (the same file uploaded twice)."""
+    if robot.name == name:
+        return robot
+    return CatalogRobot(
+        name, source, robot.description, robot.model, robot.sensor_channels, robot.motor_channels
+    )

@@ -56,7 +56,7 @@ def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
         401: "the API token is missing",
         403: "the API token is wrong",
         404: "no such session, robot or pattern",
-        409: "the session's state does not allow this",
+        409: "the state of the session (or robot) does not allow this",
     }
     return {code: {"model": ErrorMessage, "description": described[code]} for code in codes}
 

@@ -192,14 +192,19 @@ class AnalysisPublic(BaseModel):
 
 
 class RobotPublic(BaseModel):
-    """A robot sessions can be created with."""
+    """A robot sessions can be created with, or a stored one that cannot be used (`broken`)."""
 
     name: str
     source: Literal["built-in", "upload"]
-    voxel_count: int
-    cell_count: int
-    sensor_channels: list[ChannelPublic]
-    motor_channels: list[ChannelPublic]
+    status: Literal["ok", "broken"] = Field(
+        description="ok, or broken: its stored file cannot be used now (e.g. stored by an older "
+        "version, or over a limit); `problem` says why, DELETE /robots/{name} removes it"
+    )
+    problem: str | None = Field(description="why a broken robot cannot be used; null when ok")
+    voxel_count: int | None = Field(description="null when broken")
+    cell_count: int | None = Field(description="null when broken")
+    sensor_channels: list[ChannelPublic] = Field(description="empty when broken")
+    motor_channels: list[ChannelPublic] = Field(description="empty when broken")
 
 
 class RobotsPublic(BaseModel):

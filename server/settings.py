@@ -32,6 +32,17 @@ class Settings(BaseSettings):
         max_running_sessions: sessions simulated at once; further started ones queue.
         max_steps: the most control steps one session may ask for.
         max_upload_bytes: the largest robot file accepted.
+        max_robot_voxels: the largest grid an uploaded robot file may declare, in voxel
+            positions (X_Voxels·Y_Voxels·Z_Voxels; the reader's own limit, 256³, caps it). It
+            is checked before the file's layers are decoded (a 422 names the count and the
+            limit), and it bounds what reading a robot costs: its voxels, its links (at most
+            three per voxel) and the XML elements of its file (five per position and 10 000,
+            `sim.voxcad.reader.element_limit`). The default, 20 000, holds every VoxCAD and
+            evosoro robot (10³ grids and smaller) with room; a robot stored earlier that is
+            over it is listed as broken.
+        max_robot_cells: the most actuated cells (motor channels) an uploaded robot may have:
+            the controller's matrices and every recorded step grow with them. The default, 64,
+            is far above the built-in robots' 3–4 and a VoxCAD robot's few active materials.
         max_json_bytes: the largest JSON request body accepted (413 above it).
         cors_origins: origins allowed by CORS (none by default: closed); they also pass the
             origin rule of `server.origins`.
@@ -67,6 +78,8 @@ class Settings(BaseSettings):
     max_running_sessions: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
     max_steps: int = Field(100_000, ge=1)
     max_upload_bytes: int = Field(10_000_000, ge=1)
+    max_robot_voxels: int = Field(20_000, ge=1)  # the reader never takes more than 256³
+    max_robot_cells: int = Field(64, ge=1)
     max_json_bytes: int = Field(1_000_000, ge=1)
     cors_origins: list[str] = Field(default_factory=list)
     allowed_hosts: list[str] = Field(default_factory=list)

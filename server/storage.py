@@ -312,3 +312,9 @@ class Storage:
         """Names of the uploaded robots, oldest first."""
         rows = self._connection().execute("SELECT name FROM robots ORDER BY created_at, name")
         return [row[0] for row in rows]
+
+    def delete_robot(self, name: str) -> bool:
+        """Remove an uploaded robot; whether there was one of that name."""
+        with self._transaction() as connection:
+            cursor = connection.execute("DELETE FROM robots WHERE name = ?", (name,))
+        return cursor.rowcount > 0
