@@ -26,7 +26,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import numpy as np
 import viser
 
-from server.errors import NotFound
+from server.errors import InvalidInput, NotFound
 from server.frames import Frame, FrameBus
 from server.records import SessionRecord
 from server.schemas import PatternPublic
@@ -106,6 +106,7 @@ class Viewer:
         self._lock = threading.Lock()
         self._requested: str | None = None
         self._view: SessionView | None = None
+        self._without_scene: str | None = None  # a session on view whose robot is gone
         self._follow_targets: dict[int, np.ndarray] = {}
         self._analysis: ThreadPoolExecutor | None = None
         self.frames_rendered = 0
@@ -226,9 +227,10 @@ class Viewer:
         """Follow the session choice, and show the sessions' states and parameters."""
         sessions, _ = self._manager.list_sessions(0, LISTED_SESSIONS)
         record = self._wanted(sessions)
-        if record is None and self._view is not None:
+        shown = self._view.session_id if self._view is not None else self._without_scene
+        if record is None and shown is not None:
             self._show(None)
-        elif record is not None and (self._view is None or self._view.session_id != record.id):
+        elif record is not None and shown != record.id:
             self._show(record)
         gui = self._gui()
         gui.sync(sessions, record)
@@ -255,10 +257,18 @@ class Viewer:
             self._view.scene.remove()
             self._view = None
         self._follow_targets.clear()
+        self._without_scene = None
         if record is None:
             self._gui().show_session(None, [])
             return
-        look = robot_look(self._manager.catalog.get(record.robot))
+        try:
+            robot = self._manager.catalog.get(record.robot)
+        except (NotFound, InvalidInput) as error:  # its robot was deleted, or no longer reads
+            logger.warning("viewer: session %s shown without its robot: %s", record.id, error)
+            self._without_scene = record.id
+            self._gui().show_session(record, self._manager.recent_steps(record.id, PLOT_STEPS))
+            return
+        look = robot_look(robot)
         view = SessionView(self._running_server(), record, look)
         recent = self._manager.recent_steps(record.id, PLOT_STEPS)
         self._gui().show_session(record, recent)

@@ -16,6 +16,8 @@ from server.schemas import SessionCreate
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import SessionRecord, Storage, StoredStep
+from sim.robots import load_robot
+from sim.voxcad import dump_vxa
 from tests.web.browser import wait_for
 from web.scene import voxel_colours
 from web.viewer import Viewer
@@ -192,5 +194,24 @@ def test_the_patterns_table_lists_a_recorded_cycle_and_its_replay_button_starts_
         assert record.replay_of == {"session_id": session.id, "pattern_key": key}
         assert record.controller == "pattern" and record.state in ("running", "queued")
         wait_for(lambda: viewer.session_id == replay, TIMEOUT_S, "the replay on view")
+    finally:
+        viewer.stop()
+
+
+def test_a_session_whose_robot_was_deleted_is_shown_without_a_scene(
+    manager: SessionManager,
+) -> None:
+    upload = dump_vxa(load_robot("inchworm")).encode()
+    robot = manager.catalog.add("worm", "worm.vxa", upload)
+    orphan = manager.create(SessionCreate(robot=robot.name, seed=1))
+    manager.stop(orphan.id)
+    manager.catalog.delete(robot.name)  # its session has ended, so the robot may go
+    viewer = start_viewer(manager)
+    try:
+        gui = viewer._dashboard
+        wait_for(lambda: gui._session_id == orphan.id, TIMEOUT_S, "the session, without a scene")
+        assert viewer.session_id is None  # nothing to draw it with
+        newer = manager.create(SessionCreate(robot="inchworm", seed=2))
+        wait_for(lambda: viewer.session_id == newer.id, TIMEOUT_S, "the newer session")
     finally:
         viewer.stop()
