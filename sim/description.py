@@ -85,6 +85,14 @@ ENVIRONMENT_RANGES: dict[str, Range] = {
 }
 """The range of each number of an `Environment` (`dt_fraction`: (0, 10], checked on its own)."""
 
+BOUNDARY_RANGES: dict[str, Range] = {
+    "force_n": Range(-1e6, 1e6, "N"),
+    "moment_nm": Range(-1e6, 1e6, "N·m"),
+    "displacement_m": Range(-10.0, 10.0, "m"),
+}
+"""The range of each component of a `BoundaryCondition`'s loads and prescribed displacement
+(a meganewton on a voxel robot, or ten metres, the largest lattice pitch, is far beyond use)."""
+
 MIN_TEMPERATURE_PERIOD_S = 1e-6
 """The shortest thermal period (s) other than 0 (off): shorter ones have no meaning at any time
 step the simulator can take."""
@@ -160,6 +168,13 @@ class BoundaryCondition:
     force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
     moment_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     displacement_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name, allowed in BOUNDARY_RANGES.items():
+            for component in getattr(self, name):
+                problem = allowed.problem(float(component))
+                if problem is not None:
+                    raise DescriptionError(f"boundary condition: {name} component {problem}")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from sim.description import (
+    BOUNDARY_RANGES,
     ENVIRONMENT_RANGES,
     FIX_ALL,
     MIN_TEMPERATURE_PERIOD_S,
@@ -141,8 +142,11 @@ def _read_region(element: ET.Element, shape: tuple[int, int, int], where: str) -
             f"{where}: PrimType {primitive} ({kind}) is not supported, only 0 (box)"
         )
 
-    def vector(tags: tuple[str, str, str]) -> tuple[float, float, float]:
+    def vector(tags: tuple[str, str, str], field: str = "") -> tuple[float, float, float]:
         x, y, z = (number(element, tag, 0.0, where) for tag in tags)
+        if field:
+            for tag, value in zip(tags, (x, y, z), strict=True):
+                checked(value, BOUNDARY_RANGES[field], f"{where} <{tag}>")
         return (x, y, z)
 
     corner = np.array(vector(("X", "Y", "Z")))
@@ -158,7 +162,7 @@ def _read_region(element: ET.Element, shape: tuple[int, int, int], where: str) -
     return BoundaryCondition(
         region=box_region(corner, size, shape),
         fixed_dof=fixed,
-        force_n=vector(("ForceX", "ForceY", "ForceZ")),
-        moment_nm=vector(("TorqueX", "TorqueY", "TorqueZ")),
-        displacement_m=vector(("DisplaceX", "DisplaceY", "DisplaceZ")),
+        force_n=vector(("ForceX", "ForceY", "ForceZ"), "force_n"),
+        moment_nm=vector(("TorqueX", "TorqueY", "TorqueZ"), "moment_nm"),
+        displacement_m=vector(("DisplaceX", "DisplaceY", "DisplaceZ"), "displacement_m"),
     )

@@ -43,7 +43,8 @@ no `<!DOCTYPE>` (hence no entity declarations); at most `element_limit(max_posit
 elements, counted before a tree is built; a declared grid of at most `max_positions` positions
 (never more than 256³), checked before any layer is decoded; at most 100 `<FRegion>`s; integer
 tags within ±(2³¹ − 1); every number within the ranges of `sim.description` (`MATERIAL_RANGES`,
-`VOXEL_SIZE_RANGE`, `ENVIRONMENT_RANGES`), the message naming the tag and the range.
+`VOXEL_SIZE_RANGE`, `ENVIRONMENT_RANGES`, `BOUNDARY_RANGES`), the message naming the tag and
+the range.
 
 This module reads the document and assembles the description; its parts are read by
 `sim.voxcad.palette` (materials), `sim.voxcad.structure` (voxel grids and cells) and

@@ -624,7 +624,10 @@ def any_robot(draw) -> RobotDescription:
         high = [draw(st.integers(lo + 1, n)) for lo, n in zip(low, shape, strict=True)]
         region = np.zeros(shape, dtype=bool)
         region[low[0] : high[0], low[1] : high[1], low[2] : high[2]] = True
-        vectors = [tuple(draw(st.floats(-1e3, 1e3)) for _ in range(3)) for _ in range(3)]
+        # force (N), moment (N·m), displacement (m, within ±10)
+        vectors = [
+            tuple(draw(st.floats(-bound, bound)) for _ in range(3)) for bound in (1e3, 1e3, 10.0)
+        ]
         conditions.append(BoundaryCondition(region, draw(st.integers(0, 63)), *vectors))
     environment = Environment(
         gravity_g=draw(st.floats(0.0, 10.0)),

@@ -7,9 +7,10 @@ from __future__ import annotations
 import warnings
 import xml.etree.ElementTree as ET
 
+import numpy as np
 import pytest
 
-from sim.description import Environment, Material
+from sim.description import BoundaryCondition, Environment, Material
 from sim.errors import DescriptionError, RobotFileError
 from sim.voxcad import VoxcadWarning, loads_vxa
 from tests.sim.test_voxcad import material_xml, vxa
@@ -241,6 +242,21 @@ def test_an_insane_thermal_wave_is_refused_naming_its_tag(thermal, expected):
     assert expected in str(refused.value)
 
 
+@pytest.mark.parametrize(
+    ("tag", "value", "expected"),
+    [
+        ("ForceX", "1e300", "<ForceX>: 1e+300 is outside [-1e+06, 1e+06] N"),
+        ("TorqueZ", "-2e6", "<TorqueZ>: -2e+06 is outside [-1e+06, 1e+06] N·m"),
+        ("DisplaceY", "11", "<DisplaceY>: 11 is outside [-10, 10] m"),
+    ],
+)
+def test_an_insane_load_or_displacement_is_refused_naming_its_tag(tag, value, expected):
+    region = f"<Boundary_Conditions><FRegion><{tag}>{value}</{tag}></FRegion></Boundary_Conditions>"
+    with pytest.raises(RobotFileError) as refused:
+        load(vxa(["1"], (1, 1, 1), environment=region))
+    assert "<Boundary_Conditions> <FRegion> 1 " + expected in str(refused.value)
+
+
 # --- the description's own checks, for robots built in code ---------------------------------
 
 
@@ -257,6 +273,12 @@ def test_a_material_built_in_code_is_held_to_the_same_ranges(field, value, expec
     with pytest.raises(DescriptionError) as refused:
         Material(**{field: value})
     assert expected in str(refused.value)
+
+
+def test_a_boundary_condition_built_in_code_is_held_to_the_same_ranges():
+    region = np.ones((1, 1, 1), dtype=bool)
+    with pytest.raises(DescriptionError, match=r"force_n component 1e\+300 is outside"):
+        BoundaryCondition(region, force_n=(0.0, 1e300, 0.0))
 
 
 def test_an_environment_built_in_code_is_held_to_the_same_ranges():
