@@ -27,6 +27,7 @@ from exploration.errors import BadRobotFile
 from exploration.parameters import ExplorationParameters
 from exploration.robots import read_robot_file
 from server.errors import InvalidInput, NotFound, WrongState
+from server.settings import Settings
 from server.states import TERMINAL, SessionState
 from server.storage import Storage
 from sim.description import RobotDescription
@@ -38,6 +39,9 @@ RobotSource = Literal["built-in", "upload"]
 MIN_TIME_STEP_S = 1e-7
 """The shortest stable time step (s) a robot may have: below it, one 2 s control step would
 take over 2·10⁷ substeps (stiff, light materials on small voxels)."""
+
+DEFAULT_MAX_VOXELS: int = Settings.model_fields["max_robot_voxels"].default
+DEFAULT_MAX_CELLS: int = Settings.model_fields["max_robot_cells"].default
 
 UNENDED = frozenset(SessionState) - TERMINAL
 """States of a session that may still run (and so still needs its robot)."""
@@ -85,10 +89,14 @@ class RobotCatalog:
         storage: where uploaded robots are kept.
         max_voxels: the largest grid (positions) an uploaded file may declare.
         max_cells: the most actuated cells an uploaded robot may have (None: no limit).
+        Both default to the service's settings' defaults.
     """
 
     def __init__(
-        self, storage: Storage, max_voxels: int = 20_000, max_cells: int | None = 64
+        self,
+        storage: Storage,
+        max_voxels: int = DEFAULT_MAX_VOXELS,
+        max_cells: int | None = DEFAULT_MAX_CELLS,
     ) -> None:
         self._storage = storage
         self._max_voxels = max_voxels
