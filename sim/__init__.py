@@ -19,6 +19,7 @@ from sim.errors import (
     SimError,
     SimInputError,
     SimulationDiverged,
+    SimulationStopped,
 )
 from sim.model import VoxelModel, build_model, recommended_time_step
 from sim.state import VoxelState, centre_of_mass, initial_state, kinetic_energy
@@ -35,6 +36,7 @@ __all__ = [
     "SimError",
     "SimInputError",
     "SimulationDiverged",
+    "SimulationStopped",
     "VoxelModel",
     "VoxelState",
     "advance",

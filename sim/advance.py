@@ -1,21 +1,26 @@
 """`advance(model, state, control, duration)`: all substeps of one control interval in one call.
 
 Each substep reads top to bottom as its stages: actuation (rest sizes) → link forces → per-voxel
-loads, contact, friction and integration → sensor samples. The whole interval runs inside one
-`@njit(nogil=True)` kernel, so there is no Python per substep and the GIL is released for the
-interval. After the call the state is checked; a non-finite or exploding state raises
-`SimulationDiverged`.
+loads, contact, friction and integration → sensor samples. The interval runs in `@njit(nogil=True)`
+kernel calls of at most `CHUNK_VOXEL_SUBSTEPS` voxel-substeps each (substeps × voxels), so there is
+no Python per substep and the GIL is released while a chunk runs. Between chunks, `should_stop` is
+asked whether to abandon the interval (`SimulationStopped`): a stop reaches the physics within one
+chunk however long the interval is. Chunking changes no result: every chunk continues the
+interval's substep count, time origin, sample rows and momentum, so the state and samples are
+bit-identical to one call over the whole interval. After the interval the state is checked; a
+non-finite or exploding state raises `SimulationDiverged`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 
 from sim.control import Control
-from sim.errors import SimInputError, SimulationDiverged
+from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
 from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
 from sim.kernels.links import (
@@ -36,6 +41,10 @@ OK, STRAIN_EXCEEDED, SPIN_EXCEEDED = 0, 1, 2
 
 # Position magnitude (in voxel sizes) beyond which a state counts as exploded.
 POSITION_LIMIT_VOXELS = 1e6
+
+CHUNK_VOXEL_SUBSTEPS = 1_000_000
+"""The most voxel-substeps (substeps × voxels) one kernel call runs: about 0.1 s of one core
+(≈ 110 ns per voxel-substep), so `should_stop` is asked at least that often."""
 
 
 class Samples(NamedTuple):
@@ -66,15 +75,17 @@ def _interval_kernel(link_stage, voxel_stage):
     """The kernel of one interval, built on serial or parallel stage functions (compiled lazily:
     a serial run never pays for compiling the parallel variant)."""
 
-    def substeps(model, state, control, buffers, count, every, samples):
+    def substeps(model, state, control, buffers, origin, first, count, every, samples, momentum):
+        """Substeps `first` .. `first + count - 1` of the interval that began at `origin` (s);
+        `momentum` (3,) is the total momentum at the last sample (or the interval's start), read
+        and updated so that the next chunk goes on from it."""
         dt = model.dt_s
-        start = state.time_s[0]
-        momentum = total_momentum(model, state)
-        row = 0
-        for step in range(count):
-            now = start + step * dt
+        rows = samples[0].shape[0]
+        row = min(first // every, rows) if every > 0 else 0
+        for step in range(first, first + count):
+            now = origin + step * dt
             update_rest_scale(
-                model, control, now - start, now, buffers.cell_scale, state.voxel_rest_scale
+                model, control, now - origin, now, buffers.cell_scale, state.voxel_rest_scale
             )
             if link_stage(model, state, buffers.links):
                 state.time_s[0] = now
@@ -89,9 +100,10 @@ def _interval_kernel(link_stage, voxel_stage):
             ):
                 state.time_s[0] = now + dt  # the state was integrated over this step
                 return SPIN_EXCEEDED
-            state.time_s[0] = start + (step + 1) * dt
-            if every > 0 and (step + 1) % every == 0 and row < samples[0].shape[0]:
-                momentum = record_sample(model, state, row, momentum, every * dt, samples)
+            state.time_s[0] = origin + (step + 1) * dt
+            if every > 0 and (step + 1) % every == 0 and row < rows:
+                px, py, pz = record_sample(model, state, row, momentum, every * dt, samples)
+                momentum[0], momentum[1], momentum[2] = px, py, pz
                 row += 1
         return OK
 
@@ -139,6 +151,11 @@ def substep_count(model: VoxelModel, duration_s: float) -> int:
     return max(1, round(duration_s / model.dt_s))
 
 
+def chunk_substeps(model: VoxelModel) -> int:
+    """Substeps per kernel call: `CHUNK_VOXEL_SUBSTEPS` shared out over the voxels (at least 1)."""
+    return max(1, CHUNK_VOXEL_SUBSTEPS // model.voxel_count)
+
+
 def advance(
     model: VoxelModel,
     state: VoxelState,
@@ -146,6 +163,8 @@ def advance(
     duration_s: float,
     sample_interval_s: float | None = None,
     parallel: bool = False,
+    should_stop: Callable[[], bool] | None = None,
+    chunk: int | None = None,
 ) -> Samples:
     """Advance `state` in place by `duration_s` of simulated time under `control`.
 
@@ -158,15 +177,21 @@ def advance(
             steps); None for no samples.
         parallel: run links and voxels on all numba threads (deterministic: each link and each
             voxel writes only its own row).
+        should_stop: asked before each chunk of substeps; when it answers True the interval is
+            abandoned (`SimulationStopped`).
+        chunk: substeps per kernel call (default `chunk_substeps(model)`); any value gives the
+            same result.
 
     Returns:
         The sensor samples of the interval.
 
     Raises:
-        SimInputError: `duration_s` or `sample_interval_s` is not a positive number, or
-            `control` does not give one finite rest scale > 0 per cell.
+        SimInputError: `duration_s`, `sample_interval_s` or `chunk` is not a positive number,
+            or `control` does not give one finite rest scale > 0 per cell.
         SimulationDiverged: the state became non-finite or exploded; the state is left as it was
             at detection, for inspection.
+        SimulationStopped: `should_stop` answered True; the state is left part-way through the
+            interval (reset the body, or drop it).
     """
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise SimInputError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
@@ -188,10 +213,32 @@ def advance(
         flat_view(state.voxel_angular_momentum),
         flat_view(state.voxel_orientation),
     )
+    per_call = chunk_substeps(model) if chunk is None else chunk
+    if not (isinstance(per_call, int) and per_call >= 1):
+        raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
     kernel = _substeps_parallel if parallel else _substeps_serial
-    status = kernel(
-        model, state, kernel_control(control, cells), buffers, substeps, every, tuple(samples)
-    )
+    typed_control = kernel_control(control, cells)
+    origin = float(state.time_s[0])
+    momentum = np.array(total_momentum(model, state), dtype=np.float64)
+    status = OK
+    done = 0
+    while done < substeps and status == OK:
+        if should_stop is not None and should_stop():
+            raise SimulationStopped(state.time, done, substeps)
+        count = min(per_call, substeps - done)
+        status = kernel(
+            model,
+            state,
+            typed_control,
+            buffers,
+            origin,
+            done,
+            count,
+            every,
+            tuple(samples),
+            momentum,
+        )
+        done += count
     check_state(model, state, status)
     return samples
 

@@ -13,11 +13,16 @@ interval ("last"); the samples themselves are in `info["sensor_samples"]`.
 Motors (`motor_channels`): one value m in [-1, 1] per cell, mapped to the cell's rest size
 1 + amplitude·m, reached with a linear ramp of `ramp_duration_s` from the previous target so a
 step change does not hit the structure like an impulse.
+
+`should_stop` (e.g. a `threading.Event`'s `is_set`) is asked between the chunks of substeps of
+every `reset` and `step` (`sim.advance`); once it answers True the call in flight raises
+`SimulationStopped` within one chunk, and the body is left part-way through that interval.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from typing import Any, Literal
 
@@ -89,12 +94,18 @@ def _is_number(value: object) -> bool:
 class SimBody:
     """A simulated voxel robot with the body contract: reset / step / close + channel tables."""
 
-    def __init__(self, robot: RobotDescription | str, params: BodyParams | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotDescription | str,
+        params: BodyParams | None = None,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> None:
         self.description = load_robot(robot) if isinstance(robot, str) else robot
         if self.description.cell_count == 0:
             raise SimInputError(f"robot {self.description.name!r} has no actuated cells to drive")
         self.model: VoxelModel = build_model(self.description)
         self._params = params or BodyParams()
+        self._should_stop = should_stop
         self._state: VoxelState | None = None
         self._cell_scale = np.ones(self.n_motors)
         self._time_origin_s = 0.0
@@ -177,6 +188,7 @@ class SimBody:
             duration_s,
             sample_interval_s=self._sample_period(),
             parallel=self._params.parallel,
+            should_stop=self._should_stop,
         )
         self._cell_scale = np.array(target, dtype=np.float64)
         return samples

@@ -33,3 +33,22 @@ class SimulationDiverged(SimError, RuntimeError):
         self.reason = reason
         self.time_s = time_s
         self.hint = hint
+
+
+class SimulationStopped(SimError, RuntimeError):
+    """`advance` was told to stop (its `should_stop`) between two chunks of an interval.
+
+    Attributes:
+        time_s: simulated time the state reached.
+        substeps_done: substeps of the interval run before the stop.
+        substeps: substeps of the whole interval.
+    """
+
+    def __init__(self, time_s: float, substeps_done: int, substeps: int) -> None:
+        super().__init__(
+            f"stopped on request at t = {time_s:.6g} s, after {substeps_done} of the "
+            f"interval's {substeps} substeps; the state is part-way through the interval"
+        )
+        self.time_s = time_s
+        self.substeps_done = substeps_done
+        self.substeps = substeps
