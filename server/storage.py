@@ -1,6 +1,9 @@
 """Durable storage of sessions, their recorded steps and uploaded robots: SQLite in WAL mode.
 
-Each thread gets its own connection (WAL lets readers go on while a worker writes). A step and
+Each thread gets its own connection (WAL lets readers go on while a worker writes); a thread
+that ends closes its own (`close_thread_connection`: every session worker does), and the
+connections of threads that ended without closing theirs are closed when the next one opens, so
+the open files stay as many as the live threads that use the storage. A step and
 the controller state after it are committed in one transaction before the worker starts the next
 step (`synchronous=FULL`), so a crash loses at most the step in flight, and a restarted server
 can resume from the last committed step.
@@ -108,7 +111,7 @@ class Storage:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self._local = threading.local()
-        self._connections: list[sqlite3.Connection] = []
+        self._connections: dict[threading.Thread, sqlite3.Connection] = {}
         self._lock = threading.Lock()
         self._closed = False
         self._connection().executescript(SCHEMA)
@@ -128,10 +131,32 @@ class Storage:
             # each of those syncs every earlier commit in the WAL with it.
             connection.execute("PRAGMA synchronous=NORMAL")
             connection.execute("PRAGMA foreign_keys=ON")
-            self._local.connection = connection
             with self._lock:
-                self._connections.append(connection)
+                if self._closed:
+                    connection.close()
+                    raise RuntimeError("the storage is closed")
+                self._close_orphans_locked()
+                self._connections[threading.current_thread()] = connection
+            self._local.connection = connection
         return connection
+
+    def _close_orphans_locked(self) -> None:
+        """Close the connections of threads that have ended (their thread-local is gone)."""
+        for thread in [thread for thread in self._connections if not thread.is_alive()]:
+            self._connections.pop(thread).close()
+
+    def close_thread_connection(self) -> None:
+        """Close the calling thread's connection, if it has one (a thread calls this as it
+        ends); a later call from the same thread opens a new one. Safe after `close`."""
+        connection: sqlite3.Connection | None = getattr(self._local, "connection", None)
+        if connection is None:
+            return
+        self._local.connection = None
+        self._local.durable = False
+        with self._lock:
+            if self._connections.get(threading.current_thread()) is connection:
+                del self._connections[threading.current_thread()]
+        connection.close()
 
     @contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
@@ -146,9 +171,9 @@ class Storage:
 
     def close(self) -> None:
         """Close every connection; later calls raise."""
-        self._closed = True
         with self._lock:
-            for connection in self._connections:
+            self._closed = True
+            for connection in self._connections.values():
                 connection.close()
             self._connections.clear()
 
