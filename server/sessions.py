@@ -3,7 +3,8 @@
 The states and the transitions a caller may ask for are `server.states`. All transitions
 happen here, under one lock, and are stored before the call returns; workers only receive queued
 commands and report how they ended. At most `max_running_sessions` workers take steps at once;
-the others wait in `queued`, first come first served.
+the others wait in `queued`, first come first served. What a session may ask for (robot,
+steps) is `server.admission`.
 
 A `backend: rig` session leases the server's one rig (`RigManager`) when it starts and gives it
 back when its worker ends: starting a second one, or one while the rig is not connected, is a
@@ -23,7 +24,8 @@ from pydantic import ValidationError
 
 from exploration.builder import check_parameters, rig_channel_tables
 from exploration.parameters import ExplorationParameters
-from server import session_analysis
+from server import session_analysis, states
+from server.admission import check_steps, known_robot
 from server.catalog import RobotCatalog
 from server.errors import InvalidInput, NotFound, WrongState
 from server.frames import FrameBus
@@ -36,9 +38,6 @@ from server.storage import Storage, now_utc
 from server.worker import Hold, Run, SessionWorker, SetParameters, Shutdown, Stop
 
 logger = logging.getLogger(__name__)
-
-RIG_ROBOT = "inchworm"
-"""The robot a `backend: rig` session names: the rig is the pneumatic inchworm."""
 
 
 class SessionManager:
@@ -67,9 +66,7 @@ class SessionManager:
 
     def start(self) -> None:
         """Mark the sessions a previous server left live as `interrupted`."""
-        for session_id in self.storage.session_ids_in(LIVE):
-            record = self.get(session_id)
-            self._set_state(session_id, SessionState.INTERRUPTED, _interrupted_message(record))
+        self._interrupt_live()
 
     def close(self) -> None:
         """Tell every worker to end, wait for the steps in flight, mark them interrupted."""
@@ -83,7 +80,7 @@ class SessionManager:
         with self._lock:
             self._closed = True
             for session_id in list(self._workers):
-                message = _interrupted_message(self.get(session_id))
+                message = states.interrupted_message(self.get(session_id).backend)
                 self._set_state(session_id, SessionState.INTERRUPTED, message)
             self._workers.clear()
             self._running.clear()
@@ -94,8 +91,8 @@ class SessionManager:
     def create(self, request: SessionCreate) -> SessionRecord:
         """Store a new session in state `created`."""
         check_parameters(request.parameters, on_rig=request.backend == "rig")
-        self._check_steps(request.parameters.steps)
-        robot = self._robot(request.robot, request.backend)
+        check_steps(self.settings, request.parameters.steps)
+        robot = known_robot(self.catalog, request.robot, request.backend)
         return self._add(
             robot,
             request.controller,
@@ -262,7 +259,7 @@ class SessionManager:
             except ValidationError as error:
                 raise InvalidInput(str(error), ("body",)) from None
             check_parameters(parameters, on_rig=record.backend == "rig")
-            self._check_steps(parameters.steps)
+            check_steps(self.settings, parameters.steps)
             self.storage.update_session(session_id, parameters=parameters.model_dump())
             worker = self._workers.get(session_id)
             if worker is not None:
@@ -345,43 +342,10 @@ class SessionManager:
             session_id, state=state, message=message.replace("{id}", session_id)
         )
 
-    def _check_steps(self, steps: int) -> None:
-        if steps > self.settings.max_steps:
-            raise InvalidInput(
-                f"steps = {steps} is above this server's limit of {self.settings.max_steps} "
-                "(VOXPLORE_MAX_STEPS)",
-                ("body", "parameters", "steps"),
-            )
-
-    def _robot(self, name: str, backend: Backend = "sim") -> str:
-        if backend == "rig":
-            if name != RIG_ROBOT:
-                raise InvalidInput(
-                    f"the rig is the pneumatic {RIG_ROBOT}; a rig session's robot is "
-                    f"{RIG_ROBOT!r}, not {name!r}",
-                    ("body", "robot"),
-                )
-            return name
-        if self.catalog.has(name):
-            return name
-        raise InvalidInput(
-            f"unknown robot {name!r}; the built-in robots are {', '.join(self.catalog.names())}; "
-            "upload a VoxCAD file with POST /robots to use another",
-            ("body", "robot"),
-        )
-
-
-def _interrupted_message(record: SessionRecord) -> str:
-    """What an interrupted session's message says to do: resume, or (on the rig) start anew."""
-    if record.backend == "rig":
-        return (
-            "the server stopped while this rig session was live; its steps are kept, and a rig "
-            "session cannot resume (the rig's state is gone): create a new one"
-        )
-    return (
-        "the server stopped while this session was live; POST /sessions/{id}/resume continues "
-        "from its last recorded step"
-    )
+    def _interrupt_live(self) -> None:
+        for session_id in self.storage.session_ids_in(LIVE):
+            message = states.interrupted_message(self.get(session_id).backend)
+            self._set_state(session_id, SessionState.INTERRUPTED, message)
 
 
 def _rows(

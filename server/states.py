@@ -74,3 +74,16 @@ ENDED_HINT = "it has ended: create a new session or replay a pattern"
 def hint(state: SessionState, session_id: str) -> str:
     """What to do next with a session in `state`."""
     return NEXT_STEP_HINT.get(state, ENDED_HINT).replace("{id}", session_id)
+
+
+def interrupted_message(backend: str) -> str:
+    """What an interrupted session's message says to do: resume, or (on the rig) start anew."""
+    if backend == "rig":
+        return (
+            "the server stopped while this rig session was live; its steps are kept, and a rig "
+            "session cannot resume (the rig's state is gone): create a new one"
+        )
+    return (
+        "the server stopped while this session was live; POST /sessions/{id}/resume continues "
+        "from its last recorded step"
+    )
