@@ -3,8 +3,9 @@
 The states and the transitions a caller may ask for are `server.states`. All transitions
 happen here, under one lock, and are stored before the call returns; workers only receive queued
 commands and report how they ended. At most `max_running_sessions` workers take steps at once;
-the others wait in `queued`, first come first served. What a session may ask for (robot,
-steps) is `server.admission`.
+the others wait in `queued`, first come first served, in the manager's queue, without a thread: a
+worker starts when its session first gets a running slot (and stays while it is paused). What a
+session may ask for (robot, steps) is `server.admission`.
 
 A `backend: rig` session leases the server's one rig (`RigManager`) when it starts and gives it
 back when its worker ends: starting a second one, or one while the rig is not connected, is a
@@ -57,9 +58,10 @@ class SessionManager:
         self.rig = rig or RigManager(settings)
         self.catalog = catalog or RobotCatalog(storage)
         self._lock = threading.RLock()
-        self._workers: dict[str, SessionWorker] = {}
+        self._workers: dict[str, SessionWorker] = {}  # sessions whose thread has started
         self._running: set[str] = set()
         self._waiting: deque[str] = deque()
+        self._leases: dict[str, RigLease] = {}  # rig sessions' leases until their worker starts
         self._closed = False
 
     # --- lifecycle of the manager -----------------------------------------------------------
@@ -71,20 +73,21 @@ class SessionManager:
     def close(self) -> None:
         """Tell every worker to end, wait for the steps in flight, mark them interrupted."""
         with self._lock:
-            workers = list(self._workers.values())
-            for worker in workers:
+            for worker in self._workers.values():
                 worker.send(Shutdown())
+            threads = list(self._workers.values())
         deadline = time.monotonic() + self.settings.shutdown_timeout_s
-        for worker in workers:
-            worker.join(max(0.0, deadline - time.monotonic()))
+        for thread in threads:
+            thread.join(max(0.0, deadline - time.monotonic()))
         with self._lock:
             self._closed = True
-            for session_id in list(self._workers):
-                message = states.interrupted_message(self.get(session_id).backend)
-                self._set_state(session_id, SessionState.INTERRUPTED, message)
+            self._interrupt_live()
+            for lease in self._leases.values():
+                lease.release()
             self._workers.clear()
             self._running.clear()
             self._waiting.clear()
+            self._leases.clear()
 
     # --- sessions ---------------------------------------------------------------------------
 
@@ -198,14 +201,21 @@ class SessionManager:
         """created → running (or queued while all running slots are taken)."""
         with self._lock:
             record = self._expect(session_id, Action.START)
-            self._spawn(record, self._lease(record))
-            return self._schedule(session_id)
+            if (lease := self._lease(record)) is not None:
+                self._leases[session_id] = lease  # handed to its worker when that starts
+            try:
+                return self._schedule(session_id)
+            except BaseException:
+                self._give_back(session_id)
+                raise
 
     def pause(self, session_id: str) -> SessionRecord:
         """running / queued → paused, after the step in flight."""
         with self._lock:
             self._expect(session_id, Action.PAUSE)
-            self._workers[session_id].send(Hold())
+            worker = self._workers.get(session_id)
+            if worker is not None:  # a queued session that never ran has none
+                worker.send(Hold())
             self._release(session_id)
             self._set_state(
                 session_id, SessionState.PAUSED, "paused; POST /sessions/{id}/resume continues"
@@ -217,14 +227,12 @@ class SessionManager:
         """paused / interrupted → running (or queued)."""
         with self._lock:
             record = self._expect(session_id, Action.RESUME)
-            if record.state == SessionState.INTERRUPTED:
-                if record.backend == "rig":
-                    raise WrongState(
-                        f"session {session_id} ran on the rig and cannot continue after a "
-                        "restart (the rig is not reproducible); its steps are kept. Create a "
-                        f"new rig session, or stop this one (POST /sessions/{session_id}/stop)"
-                    )
-                self._spawn(record)
+            if record.state == SessionState.INTERRUPTED and record.backend == "rig":
+                raise WrongState(
+                    f"session {session_id} ran on the rig and cannot continue after a "
+                    "restart (the rig is not reproducible); its steps are kept. Create a "
+                    f"new rig session, or stop this one (POST /sessions/{session_id}/stop)"
+                )
             return self._schedule(session_id)
 
     def stop(self, session_id: str) -> SessionRecord:
@@ -234,6 +242,7 @@ class SessionManager:
             worker = self._workers.pop(session_id, None)
             if worker is not None:
                 worker.send(Stop())
+            self._give_back(session_id)
             self._release(session_id)
             self._set_state(
                 session_id, SessionState.STOPPED, "stopped on request; the steps are kept"
@@ -272,7 +281,10 @@ class SessionManager:
         """The rig for a rig session (or `WrongState` saying what to do); None for the sim."""
         return self.rig.acquire(record.id) if record.backend == "rig" else None
 
-    def _spawn(self, record: SessionRecord, rig: RigLease | None = None) -> None:
+    def _spawn(self, session_id: str) -> SessionWorker:
+        """Start the worker of a session that has none (with its current record and lease)."""
+        record = self.get(session_id)
+        rig = self._leases.get(session_id)
         worker = SessionWorker(
             record,
             self.storage,
@@ -283,14 +295,21 @@ class SessionManager:
             nice=0 if rig else self.settings.worker_nice,
             rig=rig,
         )
-        self._workers[record.id] = worker
         worker.start()
+        self._leases.pop(session_id, None)  # the worker gives it back as it ends
+        self._workers[session_id] = worker
+        return worker
+
+    def _run(self, session_id: str) -> None:
+        """Give a session a running slot: start its worker if it has none, and let it run."""
+        worker = self._workers.get(session_id) or self._spawn(session_id)
+        self._running.add(session_id)
+        self._set_state(session_id, SessionState.RUNNING, "running")
+        worker.send(Run())
 
     def _schedule(self, session_id: str) -> SessionRecord:
         if len(self._running) < self.settings.max_running_sessions:
-            self._running.add(session_id)
-            self._set_state(session_id, SessionState.RUNNING, "running")
-            self._workers[session_id].send(Run())
+            self._run(session_id)
         else:
             self._waiting.append(session_id)
             self._set_state(
@@ -309,9 +328,13 @@ class SessionManager:
     def _promote(self) -> None:
         while self._waiting and len(self._running) < self.settings.max_running_sessions:
             session_id = self._waiting.popleft()
-            self._running.add(session_id)
-            self._set_state(session_id, SessionState.RUNNING, "running")
-            self._workers[session_id].send(Run())
+            try:
+                self._run(session_id)
+            except Exception as error:  # e.g. no thread to be had: that session fails alone
+                logger.exception("session %s could not start", session_id)
+                self._give_back(session_id)
+                message = f"its worker could not start ({type(error).__name__}: {error})"
+                self._set_state(session_id, SessionState.FAILED, message)
 
     def _worker_ended(self, session_id: str, state: SessionState, message: str) -> None:
         """Called by a worker thread, once, when its loop is over."""
@@ -346,6 +369,12 @@ class SessionManager:
         for session_id in self.storage.session_ids_in(LIVE):
             message = states.interrupted_message(self.get(session_id).backend)
             self._set_state(session_id, SessionState.INTERRUPTED, message)
+
+    def _give_back(self, session_id: str) -> None:
+        """Release the rig lease a session holds while it has no worker (if any)."""
+        lease = self._leases.pop(session_id, None)
+        if lease is not None:
+            lease.release()
 
 
 def _rows(

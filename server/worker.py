@@ -1,10 +1,11 @@
-"""The session worker: one thread per started session, owning its body and controller.
+"""The session worker: one thread per running session, owning its body and controller.
 
 Only queued commands come in (`Run`, `Hold`, `Stop`, `Shutdown`, `SetParameters`) and only
 immutable frames and committed rows go out. Before each step the worker applies every queued
 command; after it, the step and the controller state are committed to storage (before the next
 step starts), then a `Frame` is published. The numba kernels release the GIL, so the API's
-threads stay responsive while a step runs.
+threads stay responsive while a step runs. The thread is started only when its session gets a
+running slot, and it closes its storage connection as it ends.
 
 A rig session's worker holds the rig's lease: its body is a `RigBody` on the shared driver. A rig
 fault (unplugged cable, garbled link, device reset, e-stop) ends it as `failed` with the fault in
@@ -150,7 +151,10 @@ class SessionWorker(threading.Thread):
             finally:
                 if self._rig is not None:  # vented above: only now may another session drive it
                     self._rig.release(outcome[1] if outcome[0] == SessionState.FAILED else None)
-            self._on_end(self.session.id, *outcome)
+            try:
+                self._on_end(self.session.id, *outcome)
+            finally:
+                self._storage.close_thread_connection()
 
     def _rig_fault(self, error: RigError) -> str:
         done = self._exploration.steps_done if self._exploration is not None else 0
