@@ -5,7 +5,7 @@ happen here, under one lock, and are stored before the call returns; workers onl
 commands and report how they ended. At most `max_running_sessions` workers take steps at once;
 the others wait in `queued`, first come first served, in the manager's queue, without a thread: a
 worker starts when its session first gets a running slot (and stays while it is paused). What a
-session may ask for (robot, steps) is `server.admission`.
+session may ask for (robot, steps, the work of a step) is `server.admission`.
 
 A `backend: rig` session leases the server's one rig (`RigManager`) when it starts and gives it
 back when its worker ends: starting a second one, or one while the rig is not connected, is a
@@ -26,7 +26,7 @@ from pydantic import ValidationError
 from exploration.builder import check_parameters, rig_channel_tables
 from exploration.parameters import ExplorationParameters
 from server import session_analysis, states
-from server.admission import check_steps, known_robot
+from server.admission import check_session_work, check_steps, known_robot
 from server.catalog import RobotCatalog
 from server.errors import InvalidInput, NotFound, WrongState
 from server.frames import FrameBus
@@ -96,6 +96,7 @@ class SessionManager:
         check_parameters(request.parameters, on_rig=request.backend == "rig")
         check_steps(self.settings, request.parameters.steps)
         robot = known_robot(self.catalog, request.robot, request.backend)
+        check_session_work(self.catalog, self.settings, robot, request.backend, request.parameters)
         return self._add(
             robot,
             request.controller,
@@ -113,6 +114,7 @@ class SessionManager:
         parameters = ExplorationParameters.model_validate(source.parameters).model_copy(
             update={"steps": min(len(pattern) * cycles, self.settings.max_steps)}
         )
+        check_session_work(self.catalog, self.settings, source.robot, source.backend, parameters)
         return self._add(
             source.robot,
             "pattern",
@@ -201,6 +203,7 @@ class SessionManager:
         """created → running (or queued while all running slots are taken)."""
         with self._lock:
             record = self._expect(session_id, Action.START)
+            self._check_record_work(record)
             if (lease := self._lease(record)) is not None:
                 self._leases[session_id] = lease  # handed to its worker when that starts
             try:
@@ -233,6 +236,7 @@ class SessionManager:
                     "restart (the rig is not reproducible); its steps are kept. Create a "
                     f"new rig session, or stop this one (POST /sessions/{session_id}/stop)"
                 )
+            self._check_record_work(record)
             return self._schedule(session_id)
 
     def stop(self, session_id: str) -> SessionRecord:
@@ -269,6 +273,10 @@ class SessionManager:
                 raise InvalidInput(str(error), ("body",)) from None
             check_parameters(parameters, on_rig=record.backend == "rig")
             check_steps(self.settings, parameters.steps)
+            location = ("body", "control_interval_s")
+            check_session_work(
+                self.catalog, self.settings, record.robot, record.backend, parameters, location
+            )
             self.storage.update_session(session_id, parameters=parameters.model_dump())
             worker = self._workers.get(session_id)
             if worker is not None:
@@ -364,6 +372,11 @@ class SessionManager:
         self.storage.update_session(
             session_id, state=state, message=message.replace("{id}", session_id)
         )
+
+    def _check_record_work(self, record: SessionRecord) -> None:
+        """The step-work check again as a session starts (the settings may have changed)."""
+        parameters = ExplorationParameters.model_validate(record.parameters)
+        check_session_work(self.catalog, self.settings, record.robot, record.backend, parameters)
 
     def _interrupt_live(self) -> None:
         for session_id in self.storage.session_ids_in(LIVE):

@@ -31,6 +31,12 @@ class Settings(BaseSettings):
             `Authorization: Bearer <token>`; read-only calls stay open.
         max_running_sessions: sessions simulated at once; further started ones queue.
         max_steps: the most control steps one session may ask for.
+        max_substeps_per_step: the most physics time steps one control step of a simulated
+            session may take (control_interval_s / the robot's time step; the 1 s settle at
+            reset counts as a step too). The built-in robots take ≈ 98,700 at 10 s.
+        max_voxel_substeps_per_step: the most voxel-substeps (substeps × voxels: the work) one
+            control step may take. The built-in robots take ≈ 7.2 million at 10 s (≈ 0.8 s of
+            one core); the default allows ≈ 14 times that.
         max_upload_bytes: the largest robot file accepted.
         max_json_bytes: the largest JSON request body accepted (413 above it).
         cors_origins: origins allowed by CORS (none by default: closed); they also pass the
@@ -66,6 +72,8 @@ class Settings(BaseSettings):
     api_token: SecretStr | None = None
     max_running_sessions: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
     max_steps: int = Field(100_000, ge=1)
+    max_substeps_per_step: int = Field(1_000_000, ge=1)
+    max_voxel_substeps_per_step: int = Field(100_000_000, ge=1)
     max_upload_bytes: int = Field(10_000_000, ge=1)
     max_json_bytes: int = Field(1_000_000, ge=1)
     cors_origins: list[str] = Field(default_factory=list)
