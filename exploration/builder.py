@@ -69,10 +69,13 @@ def body_params(parameters: ExplorationParameters, base: BodyParams | None = Non
 
 
 def sim_body(
-    description: RobotDescription, parameters: ExplorationParameters
+    description: RobotDescription,
+    parameters: ExplorationParameters,
+    should_stop: Callable[[], bool] | None = None,
 ) -> tuple[SimBody, Updater]:
-    """A simulated body of `description` and its updater."""
-    body = SimBody(description, body_params(parameters))
+    """A simulated body of `description` and its updater; `should_stop` abandons the step in
+    flight (`SimulationStopped`) within one chunk of substeps once it answers True."""
+    body = SimBody(description, body_params(parameters), should_stop)
 
     def update(changed: ExplorationParameters) -> None:
         body.params = body_params(changed, body.params)
@@ -214,9 +217,12 @@ def simulated_exploration(
     parameters: ExplorationParameters,
     seed: int,
     pattern: list[list[float]] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> Exploration:
-    """A simulated body of `description` and a controller of `kind`, wired (not yet reset)."""
-    return build_exploration(sim_body(description, parameters), kind, parameters, seed, pattern)
+    """A simulated body of `description` and a controller of `kind`, wired (not yet reset);
+    `should_stop` as in `sim_body`."""
+    body = sim_body(description, parameters, should_stop)
+    return build_exploration(body, kind, parameters, seed, pattern)
 
 
 def check_parameters(parameters: ExplorationParameters, on_rig: bool = False) -> None:

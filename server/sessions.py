@@ -62,6 +62,7 @@ class SessionManager:
         self._running: set[str] = set()
         self._waiting: deque[str] = deque()
         self._leases: dict[str, RigLease] = {}  # rig sessions' leases until their worker starts
+        self._ending: set[threading.Thread] = set()  # stopped workers dropping a step in flight
         self._closed = False
 
     # --- lifecycle of the manager -----------------------------------------------------------
@@ -75,7 +76,7 @@ class SessionManager:
         with self._lock:
             for worker in self._workers.values():
                 worker.send(Shutdown())
-            threads = list(self._workers.values())
+            threads = [*self._workers.values(), *self._ending]
         deadline = time.monotonic() + self.settings.shutdown_timeout_s
         for thread in threads:
             thread.join(max(0.0, deadline - time.monotonic()))
@@ -246,6 +247,7 @@ class SessionManager:
             worker = self._workers.pop(session_id, None)
             if worker is not None:
                 worker.send(Stop())
+                self._ending.add(worker)
             self._give_back(session_id)
             self._release(session_id)
             self._set_state(
@@ -347,6 +349,7 @@ class SessionManager:
     def _worker_ended(self, session_id: str, state: SessionState, message: str) -> None:
         """Called by a worker thread, once, when its loop is over."""
         with self._lock:
+            self._ending.discard(threading.current_thread())
             if self._closed or self._workers.get(session_id) is None:
                 return  # stopped (already recorded) or the server is closing
             if self._workers[session_id] is not threading.current_thread():

@@ -4,8 +4,12 @@ Only queued commands come in (`Run`, `Hold`, `Stop`, `Shutdown`, `SetParameters`
 immutable frames and committed rows go out. Before each step the worker applies every queued
 command; after it, the step and the controller state are committed to storage (before the next
 step starts), then a `Frame` is published. The numba kernels release the GIL, so the API's
-threads stay responsive while a step runs. The thread is started only when its session gets a
-running slot, and it closes its storage connection as it ends.
+threads stay responsive while a step runs.
+
+`Stop` and `Shutdown` also raise the worker's abandon flag, which a simulated body asks between
+its chunks of substeps: the step in flight is dropped within one chunk (it is not recorded; the
+recorded steps stay). The thread is started only when its session gets a running slot, and it
+closes its storage connection as it ends.
 
 A rig session's worker holds the rig's lease: its body is a `RigBody` on the shared driver. A rig
 fault (unplugged cable, garbled link, device reset, e-stop) ends it as `failed` with the fault in
@@ -36,7 +40,7 @@ from server.rig import RigLease
 from server.states import SessionState
 from server.storage import Storage
 from sim.description import RobotDescription
-from sim.errors import SimulationDiverged
+from sim.errors import SimulationDiverged, SimulationStopped
 
 logger = logging.getLogger(__name__)
 
@@ -71,6 +75,12 @@ class SetParameters:
 Command = Run | Hold | Stop | Shutdown | SetParameters
 Outcome = tuple[SessionState, str]
 """(final state, message) a worker ends with."""
+
+ENDINGS: dict[type[Command], Outcome] = {
+    Stop: (SessionState.STOPPED, "stopped on request; the recorded steps are kept"),
+    Shutdown: (SessionState.INTERRUPTED, "the server shut down; resume to continue"),
+}
+"""The commands that end a worker, and how."""
 
 
 def plain(value: Any) -> Any:
@@ -116,12 +126,16 @@ class SessionWorker(threading.Thread):
         self._nice = nice
         self._rig = rig
         self._commands: queue.SimpleQueue[Command] = queue.SimpleQueue()
+        self._abandon = threading.Event()  # set once a Stop or Shutdown is queued
         self._parameters = ExplorationParameters.model_validate(session.parameters)
         self._exploration: Exploration | None = None
 
     def send(self, command: Command) -> None:
-        """Queue a command; it is applied before the worker's next step."""
+        """Queue a command; it is applied before the worker's next step. `Stop` and `Shutdown`
+        also abandon the step in flight (queued first, so the worker finds them when it does)."""
         self._commands.put(command)
+        if type(command) in ENDINGS:
+            self._abandon.set()
 
     def run(self) -> None:
         """The thread's body: loop, then report the outcome once."""
@@ -173,24 +187,30 @@ class SessionWorker(threading.Thread):
                         running = True
                     case Hold():
                         running = False
-                    case Stop():
-                        return (
-                            SessionState.STOPPED,
-                            "stopped on request; the recorded steps are kept",
-                        )
-                    case Shutdown():
-                        return SessionState.INTERRUPTED, "the server shut down; resume to continue"
+                    case Stop() | Shutdown():
+                        return ENDINGS[type(command)]
                     case SetParameters(parameters):
                         self._parameters = parameters
                         if self._exploration is not None:
                             self._exploration.apply(parameters)
             if not running:
                 continue
-            if self._exploration is None:
-                self._exploration = self._prepare()
-            if self._exploration.steps_done >= self._parameters.steps:
-                return SessionState.FINISHED, f"all {self._exploration.steps_done} steps done"
-            self._record(self._exploration, self._exploration.step())
+            try:
+                if self._exploration is None:
+                    self._exploration = self._prepare()
+                if self._exploration.steps_done >= self._parameters.steps:
+                    return SessionState.FINISHED, f"all {self._exploration.steps_done} steps done"
+                record = self._exploration.step()
+            except SimulationStopped:
+                return self._abandoned()
+            self._record(self._exploration, record)
+
+    def _abandoned(self) -> Outcome:
+        """The step in flight was dropped for a `Stop` or `Shutdown` (queued before the flag)."""
+        while True:
+            ending = ENDINGS.get(type(self._commands.get()))
+            if ending is not None:
+                return ending
 
     def _pending(self, block: bool) -> list[Command]:
         commands = [self._commands.get()] if block else []
@@ -225,7 +245,9 @@ class SessionWorker(threading.Thread):
             return build_exploration(body, kind, parameters, session.seed, session.pattern)
         if self._robot is None:
             raise RuntimeError(f"session {session.id} has no robot to simulate")
-        return simulated_exploration(self._robot, kind, parameters, session.seed, session.pattern)
+        return simulated_exploration(
+            self._robot, kind, parameters, session.seed, session.pattern, self._abandon.is_set
+        )
 
     def _fast_forward(self, exploration: Exploration, controller_state: dict[str, Any]) -> None:
         for stored in self._storage.steps(self.session.id):
