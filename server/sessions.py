@@ -3,7 +3,9 @@
 The states and the transitions a caller may ask for are `server.states`. All transitions
 happen here, under one lock, and are stored before the call returns; workers only receive queued
 commands and report how they ended. At most `max_running_sessions` workers take steps at once;
-the others wait in `queued`, first come first served.
+the others wait in `queued`, first come first served, in the manager's queue, without a thread: a
+worker starts when its session first gets a running slot (and stays while it is paused). What a
+session may ask for (robot, steps, the work of a step) is `server.admission`.
 
 A `backend: rig` session leases the server's one rig (`RigManager`) when it starts and gives it
 back when its worker ends: starting a second one, or one while the rig is not connected, is a
@@ -23,7 +25,8 @@ from pydantic import ValidationError
 
 from exploration.builder import check_parameters, rig_channel_tables
 from exploration.parameters import ExplorationParameters
-from server import session_analysis
+from server import session_analysis, states
+from server.admission import check_session_work, check_steps, known_robot
 from server.catalog import RobotCatalog
 from server.errors import InvalidInput, NotFound, WrongState
 from server.frames import FrameBus
@@ -36,9 +39,6 @@ from server.storage import Storage, now_utc
 from server.worker import Hold, Run, SessionWorker, SetParameters, Shutdown, Stop
 
 logger = logging.getLogger(__name__)
-
-RIG_ROBOT = "inchworm"
-"""The robot a `backend: rig` session names: the rig is the pneumatic inchworm."""
 
 
 class SessionManager:
@@ -58,44 +58,46 @@ class SessionManager:
         self.rig = rig or RigManager(settings)
         self.catalog = catalog or RobotCatalog(storage)
         self._lock = threading.RLock()
-        self._workers: dict[str, SessionWorker] = {}
+        self._workers: dict[str, SessionWorker] = {}  # sessions whose thread has started
         self._running: set[str] = set()
         self._waiting: deque[str] = deque()
+        self._leases: dict[str, RigLease] = {}  # rig sessions' leases until their worker starts
+        self._ending: set[threading.Thread] = set()  # stopped workers dropping a step in flight
         self._closed = False
 
     # --- lifecycle of the manager -----------------------------------------------------------
 
     def start(self) -> None:
         """Mark the sessions a previous server left live as `interrupted`."""
-        for session_id in self.storage.session_ids_in(LIVE):
-            record = self.get(session_id)
-            self._set_state(session_id, SessionState.INTERRUPTED, _interrupted_message(record))
+        self._interrupt_live()
 
     def close(self) -> None:
         """Tell every worker to end, wait for the steps in flight, mark them interrupted."""
         with self._lock:
-            workers = list(self._workers.values())
-            for worker in workers:
+            for worker in self._workers.values():
                 worker.send(Shutdown())
+            threads = [*self._workers.values(), *self._ending]
         deadline = time.monotonic() + self.settings.shutdown_timeout_s
-        for worker in workers:
-            worker.join(max(0.0, deadline - time.monotonic()))
+        for thread in threads:
+            thread.join(max(0.0, deadline - time.monotonic()))
         with self._lock:
             self._closed = True
-            for session_id in list(self._workers):
-                message = _interrupted_message(self.get(session_id))
-                self._set_state(session_id, SessionState.INTERRUPTED, message)
+            self._interrupt_live()
+            for lease in self._leases.values():
+                lease.release()
             self._workers.clear()
             self._running.clear()
             self._waiting.clear()
+            self._leases.clear()
 
     # --- sessions ---------------------------------------------------------------------------
 
     def create(self, request: SessionCreate) -> SessionRecord:
         """Store a new session in state `created`."""
         check_parameters(request.parameters, on_rig=request.backend == "rig")
-        self._check_steps(request.parameters.steps)
-        robot = self._robot(request.robot, request.backend)
+        check_steps(self.settings, request.parameters.steps)
+        robot = known_robot(self.catalog, request.robot, request.backend)
+        check_session_work(self.catalog, self.settings, robot, request.backend, request.parameters)
         return self._add(
             robot,
             request.controller,
@@ -113,6 +115,7 @@ class SessionManager:
         parameters = ExplorationParameters.model_validate(source.parameters).model_copy(
             update={"steps": min(len(pattern) * cycles, self.settings.max_steps)}
         )
+        check_session_work(self.catalog, self.settings, source.robot, source.backend, parameters)
         return self._add(
             source.robot,
             "pattern",
@@ -202,14 +205,22 @@ class SessionManager:
         """created → running (or queued while all running slots are taken)."""
         with self._lock:
             record = self._expect(session_id, Action.START)
-            self._spawn(record, self._lease(record))
-            return self._schedule(session_id)
+            self._check_record_work(record)
+            if (lease := self._lease(record)) is not None:
+                self._leases[session_id] = lease  # handed to its worker when that starts
+            try:
+                return self._schedule(session_id)
+            except BaseException:
+                self._give_back(session_id)
+                raise
 
     def pause(self, session_id: str) -> SessionRecord:
         """running / queued → paused, after the step in flight."""
         with self._lock:
             self._expect(session_id, Action.PAUSE)
-            self._workers[session_id].send(Hold())
+            worker = self._workers.get(session_id)
+            if worker is not None:  # a queued session that never ran has none
+                worker.send(Hold())
             self._release(session_id)
             self._set_state(
                 session_id, SessionState.PAUSED, "paused; POST /sessions/{id}/resume continues"
@@ -221,14 +232,13 @@ class SessionManager:
         """paused / interrupted → running (or queued)."""
         with self._lock:
             record = self._expect(session_id, Action.RESUME)
-            if record.state == SessionState.INTERRUPTED:
-                if record.backend == "rig":
-                    raise WrongState(
-                        f"session {session_id} ran on the rig and cannot continue after a "
-                        "restart (the rig is not reproducible); its steps are kept. Create a "
-                        f"new rig session, or stop this one (POST /sessions/{session_id}/stop)"
-                    )
-                self._spawn(record)
+            if record.state == SessionState.INTERRUPTED and record.backend == "rig":
+                raise WrongState(
+                    f"session {session_id} ran on the rig and cannot continue after a "
+                    "restart (the rig is not reproducible); its steps are kept. Create a "
+                    f"new rig session, or stop this one (POST /sessions/{session_id}/stop)"
+                )
+            self._check_record_work(record)
             return self._schedule(session_id)
 
     def stop(self, session_id: str) -> SessionRecord:
@@ -238,6 +248,8 @@ class SessionManager:
             worker = self._workers.pop(session_id, None)
             if worker is not None:
                 worker.send(Stop())
+                self._ending.add(worker)
+            self._give_back(session_id)
             self._release(session_id)
             self._set_state(
                 session_id, SessionState.STOPPED, "stopped on request; the steps are kept"
@@ -263,7 +275,11 @@ class SessionManager:
             except ValidationError as error:
                 raise InvalidInput(str(error), ("body",)) from None
             check_parameters(parameters, on_rig=record.backend == "rig")
-            self._check_steps(parameters.steps)
+            check_steps(self.settings, parameters.steps)
+            location = ("body", "control_interval_s")
+            check_session_work(
+                self.catalog, self.settings, record.robot, record.backend, parameters, location
+            )
             self.storage.update_session(session_id, parameters=parameters.model_dump())
             worker = self._workers.get(session_id)
             if worker is not None:
@@ -276,7 +292,10 @@ class SessionManager:
         """The rig for a rig session (or `WrongState` saying what to do); None for the sim."""
         return self.rig.acquire(record.id) if record.backend == "rig" else None
 
-    def _spawn(self, record: SessionRecord, rig: RigLease | None = None) -> None:
+    def _spawn(self, session_id: str) -> SessionWorker:
+        """Start the worker of a session that has none (with its current record and lease)."""
+        record = self.get(session_id)
+        rig = self._leases.get(session_id)
         worker = SessionWorker(
             record,
             self.storage,
@@ -287,14 +306,21 @@ class SessionManager:
             nice=0 if rig else self.settings.worker_nice,
             rig=rig,
         )
-        self._workers[record.id] = worker
         worker.start()
+        self._leases.pop(session_id, None)  # the worker gives it back as it ends
+        self._workers[session_id] = worker
+        return worker
+
+    def _run(self, session_id: str) -> None:
+        """Give a session a running slot: start its worker if it has none, and let it run."""
+        worker = self._workers.get(session_id) or self._spawn(session_id)
+        self._running.add(session_id)
+        self._set_state(session_id, SessionState.RUNNING, "running")
+        worker.send(Run())
 
     def _schedule(self, session_id: str) -> SessionRecord:
         if len(self._running) < self.settings.max_running_sessions:
-            self._running.add(session_id)
-            self._set_state(session_id, SessionState.RUNNING, "running")
-            self._workers[session_id].send(Run())
+            self._run(session_id)
         else:
             self._waiting.append(session_id)
             self._set_state(
@@ -313,13 +339,18 @@ class SessionManager:
     def _promote(self) -> None:
         while self._waiting and len(self._running) < self.settings.max_running_sessions:
             session_id = self._waiting.popleft()
-            self._running.add(session_id)
-            self._set_state(session_id, SessionState.RUNNING, "running")
-            self._workers[session_id].send(Run())
+            try:
+                self._run(session_id)
+            except Exception as error:  # e.g. no thread to be had: that session fails alone
+                logger.exception("session %s could not start", session_id)
+                self._give_back(session_id)
+                message = f"its worker could not start ({type(error).__name__}: {error})"
+                self._set_state(session_id, SessionState.FAILED, message)
 
     def _worker_ended(self, session_id: str, state: SessionState, message: str) -> None:
         """Called by a worker thread, once, when its loop is over."""
         with self._lock:
+            self._ending.discard(threading.current_thread())
             if self._closed or self._workers.get(session_id) is None:
                 return  # stopped (already recorded) or the server is closing
             if self._workers[session_id] is not threading.current_thread():
@@ -346,43 +377,21 @@ class SessionManager:
             session_id, state=state, message=message.replace("{id}", session_id)
         )
 
-    def _check_steps(self, steps: int) -> None:
-        if steps > self.settings.max_steps:
-            raise InvalidInput(
-                f"steps = {steps} is above this server's limit of {self.settings.max_steps} "
-                "(VOXPLORE_MAX_STEPS)",
-                ("body", "parameters", "steps"),
-            )
+    def _check_record_work(self, record: SessionRecord) -> None:
+        """The step-work check again as a session starts (the settings may have changed)."""
+        parameters = ExplorationParameters.model_validate(record.parameters)
+        check_session_work(self.catalog, self.settings, record.robot, record.backend, parameters)
 
-    def _robot(self, name: str, backend: Backend = "sim") -> str:
-        if backend == "rig":
-            if name != RIG_ROBOT:
-                raise InvalidInput(
-                    f"the rig is the pneumatic {RIG_ROBOT}; a rig session's robot is "
-                    f"{RIG_ROBOT!r}, not {name!r}",
-                    ("body", "robot"),
-                )
-            return name
-        if self.catalog.has(name):
-            return name
-        raise InvalidInput(
-            f"unknown robot {name!r}; the built-in robots are {', '.join(self.catalog.names())}; "
-            "upload a VoxCAD file with POST /robots to use another",
-            ("body", "robot"),
-        )
+    def _interrupt_live(self) -> None:
+        for session_id in self.storage.session_ids_in(LIVE):
+            message = states.interrupted_message(self.get(session_id).backend)
+            self._set_state(session_id, SessionState.INTERRUPTED, message)
 
-
-def _interrupted_message(record: SessionRecord) -> str:
-    """What an interrupted session's message says to do: resume, or (on the rig) start anew."""
-    if record.backend == "rig":
-        return (
-            "the server stopped while this rig session was live; its steps are kept, and a rig "
-            "session cannot resume (the rig's state is gone): create a new one"
-        )
-    return (
-        "the server stopped while this session was live; POST /sessions/{id}/resume continues "
-        "from its last recorded step"
-    )
+    def _give_back(self, session_id: str) -> None:
+        """Release the rig lease a session holds while it has no worker (if any)."""
+        lease = self._leases.pop(session_id, None)
+        if lease is not None:
+            lease.release()
 
 
 def _rows(

@@ -31,6 +31,12 @@ class Settings(BaseSettings):
             `Authorization: Bearer <token>`; read-only calls stay open.
         max_running_sessions: sessions simulated at once; further started ones queue.
         max_steps: the most control steps one session may ask for.
+        max_substeps_per_step: the most physics time steps one control step of a simulated
+            session may take (control_interval_s / the robot's time step; the 1 s settle at
+            reset counts as a step too). The built-in robots take ≈ 98,700 at 10 s.
+        max_voxel_substeps_per_step: the most voxel-substeps (substeps × voxels: the work) one
+            control step may take. The built-in robots take ≈ 7.2 million at 10 s (≈ 0.8 s of
+            one core); the default allows ≈ 14 times that.
         max_upload_bytes: the largest robot file accepted.
         max_robot_voxels: the largest grid an uploaded robot file may declare, in voxel
             positions (X_Voxels·Y_Voxels·Z_Voxels; the reader's own limit, 256³, caps it). It
@@ -77,6 +83,8 @@ class Settings(BaseSettings):
     api_token: SecretStr | None = None
     max_running_sessions: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
     max_steps: int = Field(100_000, ge=1)
+    max_substeps_per_step: int = Field(1_000_000, ge=1)
+    max_voxel_substeps_per_step: int = Field(100_000_000, ge=1)
     max_upload_bytes: int = Field(10_000_000, ge=1)
     max_robot_voxels: int = Field(20_000, ge=1)  # the reader never takes more than 256³
     max_robot_cells: int = Field(64, ge=1)
