@@ -27,7 +27,9 @@ ADVANCE_MODULE = importlib.import_module("sim.advance")  # `sim.advance` names t
 STOP_DEADLINE_S = 20.0
 """How long a stop may take to end the worker's thread (it takes a fraction of a second; the
 margin is for a busy 2-core machine, where the worker runs niced)."""
-TINY_DT_FRACTION = 1e-6
+TINY_DT_FRACTION = 1e-3
+"""A valid file (its time step, 1.1e-7 s, passes the upload limit of 1e-7 s) whose 2 s steps
+take 1.8e7 substeps each."""
 UNBOUNDED = {"max_substeps_per_step": 10**15, "max_voxel_substeps_per_step": 10**18}
 
 
@@ -36,7 +38,7 @@ def message(response) -> str:
 
 
 def tiny_step_inchworm() -> tuple[bytes, float]:
-    """The inchworm with DtFrac 1e-6 (a valid file), and its time step (s)."""
+    """The inchworm with DtFrac `TINY_DT_FRACTION` (a valid file), and its time step (s)."""
     robot = load_robot("inchworm")
     tiny = robot.replace(
         environment=dataclasses.replace(robot.environment, dt_fraction=TINY_DT_FRACTION)
