@@ -149,6 +149,23 @@ def test_an_invalid_slider_value_is_refused_with_the_managers_message(
         viewer.stop()
 
 
+def test_an_out_of_range_slider_value_is_refused_with_the_reason(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    viewer = start_viewer(manager)
+    try:
+        wait_for(lambda: viewer.session_id == session.id, TIMEOUT_S, "the session view")
+        stored = manager.get(session.id).parameters["noise"]
+        gui = viewer._dashboard
+        for value in (float("nan"), 50.0):  # noise allows 0..10
+            gui.sliders["noise"].value = value
+            gui._slid(SimpleNamespace(client=object(), client_id=1), "noise")
+            assert "noise" in gui.notice.content and "⚠" in gui.notice.content
+            assert manager.get(session.id).parameters["noise"] == pytest.approx(stored)
+    finally:
+        viewer.stop()
+
+
 def test_the_viewer_shows_the_session_picked_and_the_newest_otherwise(
     manager: SessionManager, session: SessionRecord
 ) -> None:
