@@ -7,18 +7,69 @@ and LLVM's `contract` fast-math flag alone, which fuses a multiply and an add in
 rounding instead of two) but keeps IEEE semantics otherwise: NaN and inf still propagate.
 Kernels take arrays, scalars and the model / state NamedTuples of arrays, and raise nothing;
 `sim.advance` is the Python shell that validates, allocates and checks the result.
+
+Importing this package also makes every numba library compiled afterwards in the process
+self-contained (`SelfContainedLibrary`), so that a run gives the same bits with a cold or a warm
+numba cache.
 """
 
 from typing import Literal, TypedDict
 
 import llvmlite.binding
 from numba import njit
+from numba.core.codegen import JITCodeLibrary
+from numba.core.registry import cpu_target
 
 # The link kernel's vectorised loop reads and writes ~40 table rows whose separation LLVM only
 # knows at run time, so it needs a few hundred overlap checks before the loop (done once per call,
 # not per link); LLVM's default limit of 128 would leave the loop scalar, 2-3× slower. The option
 # is process-wide: it lets any numba loop vectorise with more checks, and changes nothing else.
 llvmlite.binding.set_option("voxplore", "-vectorize-memory-check-threshold=1024")
+
+
+class SelfContainedLibrary(JITCodeLibrary):
+    """A numba code library whose machine code calls only its own copies of the kernels it uses.
+
+    numba links each kernel that a kernel calls into the caller's LLVM module as a weak
+    (`linkonce_odr`) copy, and LLVM optimises each copy with its caller, so the copies of one
+    kernel are different instructions; with `contract` they fuse different multiply-adds and
+    differ in the last bit. Where LLVM does not inline a copy (`evaluate_links` and
+    `turn_voxels` are too big), the call goes through the symbol, and the JIT binds a weak
+    symbol to the first definition the process loaded: the kernel's own library where this
+    process compiled it (a cold cache compiles callees first), a caller's copy where the
+    callers came from the cache (a warm cache loads no library it does not need). So one seed
+    gave two runs, one with a cold cache and one with a warm one, 1e-16 apart after the first
+    step. Here the copies get internal linkage: every call binds to the caller's own copy
+    whatever else is loaded, and a library's machine code, compiled or cached, depends on its
+    own IR alone (the IR of the interval kernel is the same with either cache).
+    """
+
+    def __init__(self, codegen, name):
+        super().__init__(codegen, name)
+        self._own_functions: set[str] = set()
+
+    def add_llvm_module(self, ll_module):
+        self._own_functions.update(f.name for f in ll_module.functions if not f.is_declaration)
+        super().add_llvm_module(ll_module)
+
+    def _optimize_final_module(self):
+        # Called by `finalize` once the libraries this one calls are linked in, before LLVM
+        # optimises and compiles the whole module.
+        for function in self._final_module.functions:
+            if (
+                not function.is_declaration
+                and function.name not in self._own_functions
+                and function.linkage == llvmlite.binding.Linkage.linkonce_odr
+            ):
+                function.linkage = llvmlite.binding.Linkage.internal
+        super()._optimize_final_module()
+
+
+# numba's CPU target has one code generator for the process; every library it creates from now
+# on, compiled or loaded from the cache, is self-contained (the kernels of this package compile
+# lazily, after this line). Other numba code in the process (the controller's) gets the same:
+# its calls too run the caller's own copy; what an IEEE kernel computes does not change.
+cpu_target.target_context.codegen()._library_class = SelfContainedLibrary
 
 
 class KernelOptions(TypedDict):
