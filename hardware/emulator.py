@@ -5,18 +5,15 @@ driver opens a real serial device path, and injects link and device faults: garb
 dropped bytes or lines, stalls, device reset (with a boot delay, like an Uno's bootloader), unplug
 and replug (under a new device name), lost replies, a stuck sensor, and foreign firmware.
 
-Run ``python -m hardware.emulator`` to start one and print its device path.
+Run ``python -m hardware.emulator`` to start one and print its device path; its options, fault
+injection included, are in `hardware.emulator_cli` (``--help``).
 """
 
 from __future__ import annotations
 
-import argparse
-import contextlib
 import os
 import pty
 import select
-import signal
-import sys
 import threading
 import time
 import tty
@@ -316,24 +313,11 @@ class EmulatedRig:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Serve an emulated rig on a pty until interrupted; print the device path first."""
-    parser = argparse.ArgumentParser(
-        prog="python -m hardware.emulator",
-        description="Emulate the voxplore rig on a pseudo-terminal (try: rig check PATH).",
-    )
-    parser.add_argument("--chambers", type=int, default=3)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--boot-delay", type=float, default=0.0, help="seconds of bootloader")
-    args = parser.parse_args(argv)
-    done = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: done.set())
-    rig = EmulatedRig(n_chambers=args.chambers, seed=args.seed, boot_delay_s=args.boot_delay)
-    with rig:
-        print(rig.port, flush=True)
-        with contextlib.suppress(KeyboardInterrupt):
-            done.wait()
-    print("emulated rig stopped", file=sys.stderr)
-    return 0
+    """Serve an emulated rig on a pty until interrupted; print the device path first (the
+    options, fault injection included, are `hardware.emulator_cli`'s)."""
+    from hardware.emulator_cli import main as emulator_main
+
+    return emulator_main(argv)
 
 
 if __name__ == "__main__":

@@ -2,9 +2,11 @@
 
     voxplore rig check /dev/ttyACM0 [--seconds 5]   # handshake, print live readings; no valve
     voxplore rig emulator [--chambers 3 --seed 0]   # a rig on a pty: prints its path, Ctrl-C ends
+    voxplore rig emulator --garble-rate 0.02 --stall 0.5@10   # ... with faults (docs/rig.md)
 
 `server.cli` registers them with `add_commands`. Both run the hardware package's own tools
-(`hardware.cli.rig_check`, `hardware.emulator.main`), imported only when the command runs.
+(`hardware.cli.rig_check`, `hardware.emulator_cli`, whose options `rig emulator` shares), which
+import the driver and the emulator only when the command runs.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from __future__ import annotations
 import argparse
 import sys
 from typing import Any
+
+from hardware.emulator_cli import add_emulator_arguments
 
 
 def add_commands(commands: Any) -> None:
@@ -27,14 +31,14 @@ def add_commands(commands: Any) -> None:
     )
     check.set_defaults(run=check_rig)
     emulator = rig_commands.add_parser(
-        "emulator", help="serve an emulated rig on a pseudo-terminal; print its path, Ctrl-C ends"
+        "emulator",
+        help="serve an emulated rig on a pseudo-terminal, with fault injection; print its path, "
+        "Ctrl-C ends",
+        description="Serve an emulated rig on a pseudo-terminal and print its device path (a new "
+        "line after each replug); Ctrl-C ends. Fault options: docs/rig.md.",
     )
-    emulator.add_argument("--chambers", type=int, choices=range(1, 5), default=3)
-    emulator.add_argument("--seed", type=int, default=0)
-    emulator.add_argument(
-        "--boot-delay", type=float, default=0.0, help="seconds of bootloader after each reset"
-    )
-    emulator.set_defaults(run=run_emulator)
+    add_emulator_arguments(emulator)
+    emulator.set_defaults(run=run_emulator, emulator_parser=emulator)
 
 
 def check_rig(args: argparse.Namespace) -> int:
@@ -47,10 +51,9 @@ def check_rig(args: argparse.Namespace) -> int:
 
 def run_emulator(args: argparse.Namespace) -> int:
     """`rig emulator`: serve until Ctrl-C (or SIGTERM); the pty path is the first line out."""
-    from hardware.emulator import main
+    from hardware.emulator_cli import run
 
-    options = {"--chambers": args.chambers, "--seed": args.seed, "--boot-delay": args.boot_delay}
-    return main([part for option, value in options.items() for part in (option, str(value))])
+    return run(args, args.emulator_parser)
 
 
 def _positive_seconds(text: str) -> float:
