@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from analysis.summary import PatternSummary
 from experiment.replay import Replay, ReplayInformation
 from experiment.run_analysis import PatternResult, analyse_runs, information_vs_travel
 from tests.experiment.conftest import QUICK_REPLAY, motor_run, wave_run_motors
@@ -53,7 +54,8 @@ def pattern_result(mi_bits: float, distance_m: float) -> PatternResult:
         for _ in range(3)
     )
     information = ReplayInformation(mi_bits, 0.0, 0.1, mi_bits, 0.01, 1.6, 24)
-    return PatternResult(None, replays, information, 0.0)  # type: ignore[arg-type]
+    in_run = PatternSummary("1-2-4", 3, 2, (), np.zeros((3, 3)), np.zeros(3), 0.0, None)
+    return PatternResult(None, replays, information, in_run)  # type: ignore[arg-type]
 
 
 def test_information_vs_travel_sees_a_monotone_relation():

@@ -92,16 +92,7 @@ def test_a_locked_viewer_cannot_start_a_session_until_it_is_unlocked(
         )
         assert state(service, session_id) == "created"
 
-        field = driver.find_element(
-            "xpath", "//*[text()='API token']/ancestor::*[.//input][1]//input"
-        )
-        field.send_keys(TOKEN)
-        driver.execute_script("arguments[0].click();", button(driver, "unlock"))
-        browser.wait_for(
-            lambda: driver.find_elements("xpath", "//*[contains(text(), 'Unlocked')]"),
-            WORK_TIMEOUT_S,
-            "the unlocked message",
-        )
+        browser.wait_for(lambda: unlock(driver), WORK_TIMEOUT_S, "the unlocked message")
         driver.execute_script("arguments[0].click();", button(driver, "start"))
         browser.wait_for(
             lambda: state(service, session_id) in ("running", "finished"),
@@ -110,6 +101,21 @@ def test_a_locked_viewer_cannot_start_a_session_until_it_is_unlocked(
         )
     finally:
         browser.close_chromium(driver)
+
+
+def unlock(driver: Any) -> bool:
+    """Type the token and press unlock; True once the panel says it is unlocked. A click that
+    reaches the server before the typed text (a busy machine) reads as a wrong token: the field
+    is cleared, so the next poll types it again."""
+    from selenium.webdriver.common.keys import Keys
+
+    if driver.find_elements("xpath", "//*[contains(text(), 'Unlocked')]"):
+        return True
+    field = driver.find_element("xpath", "//*[text()='API token']/ancestor::*[.//input][1]//input")
+    if not field.get_attribute("value"):
+        field.send_keys(TOKEN, Keys.TAB)  # the tab commits the text before the click
+        driver.execute_script("arguments[0].click();", button(driver, "unlock"))
+    return False
 
 
 def button(driver: Any, label: str) -> Any:
