@@ -13,7 +13,7 @@
 * `hardware.device_model`: `RigDevice`, the firmware and plant in Python on an injected clock
 * `hardware.plant`: `RigPhysics` and the pressure and sensor laws of the emulated plant
 * `hardware.emulator`: `EmulatedRig`, that device on a pseudo-terminal with fault injection
-  (``python -m hardware.emulator``)
+  (``python -m hardware.emulator``; its options, faults included: `hardware.emulator_cli`)
 * `hardware.cli`: ``rig check PORT`` (``python -m hardware.cli check PORT``)
 * `hardware.errors`: the typed errors
 * ``hardware/firmware/voxplore_rig``: the Arduino sketch
