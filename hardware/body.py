@@ -13,7 +13,10 @@ Spec sheet (default three chambers, ``n`` in general):
   the interval (the state at the end of the step, less sensor noise); every sample of the step is
   in ``info["sensor_samples"]``.
 * pacing: `step` blocks for `control_interval_s` of wall-clock time (real time), waking early only
-  for a fault; samples are assigned to the step by host receive time.
+  for a fault; samples are assigned to the step by host receive time. A step is stale (raises
+  `StaleSensorsError`) when the newest sample received by its end is older than the driver's
+  `stale_after_s`; a step in which no sample arrived (shorter than the link's delay just then)
+  but whose newest sample is fresh gets that one sample, received before it.
 * faults: a device reset, a link recovery, the watchdog vent, a sensor fault or an e-stop during a
   step raise a typed `RigError` (`StepInterruptedError`, `RigFaultError`, `EStopActiveError`,
   `StaleSensorsError`, `RigDisconnectedError`); the rig is vented by then, steps returned before
@@ -281,11 +284,11 @@ class RigBody:
                 self._raise_if_fatal(event)
                 marks.append(event)
         self._event_index = event_index
-        samples = [
-            s
-            for s in driver.samples_after(sample_index)
-            if s.host_time_s <= end_s and s.link_epoch == self._epoch
-        ]
+        samples = self._samples_from(sample_index, end_s)
+        if not samples and sample_index > 0:
+            # none came during the interval (shorter than the link's delay just then): the
+            # last one received before it stands for it, if it is fresh
+            samples = self._samples_from(sample_index - 1, end_s)[:1]
         stale_limit_s = driver.config.stale_after_s
         if not samples or end_s - samples[-1].host_time_s > stale_limit_s:
             self._fault = "the sensor stream stopped during the step"
@@ -294,6 +297,14 @@ class RigBody:
                 "the link (status()), then reset()"
             )
         return _Interval(start_s, end_s, samples, marks)
+
+    def _samples_from(self, index: int, end_s: float) -> list[ReceivedSample]:
+        """The samples of this link from `index` on, received by `end_s`."""
+        return [
+            s
+            for s in self.driver.samples_after(index)
+            if s.host_time_s <= end_s and s.link_epoch == self._epoch
+        ]
 
     def _raise_if_fatal(self, event: RigEvent) -> None:
         text = f"{event.code}: {event.message}"

@@ -70,6 +70,7 @@ class DeviceSnapshot:
     received: dict[str, int]
     events: tuple[tuple[float, Event], ...]  # (host monotonic time, event)
     last_valid_rx_s: float | None
+    vented_since_s: float | None  # since when every chamber vents; None while one does not
 
 
 class RigDevice:
@@ -103,7 +104,9 @@ class RigDevice:
         self.received: Counter[str] = Counter()
         self.events: list[tuple[float, Event]] = []
         self.stuck_pressure_adc: dict[int, int] = {}
+        self.vented_since_s: float | None = None
         self._power_off_state()
+        self._note_valves(self.time_s)
 
     # -- power -------------------------------------------------------------------------------
 
@@ -112,6 +115,7 @@ class RigDevice:
         self._integrate_to(now_s)
         self.powered = False
         self._power_off_state()
+        self._note_valves(now_s)
 
     def boot(self, now_s: float) -> list[DeviceMessage]:
         """Power on (or reset): vent first, then announce with a fresh boot id."""
@@ -121,6 +125,7 @@ class RigDevice:
         self.boot_id = int(self._rng.integers(1, 2**32))
         self._boot_time_s = now_s
         self._next_loop_s = now_s
+        self._note_valves(now_s)
         return self._emit([Event(EventCode.BOOT, 0)], now_s)
 
     def _power_off_state(self) -> None:
@@ -148,7 +153,9 @@ class RigDevice:
             return output
         self.received[message.TYPE] += 1
         self.last_valid_rx_s = now_s
-        return output + self._emit(self._handle(message, now_s), now_s)
+        output += self._emit(self._handle(message, now_s), now_s)
+        self._note_valves(now_s)
+        return output
 
     def reject_frame(self, now_s: float) -> list[DeviceMessage]:
         """Count an invalid line; it does not feed the watchdog."""
@@ -244,6 +251,7 @@ class RigDevice:
             self._integrate_to(self._next_loop_s)
             self._next_loop_s += FIRMWARE_LOOP_PERIOD_S
             output += self._emit(self._firmware_loop(self.time_s), self.time_s)
+            self._note_valves(self.time_s)
         self._integrate_to(now_s)
         return output
 
@@ -358,6 +366,14 @@ class RigDevice:
         self.actions = [Action.DEFLATE] * self.n_chambers
         self.deadline_s = None
 
+    def _note_valves(self, now_s: float) -> None:
+        """Keep `vented_since_s`: when every chamber last began to vent (checked after each
+        change of the valves, each at its time: a message's, a main loop's, a power change's)."""
+        if any(action is not Action.DEFLATE for action in self.actions):
+            self.vented_since_s = None
+        elif self.vented_since_s is None:
+            self.vented_since_s = now_s
+
     def _emit(self, messages: list[DeviceMessage], now_s: float) -> list[DeviceMessage]:
         self.events += [(now_s, m) for m in messages if isinstance(m, Event)]
         return messages
@@ -378,4 +394,5 @@ class RigDevice:
             received=dict(self.received),
             events=tuple(self.events),
             last_valid_rx_s=self.last_valid_rx_s,
+            vented_since_s=self.vented_since_s,
         )

@@ -177,7 +177,16 @@ class RigManager:
     # --- sessions ---------------------------------------------------------------------------
 
     def acquire(self, session_id: str) -> RigLease:
-        """Lease the rig to a session, or `WrongState` saying what to do first."""
+        """Lease the rig to a session, or `WrongState` saying what to do first.
+
+        Where the newest sample is stale it first waits (up to `stale_after_s`, outside the
+        rig's lock: an e-stop never waits) for the next one: on a busy host the samples come in
+        late, which is no dead link.
+        """
+        with self._lock:
+            driver = self._driver
+        if driver is not None and driver.status().sensors_stale:
+            driver.wait_for_sample(driver.sample_count, self.config.stale_after_s)
         with self._lock:
             driver = self._driver
             if self._session_id is not None and self._session_id != session_id:
