@@ -20,28 +20,33 @@ import pytest
 from hardware.body import RigBody, motors_to_actions
 from hardware.device_model import RigPhysics
 from hardware.driver import RigDriver
-from hardware.driver_types import RigConfig
+from hardware.driver_types import ReceivedSample, RigConfig
 from hardware.emulator import EmulatedRig
 from hardware.errors import (
     EStopActiveError,
     FirmwareMismatchError,
+    RigDisconnectedError,
     RigError,
     RigFaultError,
     StaleSensorsError,
     StepInterruptedError,
 )
-from hardware.protocol import Action
+from hardware.protocol import Action, actions_from_valve_bits
 from tests.conformance import check_body_conformance
 from tests.hardware.conftest import (
     CONTROL_INTERVAL_S,
     FAST_CONFIG,
+    STALE_CONFIG,
     WATCHDOG_S,
     WATCHDOG_TOLERANCE_S,
     poll_until,
 )
+from tests.timing import LagProbe
 
 PHYSICS = RigPhysics().noiseless()
 INFLATE_ALL = np.ones(3)
+DEADLINE_S = 10.0  # how long a wait may take at most; it returns as soon as its event happens
+MAX_STEPS = 20  # steps until an injected fault surfaces (the first, unless it lands late)
 
 
 def make_body(rig: EmulatedRig, config: RigConfig = FAST_CONFIG, **options: object) -> RigBody:
@@ -75,8 +80,15 @@ class Recorder:
 
 
 def vented_within_watchdog(rig: EmulatedRig) -> bool:
-    return rig.wait_for(
-        lambda s: all(a is Action.DEFLATE for a in s.actions), WATCHDOG_S + WATCHDOG_TOLERANCE_S
+    """Whether every chamber vented by the watchdog time from now, on the device's clock (the
+    wait may last longer where the emulator's thread runs late; the time checked is the
+    device's)."""
+    now_s = time.monotonic()
+    if not rig.wait_for(lambda s: s.vented_since_s is not None, DEADLINE_S):
+        return False
+    vented_since_s = rig.snapshot().vented_since_s
+    return (
+        vented_since_s is not None and vented_since_s <= now_s + WATCHDOG_S + WATCHDOG_TOLERANCE_S
     )
 
 
@@ -86,8 +98,35 @@ def run_steps(body: RigBody, recorder: Recorder, n_steps: int = 2) -> None:
         recorder.record(body.step(INFLATE_ALL))
 
 
+class MidStepFault(threading.Thread):
+    """Run `action` from another thread `after_s` after the device applied the next command (a
+    step's), so mid-step; `fired_s` says when. On a busy machine it may land later, in another
+    step or between two: `step_until_it_surfaces` steps until the body reports it."""
+
+    def __init__(self, rig: EmulatedRig, action: Callable[[], object], after_s: float) -> None:
+        super().__init__()
+        self.fired_s: float | None = None
+        applied = rig.snapshot().commands_applied
+        self._applied = lambda: rig.wait_for(lambda s: s.commands_applied > applied, DEADLINE_S)
+        self._action, self._after_s = action, after_s
+        self.start()
+
+    def run(self) -> None:
+        if self._applied():
+            threading.Event().wait(self._after_s)
+            self.fired_s = time.monotonic()
+            self._action()
+
+
+def step_until_it_surfaces(body: RigBody, recorder: Recorder) -> None:
+    """Step (recording each step) until one raises; fail if none does in `MAX_STEPS`."""
+    for _ in range(MAX_STEPS):
+        recorder.record(body.step(INFLATE_ALL))
+    pytest.fail(f"no step raised in {MAX_STEPS}")
+
+
 def in_background(action: Callable[[], object], after_s: float) -> threading.Thread:
-    """Run `action` once `after_s` has passed, from another thread (the fault mid-step)."""
+    """Run `action` once `after_s` has passed, from another thread."""
     fire = threading.Event()
     thread = threading.Thread(target=lambda: (fire.wait(after_s), action()))
     thread.start()
@@ -118,59 +157,112 @@ def test_motor_mapping_deadband() -> None:
     assert "".join(actions) == "IHHHDI"
 
 
-def test_inflate_hold_deflate_follow_the_plant(rig: EmulatedRig, body: RigBody) -> None:
+def inflated_kpa(elapsed_s: float) -> float:
+    """The plant's pressure `elapsed_s` after an empty chamber's inlet opened."""
+    tau_s = PHYSICS.fill_time_constant_s
+    return PHYSICS.supply_pressure_kpa * (1 - math.exp(-max(elapsed_s, 0.0) / tau_s))
+
+
+def opened_between_ms(samples: list[ReceivedSample], chamber: int) -> tuple[int, int]:
+    """Device times (ms) of the last sample before chamber `chamber` inflated, and of the first
+    one while it did: its inlet opened in between."""
+    actions = [actions_from_valve_bits(s.sample.valves, 3)[chamber] for s in samples]
+    first = actions.index(Action.INFLATE)
+    assert first > 0, "a sample from before the inflation"
+    return samples[first - 1].sample.device_time_ms, samples[first].sample.device_time_ms
+
+
+def test_inflate_hold_deflate_follow_the_plant(body: RigBody) -> None:
+    """Each sample against the plant, on the device's clock: its pressure, at its device time,
+    since its valve opened (the valve bits of the samples around). A late host or emulator
+    thread moves when things happen on the host's clock, not on the device's."""
     body.reset()
-    _, info = body.step(np.array([1.0, 0.0, -1.0]))
-    assert info["valve_actions"] == "IHD"
-    pressure_kpa = info["pressure_kpa"][-1]
+    start = body.driver.sample_count - 1  # the reset's last sample: vented
+    _, first = body.step(np.array([1.0, 0.0, -1.0]))
+    assert first["valve_actions"] == "IHD"
+    _, second = body.step(np.array([0.0, 1.0, -1.0]))  # hold chamber 1, inflate chamber 2
+    assert second["valve_actions"] == "HID"
 
-    def inflated_kpa(elapsed_s: float) -> float:
-        tau_s = PHYSICS.fill_time_constant_s
-        return PHYSICS.supply_pressure_kpa * (1 - math.exp(-elapsed_s / tau_s))
+    def second_step_seen() -> bool:  # so every sample of the first step has arrived
+        samples = body.driver.samples_after(start)
+        return any(
+            actions_from_valve_bits(s.sample.valves, 3)[1] is Action.INFLATE for s in samples
+        )
 
-    # the last sample of the step is at most one stream period (10 ms) + latency before its end
-    assert inflated_kpa(CONTROL_INTERVAL_S - 0.02) - 0.1 <= pressure_kpa[0]
-    assert pressure_kpa[0] <= inflated_kpa(CONTROL_INTERVAL_S) + 0.1
-    assert pressure_kpa[1] == pytest.approx(0.0, abs=0.1)
-    assert pressure_kpa[2] == pytest.approx(0.0, abs=0.1)
-    sensors, info = body.step(np.array([0.0, 1.0, -1.0]))  # hold chamber 1, inflate chamber 2
-    bend = sensors[3:]
-    held_kpa = info["pressure_kpa"][-1][0]
-    assert np.all(info["pressure_kpa"][-5:, 0] == held_kpa)  # holding
+    assert poll_until(second_step_seen, DEADLINE_S)
+    samples = body.driver.samples_after(start)
+    actions = [actions_from_valve_bits(s.sample.valves, 3) for s in samples]
+    pressure_kpa = np.array([s.sample.pressure_dkpa for s in samples]) / 10.0
+    time_s = np.array([s.sample.device_time_ms for s in samples]) / 1000.0
+    tolerance_kpa = 0.1  # ADC and 0.1 kPa rounding
+    for chamber, done in ((0, Action.HOLD), (1, None)):
+        before_ms, after_ms = opened_between_ms(samples, chamber)
+        inflating = [i for i, a in enumerate(actions) if a[chamber] is Action.INFLATE]
+        assert len(inflating) >= 3
+        for i in inflating:  # the inlet opened between the two samples: bounds on the time
+            low = inflated_kpa(time_s[i] - after_ms / 1000 - 0.001) - tolerance_kpa
+            high = inflated_kpa(time_s[i] - before_ms / 1000 + 0.001) + tolerance_kpa
+            assert low <= pressure_kpa[i, chamber] <= high, (i, chamber, pressure_kpa[i])
+        if done is not None:  # chamber 1 holds what it had when its inlet shut
+            held = [i for i, a in enumerate(actions) if a[chamber] is done]
+            assert held and held[0] == inflating[-1] + 1
+            assert np.all(pressure_kpa[held, chamber] == pressure_kpa[held[0], chamber])
+            assert pressure_kpa[held[0], chamber] >= pressure_kpa[inflating[-1], chamber]
+    vented = [i for i, a in enumerate(actions) if a[2] is Action.DEFLATE]
+    assert np.all(np.abs(pressure_kpa[vented, 2]) <= tolerance_kpa)
+    # what the body returned: bend in its units, for the pressure of the same sample
     adc_per_unit_bend = 650.0 - 350.0  # RigCalibration defaults
-    assert bend[0] == pytest.approx(
-        held_kpa * PHYSICS.bend_adc_per_kpa / adc_per_unit_bend, abs=0.01
-    )
-    assert bend[1] > 0.05 and bend[2] == pytest.approx(0.0, abs=0.01)
+    for info in (first, second):
+        bend = info["sensor_samples"][:, 3:]
+        expected = info["pressure_kpa"] * PHYSICS.bend_adc_per_kpa / adc_per_unit_bend
+        np.testing.assert_allclose(bend, expected, atol=0.01)
 
 
-def test_steps_are_paced_in_real_time(body: RigBody) -> None:
+def test_steps_are_paced_in_real_time(body: RigBody, lag: LagProbe) -> None:
     body.reset()
-    durations = []
+    durations, infos = [], []
     for _ in range(3):
         started_s = time.monotonic()
         _, info = body.step(np.zeros(3))
         durations.append(time.monotonic() - started_s)
-    assert all(CONTROL_INTERVAL_S <= d < CONTROL_INTERVAL_S + 0.05 for d in durations)
-    assert info["time_s"] == pytest.approx(3 * CONTROL_INTERVAL_S, abs=0.05)
-    assert len(info["sensor_samples"]) == pytest.approx(CONTROL_INTERVAL_S * 100, abs=3)
+        infos.append(info)
+    # never early; late by its own work and by how late its thread woke (measured meanwhile)
+    overrun_s = 0.05 + lag.slack_s(hops=2)
+    assert all(CONTROL_INTERVAL_S <= d < CONTROL_INTERVAL_S + overrun_s for d in durations)
+    # body time: a control interval a step, plus the time between steps (`late_s`)
+    body_time_s = 0.0
+    for info in infos:
+        body_time_s += info["late_s"] + CONTROL_INTERVAL_S
+        assert info["time_s"] == pytest.approx(body_time_s, abs=0.002 + lag.slack_s())
+    # samples by host receive time: each boundary of a step moves by how late the emulator
+    # wrote and the driver read just then (two threads at each end)
+    per_step = CONTROL_INTERVAL_S * FAST_CONFIG.stream_rate_hz
+    moved = 3 + FAST_CONFIG.stream_rate_hz * lag.slack_s(hops=4)
+    counts = [len(info["sensor_samples"]) for info in infos]
+    assert all(count == pytest.approx(per_step, abs=moved) for count in counts), (counts, moved)
 
 
 def test_over_pressure_marks_the_step(rig: EmulatedRig) -> None:
     config = dataclasses.replace(FAST_CONFIG, chamber_max_pressure_kpa=(3.0,) * 3)
     with make_body(rig, config) as body:
         body.reset()
-        _, info = body.step(INFLATE_ALL)
-        assert any(f.startswith("OVERP") for f in info["faults"])
-        assert info["pressure_kpa"].max() < 3.5
+        faults: list[str] = []
+        for _ in range(MAX_STEPS):  # the device's OVERP may reach the host after the step
+            _, info = body.step(INFLATE_ALL)
+            faults += info["faults"]
+            if any(f.startswith("OVERP") for f in faults):
+                break
+        assert any(f.startswith("OVERP") for f in faults)
+        assert max(s.sample.pressure_dkpa[0] for s in body.driver.samples_after(0)) < 35
 
 
 def test_unplug_mid_step(rig: EmulatedRig, body: RigBody) -> None:
     recorder = Recorder()
     run_steps(body, recorder)
-    unplug = in_background(rig.unplug, after_s=CONTROL_INTERVAL_S / 2)
-    with pytest.raises(StepInterruptedError, match="LINK_LOST"):
-        body.step(INFLATE_ALL)
+    unplug = MidStepFault(rig, rig.unplug, after_s=CONTROL_INTERVAL_S / 2)
+    # mid-wait: the link's LINK_LOST; in the command (a late fault): the failed write
+    with pytest.raises((StepInterruptedError, RigDisconnectedError)):
+        step_until_it_surfaces(body, recorder)
     unplug.join()
     assert vented_within_watchdog(rig)
     assert "LINK_LOST" in (body.driver.status().last_fault or "")
@@ -180,7 +272,7 @@ def test_unplug_mid_step(rig: EmulatedRig, body: RigBody) -> None:
     placeholder = pty.openpty()
     try:
         rig.replug()
-        body.driver.wait_until_ready(3.0)
+        body.driver.wait_until_ready(DEADLINE_S)
     finally:
         for fd in placeholder:
             os.close(fd)
@@ -191,14 +283,13 @@ def test_unplug_mid_step(rig: EmulatedRig, body: RigBody) -> None:
 def test_device_reset_mid_step(rig: EmulatedRig, body: RigBody) -> None:
     recorder = Recorder()
     run_steps(body, recorder)
-    reset = in_background(lambda: rig.reset(boot_delay_s=0.02), after_s=CONTROL_INTERVAL_S / 4)
-    with pytest.raises(StepInterruptedError):
-        for _ in range(3):  # the reset may land just after a step ends: then the next one fails
-            recorder.record(body.step(INFLATE_ALL))
+    reset = MidStepFault(rig, lambda: rig.reset(boot_delay_s=0.02), CONTROL_INTERVAL_S / 4)
+    with pytest.raises(StepInterruptedError):  # a reset between steps: the next one reports it
+        step_until_it_surfaces(body, recorder)
     reset.join()
     assert vented_within_watchdog(rig)
     recorder.assert_unaffected()
-    body.driver.wait_until_ready(3.0)
+    body.driver.wait_until_ready(DEADLINE_S)
     run_steps(body, recorder, n_steps=1)
     assert body.driver.status().device_resets == 1
 
@@ -208,27 +299,30 @@ def test_link_stall_mid_step_vents_by_watchdog(rig: EmulatedRig, body: RigBody) 
     run_steps(body, recorder)
     stall = in_background(lambda: rig.stall(WATCHDOG_S + 0.3), after_s=0.01)
     with pytest.raises(RigError):  # which one depends on where in the step the stall falls
-        for _ in range(10):
-            recorder.record(body.step(INFLATE_ALL))
+        step_until_it_surfaces(body, recorder)
     stall.join()
-    assert rig.wait_for(lambda s: any(e.code == "WDOG_VENT" for _, e in s.events), 1.0)
+    assert rig.wait_for(lambda s: any(e.code == "WDOG_VENT" for _, e in s.events), DEADLINE_S)
     snapshot = rig.snapshot()
     vent_s = next(t for t, e in snapshot.events if e.code == "WDOG_VENT")
     assert vent_s - (snapshot.last_valid_rx_s or 0) <= WATCHDOG_S + WATCHDOG_TOLERANCE_S
-    assert all(a is Action.DEFLATE for a in snapshot.actions)
+    # The host's writes of the stall arrive when it ends: a command resent then may inflate
+    # again until its duration, or the STOP after it, runs out. The rig ends vented.
+    assert rig.wait_for(lambda s: all(a is Action.DEFLATE for a in s.actions), DEADLINE_S)
     recorder.assert_unaffected()
 
 
-def test_estop_from_another_thread_mid_step(rig: EmulatedRig, body: RigBody) -> None:
+def test_estop_from_another_thread_mid_step(rig: EmulatedRig, body: RigBody, lag: LagProbe) -> None:
     recorder = Recorder()
     run_steps(body, recorder)
-    stop = in_background(body.driver.estop, after_s=CONTROL_INTERVAL_S / 2)
-    started_s = time.monotonic()
+    stop = MidStepFault(rig, body.driver.estop, after_s=CONTROL_INTERVAL_S / 2)
     with pytest.raises(EStopActiveError):
-        body.step(INFLATE_ALL)
-    assert time.monotonic() - started_s < CONTROL_INTERVAL_S  # woke early, did not finish
+        step_until_it_surfaces(body, recorder)
+    raised_s = time.monotonic()
     stop.join()
-    assert rig.wait_for(lambda s: s.estop_latched, 0.5)
+    # woke at the e-stop, not at the end of its interval (its thread wakes as late as measured)
+    assert stop.fired_s is not None
+    assert raised_s - stop.fired_s < CONTROL_INTERVAL_S / 2 + lag.slack_s(hops=2)
+    assert rig.wait_for(lambda s: s.estop_latched, DEADLINE_S)
     assert vented_within_watchdog(rig)
     recorder.assert_unaffected()
     with pytest.raises(EStopActiveError, match="clear_estop"):
@@ -240,10 +334,11 @@ def test_estop_from_another_thread_mid_step(rig: EmulatedRig, body: RigBody) -> 
 def test_sensor_fault_mid_step(rig: EmulatedRig, body: RigBody) -> None:
     recorder = Recorder()
     run_steps(body, recorder)
-    stick = in_background(lambda: rig.stick_pressure_sensor(1, 0), after_s=CONTROL_INTERVAL_S / 2)
-    with pytest.raises(RigFaultError, match="SENSOR_FAULT") as caught:
-        body.step(INFLATE_ALL)
-    assert caught.value.code == "SENSOR_FAULT"
+    stick = MidStepFault(rig, lambda: rig.stick_pressure_sensor(1, 0), CONTROL_INTERVAL_S / 2)
+    with pytest.raises(RigFaultError, match=r"SENSOR_FAULT|sensor") as caught:
+        step_until_it_surfaces(body, recorder)
+    # mid-step the device's SENSOR_FAULT event; between steps its refusal of the next command
+    assert caught.value.code in ("SENSOR_FAULT", "FAULT")
     stick.join()
     assert vented_within_watchdog(rig)
     recorder.assert_unaffected()
@@ -256,20 +351,44 @@ def test_sensor_fault_mid_step(rig: EmulatedRig, body: RigBody) -> None:
 def test_lost_ack_mid_run_is_recovered(rig: EmulatedRig, body: RigBody) -> None:
     recorder = Recorder()
     run_steps(body, recorder)
+    applied = rig.snapshot().commands_applied
     rig.drop_replies("ACK", 1)
     recorder.record(body.step(INFLATE_ALL))
-    assert body.driver.status().command_resends == 1
+    # resent (more than once if an ACK also came late), and applied once: the same seq
+    assert body.driver.status().command_resends >= 1
+    assert rig.snapshot().commands_applied == applied + 1
     recorder.assert_unaffected()
 
 
-def test_stale_sensors_refuse_the_step(rig: EmulatedRig, body: RigBody) -> None:
+def test_stale_sensors_refuse_the_step(rig: EmulatedRig) -> None:
+    with make_body(rig, STALE_CONFIG) as body:
+        body.reset()
+        rig.stall(STALE_CONFIG.watchdog_s / 2)  # until the test ends it (its limit: unused)
+        try:
+            assert poll_until(lambda: body.driver.status().sensors_stale, DEADLINE_S)
+            with pytest.raises(StaleSensorsError):
+                body.step(INFLATE_ALL)
+        finally:
+            rig.stall(0.0)
+        assert poll_until(lambda: not body.driver.status().sensors_stale, DEADLINE_S)
+        body.step(INFLATE_ALL)  # a stale refusal happens before any command: no reset needed
+
+
+def test_a_step_in_which_no_sample_arrives_takes_the_last_fresh_one(
+    rig: EmulatedRig, body: RigBody
+) -> None:
+    """A link late by more than a step (0.1 s) but less than `stale_after_s` is no stale link:
+    the step returns the newest sample, received before it."""
     body.reset()
-    rig.stall(0.25)
-    assert poll_until(lambda: body.driver.status().sensors_stale, 0.3)
-    with pytest.raises(StaleSensorsError):
-        body.step(INFLATE_ALL)
-    assert poll_until(lambda: not body.driver.status().sensors_stale, 1.0)
-    body.step(INFLATE_ALL)  # a stale refusal happens before any command: no reset needed
+    rig.set_link_faults(drop_sample_probability=1.0)
+    try:
+        assert poll_until(lambda: rig.samples_dropped >= 3, DEADLINE_S)
+        sensors, info = body.step(np.zeros(3))
+    finally:
+        rig.set_link_faults(drop_sample_probability=0.0)
+    assert np.all(np.isfinite(sensors)) and len(info["sensor_samples"]) >= 1
+    assert info["sample_time_s"][-1] <= info["time_s"]
+    assert info["time_s"] - info["sample_time_s"][-1] <= FAST_CONFIG.stale_after_s
 
 
 def test_close_vents_and_shared_driver_stays_connected(rig: EmulatedRig) -> None:

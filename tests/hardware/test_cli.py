@@ -6,6 +6,7 @@ import io
 import signal
 import subprocess
 import sys
+import time
 
 from hardware.cli import rig_check
 from hardware.emulator import EmulatedRig
@@ -31,6 +32,7 @@ def test_rig_check_reports_wrong_firmware() -> None:
 
 
 def test_command_line_emulator_and_check() -> None:
+    started_s = time.monotonic()
     emulator = subprocess.Popen(
         [sys.executable, "-m", "hardware.emulator", "--seed", "2"],
         cwd=REPO_ROOT,
@@ -42,16 +44,18 @@ def test_command_line_emulator_and_check() -> None:
         assert emulator.stdout is not None
         port = emulator.stdout.readline().strip()
         assert port.startswith("/dev/")
+        # each process gets the time a start takes on this machine now (it is slow when busy)
+        startup_s = time.monotonic() - started_s
         check = subprocess.run(
             [sys.executable, "-m", "hardware.cli", "check", port, "--seconds", "0.5"],
             cwd=REPO_ROOT,
             capture_output=True,
             text=True,
-            timeout=30,
+            timeout=max(30.0, 4 * startup_s),
         )
         assert check.returncode == 0, check.stdout + check.stderr
         assert "connected to voxplore-rig" in check.stdout
     finally:
         emulator.send_signal(signal.SIGTERM)
-        emulator.wait(timeout=10)
+        emulator.wait(timeout=max(10.0, 2 * (time.monotonic() - started_s)))
     assert emulator.returncode == 0

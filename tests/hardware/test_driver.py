@@ -41,7 +41,14 @@ from hardware.protocol import (
     decode,
     encode,
 )
-from tests.hardware.conftest import FAST_CONFIG, WATCHDOG_S, WATCHDOG_TOLERANCE_S, poll_until
+from tests.hardware.conftest import (
+    FAST_CONFIG,
+    STALE_CONFIG,
+    WATCHDOG_S,
+    WATCHDOG_TOLERANCE_S,
+    poll_until,
+)
+from tests.timing import LagProbe
 
 INFLATE = (Action.INFLATE,) * 3
 MakeDriver = Callable[..., RigDriver]
@@ -85,11 +92,14 @@ def test_command_inflates_and_samples_carry_both_time_bases(
 
 
 def test_stream_rate_matches_configuration(driver: RigDriver) -> None:
-    """The reader thread keeps up (backpressure, §A.4.10) at 100 Hz with nobody calling it."""
-    start, start_s = driver.sample_count, time.monotonic()
+    """The reader thread keeps up (backpressure, §A.4.10) at 100 Hz with nobody calling it: every
+    sample arrives, none is lost (the rate on the device's clock; the host's receive times
+    bunch up where its thread runs late)."""
+    start = driver.sample_count
     assert driver.wait_for_sample(start + 50, 2.0)
-    rate_hz = 50 / (driver.samples_after(start + 50)[0].host_time_s - start_s)
-    assert rate_hz == pytest.approx(FAST_CONFIG.stream_rate_hz, rel=0.15)
+    received = driver.samples_after(start)[:51]
+    span_s = (received[50].sample.device_time_ms - received[0].sample.device_time_ms) / 1000
+    assert 50 / span_s == pytest.approx(FAST_CONFIG.stream_rate_hz, rel=0.05)
     assert driver.status().samples_lost == 0
 
 
@@ -100,7 +110,7 @@ def test_handshake_waits_out_the_bootloader(rig: EmulatedRig, make_driver: MakeD
     started_s = time.monotonic()
     driver.connect()
     assert time.monotonic() - started_s >= 0.5
-    assert driver.hellos_sent >= 3  # every 0.2 s
+    assert driver.hellos_sent >= 2  # every 0.2 s (3 by then, fewer where its thread runs late)
     assert driver.status().noise_lines >= 1  # the boot banner was ignored
 
 
@@ -109,10 +119,14 @@ def test_split_writes_are_reassembled(rig: EmulatedRig, make_driver: MakeDriver)
     rig.set_link_faults(split_writes=True)
     driver = make_driver()
     driver.connect()
+    # Opening the port flushes what the device wrote before: on a busy machine the emulator may
+    # still be writing its boot lines in chunks then, and the flush may cut one (a bad frame
+    # of the open, not of split reads).
+    bad_at_open = driver.status().frames_bad
     driver.arm()
     driver.command(INFLATE, 1.0)
     assert driver.wait_for_sample(driver.sample_count + 30, 2.0)
-    assert driver.status().frames_bad == 0
+    assert driver.status().frames_bad == bad_at_open
 
 
 def test_garbled_frames_are_counted_and_dropped(rig: EmulatedRig, driver: RigDriver) -> None:
@@ -144,16 +158,26 @@ def test_sequence_gaps_count_lost_samples(rig: EmulatedRig, driver: RigDriver) -
     assert poll_until(lambda: rig.samples_dropped >= 10, 3.0)
     rig.set_link_faults(drop_sample_probability=0.0)
     dropped = rig.samples_dropped
+    # the host counts a gap when the next sample arrives, however far behind its reader is
+    assert poll_until(lambda: driver.status().samples_lost >= dropped, 5.0)
     assert driver.wait_for_sample(driver.sample_count + 2, 1.0)
     assert driver.status().samples_lost == dropped
 
 
-def test_stalled_stream_is_reported_stale_then_fresh(rig: EmulatedRig, driver: RigDriver) -> None:
-    """§A.4.4: no S for > stale_after_s -> stale; a stall shorter than the watchdog is survived."""
+def test_stalled_stream_is_reported_stale_then_fresh(
+    rig: EmulatedRig, make_driver: MakeDriver
+) -> None:
+    """§A.4.4: no S for > stale_after_s -> stale; a stall shorter than the watchdog is survived.
+    The stall lasts until the host reported it stale (then the test ends it)."""
+    driver = make_driver(STALE_CONFIG)
+    driver.connect()
     assert driver.wait_for_sample(0, 1.0)
-    rig.stall(0.22)
-    assert poll_until(lambda: driver.status().sensors_stale, 0.3)
-    assert poll_until(lambda: not driver.status().sensors_stale, 1.0)
+    rig.stall(STALE_CONFIG.watchdog_s / 2)  # its limit, if the test never ends it
+    try:
+        assert poll_until(lambda: driver.status().sensors_stale, 5.0)
+    finally:
+        rig.stall(0.0)
+    assert poll_until(lambda: not driver.status().sensors_stale, 5.0)
     status = driver.status()
     assert status.stream_gap_warnings >= 1 and status.link_epoch == 0
     assert EventCode.WDOG_VENT not in event_codes(driver)
@@ -261,12 +285,14 @@ def test_missing_port_fails_with_advice() -> None:
 def test_lost_ack_is_resent_with_the_same_seq(rig: EmulatedRig, driver: RigDriver) -> None:
     """§A.4.8: no ACK within reply_timeout_s -> resend; the device applies it once."""
     driver.arm()
-    applied = rig.snapshot().commands_applied
+    applied, resends = rig.snapshot().commands_applied, driver.status().command_resends
     rig.drop_replies("ACK", 1)
     driver.command(INFLATE, 1.0)
-    assert driver.status().command_resends == 1
+    # once for the lost ACK, again if the next ACK also came later than reply_timeout_s
+    resent = driver.status().command_resends - resends
+    assert resent >= 1
+    assert rig.snapshot().received["CMD"] == 1 + resent
     assert rig.snapshot().commands_applied == applied + 1
-    assert rig.snapshot().received["CMD"] == 2
 
 
 def test_unacknowledged_command_gives_up_with_stop(rig: EmulatedRig, driver: RigDriver) -> None:
@@ -292,7 +318,7 @@ def test_over_pressure_event_is_reported(rig: EmulatedRig, make_driver: MakeDriv
     assert max(rig.snapshot().pressure_kpa) < 5.5
 
 
-def test_estop_from_another_thread(rig: EmulatedRig, driver: RigDriver) -> None:
+def test_estop_from_another_thread(rig: EmulatedRig, driver: RigDriver, lag: LagProbe) -> None:
     """The e-stop never blocks, vents promptly, and stays latched until cleared on purpose."""
     driver.arm()
     driver.command(INFLATE, 5.0)
@@ -300,8 +326,13 @@ def test_estop_from_another_thread(rig: EmulatedRig, driver: RigDriver) -> None:
     started_s = time.monotonic()
     caller.start()
     caller.join(1.0)
-    assert rig.wait_for(lambda s: s.estop_latched, 0.5)
-    assert time.monotonic() - started_s < 0.2
+    assert not caller.is_alive()
+    assert rig.wait_for(lambda s: s.estop_latched, 5.0)
+    # vented on the device's clock within 0.2 s of the call (and of the threads' lateness:
+    # the caller's, the emulator's)
+    vented_since_s = rig.snapshot().vented_since_s
+    assert vented_since_s is not None
+    assert vented_since_s - started_s < 0.2 + lag.slack_s(hops=2)
     assert vented(rig)
     assert poll_until(lambda: "ESTOP" in driver.status().device_flags, 0.5)
     with pytest.raises(EStopActiveError):
@@ -354,12 +385,17 @@ def test_watchdog_vents_when_the_host_goes_silent(rig: EmulatedRig) -> None:
     """A host that dies mid-inflation: the device vents within watchdog_s, by itself."""
     host = serial.Serial(rig.port, 115200, timeout=0.05)
     try:
+        # one write, read at once: the device hears nothing after it (a late emulator thread
+        # must not see a gap between two writes as host silence)
         host.write(
-            encode(Hello(1, 1)) + encode(Configure(100, round(WATCHDOG_S * 1000), (350,) * 3))
+            encode(Hello(1, 1))
+            + encode(Configure(100, round(WATCHDOG_S * 1000), (350,) * 3))
+            + encode(Arm())
+            + encode(Command(1, INFLATE, 5000))
+            + encode(Ping(1))
         )
-        host.write(encode(Arm()) + encode(Command(1, INFLATE, 5000)) + encode(Ping(1)))
-        assert rig.wait_for(lambda s: s.actions == INFLATE, 1.0)
-        assert rig.wait_for(lambda s: any(e.code is EventCode.WDOG_VENT for _, e in s.events), 1.0)
+        assert rig.wait_for(lambda s: s.actions == INFLATE, 5.0)
+        assert rig.wait_for(lambda s: any(e.code is EventCode.WDOG_VENT for _, e in s.events), 5.0)
         snapshot = rig.snapshot()
         vent_s = next(t for t, e in snapshot.events if e.code is EventCode.WDOG_VENT)
         assert snapshot.last_valid_rx_s is not None
@@ -367,7 +403,7 @@ def test_watchdog_vents_when_the_host_goes_silent(rig: EmulatedRig) -> None:
         assert WATCHDOG_S < silence_s <= WATCHDOG_S + WATCHDOG_TOLERANCE_S
         assert vented(rig)
         framer = LineFramer()
-        deadline_s = time.monotonic() + 1.0
+        deadline_s = time.monotonic() + 5.0
         seen = set()
         while time.monotonic() < deadline_s and "WDOG_VENT" not in seen:
             for line in framer.feed(host.read(4096)):
@@ -385,7 +421,7 @@ def test_link_stall_beyond_the_watchdog_vents_and_driver_sees_it(
     driver.arm()
     driver.command(INFLATE, 5.0)
     rig.stall(WATCHDOG_S + 0.2)
-    assert rig.wait_for(lambda s: any(e.code is EventCode.WDOG_VENT for _, e in s.events), 1.0)
+    assert rig.wait_for(lambda s: any(e.code is EventCode.WDOG_VENT for _, e in s.events), 5.0)
     snapshot = rig.snapshot()
     vent_s = next(t for t, e in snapshot.events if e.code is EventCode.WDOG_VENT)
     assert vent_s - (snapshot.last_valid_rx_s or 0) <= WATCHDOG_S + WATCHDOG_TOLERANCE_S

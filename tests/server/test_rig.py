@@ -12,6 +12,7 @@ import itertools
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -30,7 +31,7 @@ from tests.server.conftest import all_steps, wait_state, wait_until
 RIG_SETTINGS = {"rig_settle_s": 0.1, "rig_command_margin_s": 0.2}
 RIG_SESSION = {"steps": 20, "control_interval_s": 0.1}
 TOKEN = {"Authorization": "Bearer s3cret"}
-DEADLINE_S = 5.0
+DEADLINE_S = 30.0  # the longest a wait may take; each returns as soon as its condition holds
 
 
 @pytest.fixture
@@ -202,6 +203,22 @@ def test_shutdown_vents_and_disconnects_the_rig_and_rig_sessions_do_not_resume(
     assert refused.status_code == 409 and "cannot continue after a restart" in refused.text
 
 
+def test_a_rig_session_starts_on_a_link_late_for_a_moment(rig_client: TestClient, rig: EmulatedRig):
+    """Samples late past `stale_after_s` (a busy host, a slow cable) refuse no start as long
+    as the next one comes within that time again."""
+    rig.set_link_faults(drop_sample_probability=1.0)
+    resume = threading.Timer(0.1, lambda: rig.set_link_faults(drop_sample_probability=0.0))
+    try:
+        rig_status_when(rig_client, lambda s: s["sensors_stale"])
+        session = create_rig_session(rig_client, controller="sine", parameters={"steps": 3})
+        resume.start()
+        assert start(rig_client, session["id"])["state"] == "running"
+    finally:
+        resume.cancel()
+        rig.set_link_faults(drop_sample_probability=0.0)
+    assert wait_state(rig_client, session["id"], "finished", "failed")["state"] == "finished"
+
+
 def test_a_rig_session_needs_a_connected_rig(client: TestClient):
     session = create_rig_session(client)
     refused = client.post(f"/sessions/{session['id']}/start")
@@ -273,6 +290,7 @@ def test_rig_check_command(rig: EmulatedRig, capsys: pytest.CaptureFixture[str])
 
 
 def test_rig_emulator_command_prints_its_port_until_interrupted():
+    started_s = time.monotonic()
     emulator = subprocess.Popen(
         [sys.executable, "-m", "server.cli", "rig", "emulator", "--seed", "1"],
         cwd=REPO_ROOT,
@@ -284,10 +302,12 @@ def test_rig_emulator_command_prints_its_port_until_interrupted():
         assert emulator.stdout is not None
         port = emulator.stdout.readline().strip()
         assert port.startswith("/dev/")
+        startup_s = time.monotonic() - started_s
         out = io.StringIO()
         assert rig_check(port, 0.2, out=out) == 0, out.getvalue()
         emulator.send_signal(signal.SIGINT)  # Ctrl-C
-        _, errors = emulator.communicate(timeout=DEADLINE_S)
+        # stopping takes a fraction of starting: give it the start's time on this machine now
+        _, errors = emulator.communicate(timeout=max(DEADLINE_S, 2 * startup_s))
         assert emulator.returncode == 0 and "emulated rig stopped" in errors, errors
     finally:
         if emulator.poll() is None:
