@@ -55,10 +55,13 @@ EXPLORE_OPTIONS: tuple[tuple[str, str, type, str], ...] = (
     ("--damping", "damping", float, "TiPI cubic pull of C to 1.2·I"),
     ("--noise", "noise", float, "sensor noise strength (controller units)"),
     ("--noise-tau", "noise_tau", float, "noise colour, (0, 1], 1 = white"),
-    ("--acceleration-scale", "acceleration_scale_g", float, "g per controller unit"),
-    ("--strain-scale", "strain_scale", float, "strain per controller unit"),
-    ("--initial-feedback", "initial_feedback", float, "initial gain strain -> own cell"),
-    ("--initial-rotation", "initial_rotation", float, "initial ring gain strain -> next cell"),
+    ("--sensor-scaling", "sensor_scaling", str, "calibrated (unit rms) or fixed"),
+    ("--calibration-steps", "calibration_steps", int, "random-command steps of the calibration"),
+    ("--acceleration-scale", "acceleration_scale_g", float, "fixed scaling: g per controller unit"),
+    ("--strain-scale", "strain_scale", float, "fixed scaling: strain per controller unit"),
+    ("--start", "start", str, "initial C: neutral (TiPI's identity) or seeded_wave (a control)"),
+    ("--initial-feedback", "initial_feedback", float, "gain of the initial C's diagonal"),
+    ("--initial-rotation", "initial_rotation", float, "seeded_wave start: ring gain"),
 )
 ALIASES = {"--eps-c": ("--epsC",), "--eps-a": ("--epsA",)}
 ROBOT_HELP = "a built-in robot (inchworm, legged, non-bio-inspired) or a VoxCAD .vxa/.vxc file"

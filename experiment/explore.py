@@ -101,6 +101,7 @@ def run_exploration(settings: ExploreSettings, progress: Progress | None = None)
         exploration.body.close()
     params = settings.as_dict() | {
         "controller": "tipi",
+        "sensor_scale": exploration.sensor_scale.tolist(),
         "wall_time_s": time.perf_counter() - started,
     }
     stat_names = sorted(records[0].stats)

@@ -127,7 +127,11 @@ def make_controller(
     """A fresh controller of `kind` and its updater."""
     if kind == "tipi":
         initial = initial_controller_matrix(
-            n_sensors, n_motors, parameters.initial_feedback, parameters.initial_rotation
+            n_sensors,
+            n_motors,
+            parameters.initial_feedback,
+            parameters.initial_rotation,
+            parameters.start,
         )
         tipi = TipiController(
             n_sensors, n_motors, tipi_params(TipiParams(), parameters), initial_C=initial

@@ -6,15 +6,16 @@ This is the composition the session worker and the `voxplore explore` command bo
     sensors = body.step(motors)                 # one control interval of the robot
 
 The controller does not see physical units: each sensor channel is shifted by its reading at rest
-(taken at reset) and divided by a scale per unit (`SensorScaling`), so that what moves the robot
-reads O(1). Everything recorded keeps the physical values.
+(taken at reset) and divided by a scale, so that what moves the robot reads O(1): by default its
+rms deviation over a short calibration phase of random commands (`calibrate_scales`), or fixed
+scales per unit (`SensorScaling`). Everything recorded keeps the physical values.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -53,24 +54,58 @@ class SensorScaling:
 
 
 def initial_controller_matrix(
-    n_sensors: int, n_motors: int, feedback: float, rotation: float = 0.0
+    n_sensors: int,
+    n_motors: int,
+    feedback: float,
+    rotation: float = 0.0,
+    start: Literal["neutral", "seeded_wave"] = "seeded_wave",
 ) -> np.ndarray:
-    """(n_motors, n_sensors) initial C of TiPI: each cell's strain to its own motor with
-    `feedback`, and to the next cell's motor with `rotation` (to the previous one's with
-    −`rotation`); the accelerometer starts unconnected.
+    """(n_motors, n_sensors) initial C of TiPI for `start`.
 
-    Both bodies list the accelerometer first and then one strain (bend) per cell in motor
-    order, so the strains are the last `n_motors` channels. (TiPI's default C = I would wire
-    accelerometer x, y, z to the cells instead.) The ring coupling is antisymmetric, so its
-    eigenvalues are imaginary: the loop turns a cell's swelling into its neighbour's, a
-    travelling wave, where positive self-feedback alone gives bistable holds.
+    "neutral": TiPI's own default wiring, `feedback` times the identity: sensor i drives
+    motor i. Both bodies list the accelerometer's x, y, z first, so on the inchworm the three
+    cells start driven by the three accelerometer axes and their strains start unconnected.
+
+    "seeded_wave" (a hand-made control): each cell's strain to its own motor with `feedback`,
+    to the next cell's motor with `rotation` and to the previous one's with −`rotation`; the
+    accelerometer starts unconnected. Both bodies list one strain (bend) per cell last, in
+    motor order. The ring is antisymmetric, so the strain block I + r·R has eigenvalues
+    1 ± i·√3·r: the loop itself turns a cell's swelling into its neighbour's, a travelling wave
+    of period 6 at r = 1, before TiPI has learnt anything.
     """
+    if start == "neutral":
+        return feedback * np.eye(n_motors, n_sensors)
     if n_sensors < n_motors:
         raise ValueError(f"need a strain channel per motor: {n_sensors} sensors, {n_motors} motors")
     ring = np.roll(np.eye(n_motors), 1, axis=0) - np.roll(np.eye(n_motors), -1, axis=0)
     matrix = np.zeros((n_motors, n_sensors))
     matrix[:, n_sensors - n_motors :] = feedback * np.eye(n_motors) + rotation * ring
     return matrix
+
+
+CALIBRATION_STREAM = 0xCA1
+"""Second word of the calibration commands' seed ([seed, CALIBRATION_STREAM]), so that they
+are drawn apart from the controller's noise of the same seed."""
+
+MIN_SENSOR_SCALE = 1e-6
+"""Smallest calibrated scale: a channel that does not move in the calibration keeps it, so
+its (zero) deviation stays finite."""
+
+
+def calibrate_scales(body: Body, seed: int | None, steps: int) -> np.ndarray:
+    """Each sensor channel's rms deviation from rest over `steps` control steps of uniform
+    random commands in [−1, 1] (seeded by `seed`), from a reset body.
+
+    The calibration rule of `ExplorationParameters.sensor_scaling`; the body is left where the
+    calibration ended (reset it before the run).
+    """
+    rest, _ = body.reset(seed)
+    rng = np.random.default_rng(None if seed is None else [seed, CALIBRATION_STREAM])
+    squares = np.zeros(len(body.sensor_channels))
+    for _ in range(steps):
+        sensors, _ = body.step(rng.uniform(-1.0, 1.0, len(body.motor_channels)))
+        squares += (sensors - rest) ** 2
+    return np.maximum(np.sqrt(squares / steps), MIN_SENSOR_SCALE)
 
 
 @dataclass(frozen=True)
@@ -135,6 +170,7 @@ class Exploration:
         self.steps_done = 0
         self.sensors = np.zeros(len(body.sensor_channels))
         self.rest_sensors = np.zeros(len(body.sensor_channels))
+        self.sensor_scale = self._fixed_scales()
         self.start_info: dict[str, Any] = {}
 
     def apply(self, parameters: ExplorationParameters) -> None:
@@ -143,9 +179,23 @@ class Exploration:
             update(parameters)
         self.scaling = SensorScaling.of(parameters)
         self.parameters = parameters
+        if parameters.sensor_scaling == "fixed":
+            self.sensor_scale = self._fixed_scales()
+
+    def _fixed_scales(self) -> np.ndarray:
+        return self.scaling.scales(self.body.sensor_channels)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
-        """Reset body and controller; the body's first reading becomes the rest reference."""
+        """Reset body and controller; the body's first reading becomes the rest reference.
+
+        With calibrated sensor scaling the body first makes its calibration phase
+        (`calibrate_scales`, seeded by `seed`, so a seed gives the same scales every time) and
+        is reset again, so the run itself starts from rest.
+        """
+        if self.parameters.sensor_scaling == "calibrated":
+            self.sensor_scale = calibrate_scales(self.body, seed, self.parameters.calibration_steps)
+        else:
+            self.sensor_scale = self._fixed_scales()
         self.sensors, self.start_info = self.body.reset(seed)
         self.rest_sensors = self.sensors.copy()
         self.controller.reset()
@@ -154,7 +204,7 @@ class Exploration:
 
     def scaled(self, sensors: np.ndarray) -> np.ndarray:
         """What the controller sees for a physical sensor vector."""
-        return (sensors - self.rest_sensors) / self.scaling.scales(self.body.sensor_channels)
+        return (sensors - self.rest_sensors) / self.sensor_scale
 
     def replay_step(self, motors: np.ndarray) -> np.ndarray:
         """Move the body with a recorded motor vector, the controller left out.

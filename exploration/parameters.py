@@ -44,6 +44,17 @@ HoldSteps = Annotated[int, Field(ge=1, le=10_000, description="steps each random
 Scale = Annotated[
     float, Field(ge=1e-6, le=1000.0, description="sensor scale seen as 1 by the controller")
 ]
+Start = Annotated[
+    Literal["neutral", "seeded_wave"],
+    Field(description="initial C: TiPI's own wiring (neutral) or the seeded-wave control"),
+]
+SensorScalingRule = Annotated[
+    Literal["calibrated", "fixed"],
+    Field(description="sensor scales: unit rms over a calibration phase, or the fixed scales"),
+]
+CalibrationSteps = Annotated[
+    int, Field(ge=1, le=1000, description="random-command steps of the calibration phase")
+]
 Coupling = Annotated[
     float,
     Field(ge=-10.0, le=10.0, description="initial TiPI gain, used when the controller starts"),
@@ -68,12 +79,23 @@ class ExplorationParameters(BaseModel):
         tipi_tau: TiPI time window (steps).
         sine_amplitude, sine_period_steps, sine_phase_lag: the sine baseline.
         babbling_amplitude, babbling_hold_steps: the random-babbling baseline.
-        acceleration_scale_g: what 1 unit of controller input is in g.
-        strain_scale: what 1 unit of controller input is in strain.
-        initial_feedback: initial C: each cell's own strain to its motor with this gain.
-        initial_rotation: initial C also couples the cells in a ring (cell i's strain excites
-            the next cell's motor, inhibits the previous one's) with this gain; see
-            `exploration.loop.initial_controller_matrix`.
+        sensor_scaling: "calibrated" (the default): before the run, the body makes
+            `calibration_steps` steps of uniform random commands in [−1, 1] and each sensor
+            channel is then divided by its rms deviation from rest over them, so every channel
+            reads O(1) by one rule, the same on the simulator and the rig; "fixed": the two
+            scales below (a control for comparisons with earlier runs).
+        calibration_steps: length of that calibration phase (control steps).
+        acceleration_scale_g: with fixed scaling, what 1 unit of controller input is in g.
+        strain_scale: with fixed scaling, what 1 unit of controller input is in strain.
+        start: the initial C of TiPI. "neutral" (the default) is TiPI's own default wiring,
+            `initial_feedback` times the identity: sensor i drives motor i (both bodies list
+            the accelerometer's x, y, z first, then one strain per cell). "seeded_wave" is a
+            hand-made control: each cell's own strain to its motor with `initial_feedback`
+            plus an antisymmetric ring with `initial_rotation`, itself a travelling-wave
+            oscillator (a gait put in by hand, never the default; see
+            `exploration.loop.initial_controller_matrix`).
+        initial_feedback: gain of the initial C's diagonal.
+        initial_rotation: ring gain of the seeded-wave start (unused by the neutral start).
     """
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
@@ -95,13 +117,23 @@ class ExplorationParameters(BaseModel):
     sine_phase_lag: PhaseLag = 0.25
     babbling_amplitude: UnitInterval = 1.0
     babbling_hold_steps: HoldSteps = 1
+    sensor_scaling: SensorScalingRule = "calibrated"
+    calibration_steps: CalibrationSteps = 10
     acceleration_scale_g: Scale = 0.05
     strain_scale: Scale = 0.15
+    start: Start = "neutral"
     initial_feedback: Coupling = 1.0
     initial_rotation: Coupling = 1.0
 
 
-START_ONLY: tuple[str, ...] = ("initial_jitter_m", "initial_feedback", "initial_rotation")
+START_ONLY: tuple[str, ...] = (
+    "initial_jitter_m",
+    "sensor_scaling",
+    "calibration_steps",
+    "start",
+    "initial_feedback",
+    "initial_rotation",
+)
 """Parameters used only when a run starts (reset, initial C): they cannot change while it runs."""
 
 BODY_FIELDS: tuple[str, ...] = ("control_interval_s", "actuation_amplitude", "sensor_reduction")

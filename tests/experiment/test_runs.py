@@ -72,13 +72,26 @@ def test_bad_explore_settings_are_refused_before_running(change, message):
         ExploreSettings(**change)
 
 
-def test_the_initial_controller_feeds_each_cells_strain_to_that_cell():
+def test_the_neutral_start_wires_sensor_i_to_motor_i_the_accelerometer_to_the_cells():
+    from experiment.explore import build_exploration
+
+    exploration = build_exploration(ExploreSettings(steps=1, initial_feedback=1.5))
+    body = exploration.body
+    matrix = exploration.controller.controller.C  # the TiPI controller behind the noise
+    assert matrix.shape == (3, 6)
+    for motor in range(3):
+        (column,) = np.flatnonzero(matrix[motor])
+        assert body.sensor_channels[column][0].startswith("acceleration")
+        assert column == motor and matrix[motor, column] == 1.5
+
+
+def test_the_seeded_wave_start_feeds_each_cells_strain_to_that_cell():
     from experiment.explore import build_exploration
     from exploration.loop import initial_controller_matrix
 
     body = build_exploration(ExploreSettings(steps=1)).body
     n_sensors, n_motors = len(body.sensor_channels), len(body.motor_channels)
-    matrix = initial_controller_matrix(n_sensors, n_motors, 1.5)
+    matrix = initial_controller_matrix(n_sensors, n_motors, 1.5, start="seeded_wave")
     for motor, (motor_name, *_) in enumerate(body.motor_channels):
         (column,) = np.flatnonzero(matrix[motor])
         assert body.sensor_channels[column][0] == f"strain {motor_name}"
@@ -88,20 +101,26 @@ def test_the_initial_controller_feeds_each_cells_strain_to_that_cell():
 def test_the_ring_coupling_excites_the_next_cell_and_inhibits_the_previous():
     from exploration.loop import initial_controller_matrix
 
-    ring = initial_controller_matrix(6, 3, 0.0, 1.0)[:, 3:]  # motor x strain
+    ring = initial_controller_matrix(6, 3, 0.0, 1.0, "seeded_wave")[:, 3:]  # motor x strain
     np.testing.assert_array_equal(ring, [[0, -1, 1], [1, 0, -1], [-1, 1, 0]])
     eigenvalues = np.linalg.eigvals(ring)
     np.testing.assert_allclose(np.sort(np.abs(eigenvalues.imag)), [0, np.sqrt(3), np.sqrt(3)])
     np.testing.assert_allclose(eigenvalues.real, 0, atol=1e-12)
 
 
-def test_tipi_from_the_ring_start_crawls_and_from_the_identity_start_holds():
-    """The finding of docs/reproduce.md, at 0.5 s steps (the crawl is quasi-static)."""
+def test_tipi_from_the_ring_start_crawls_and_from_the_strain_identity_start_holds():
+    """The seeded-wave control of docs/reproduce.md, at 0.5 s steps (the crawl is
+    quasi-static), with the fixed scales it was found with."""
     from experiment.explore import run_exploration
 
     def travel_mm(rotation):
         settings = ExploreSettings(
-            steps=60, seed=1, control_interval_s=0.5, initial_rotation=rotation
+            steps=60,
+            seed=1,
+            control_interval_s=0.5,
+            start="seeded_wave",
+            sensor_scaling="fixed",
+            initial_rotation=rotation,
         )
         record = run_exploration(settings)
         return 1000 * (record.com_position_m[-1, 0] - record.start_com_position_m[0])

@@ -63,3 +63,30 @@ def test_a_file_declaring_more_positions_than_allowed_is_refused_with_count_and_
 def test_a_file_of_more_cells_than_allowed_is_refused_with_count_and_limit():
     with pytest.raises(BadRobotFile, match="3 actuated cells, over the limit of 2"):
         read_robot_file(INCHWORM, max_cells=2)
+
+
+def test_the_calibration_divides_each_channel_by_its_rms_under_random_commands():
+    from sim.body import BodyParams, SimBody
+    from tests.server.reference import calibrated_scales
+
+    parameters = ExplorationParameters(control_interval_s=0.1, calibration_steps=6)
+    exploration = simulated_exploration(load_robot("inchworm"), "tipi", parameters, seed=4)
+    exploration.reset(4)
+    by_hand = calibrated_scales(SimBody("inchworm", BodyParams(control_interval_s=0.1)), 4, 6)
+    np.testing.assert_array_equal(exploration.sensor_scale, by_hand)
+    # The run starts from rest after the calibration: what the controller first sees is 0.
+    np.testing.assert_array_equal(exploration.scaled(exploration.sensors), np.zeros(6))
+    record = exploration.step()
+    np.testing.assert_allclose(
+        record.controller_input, np.zeros(6), atol=0.0
+    )  # the first step's input is the rest reading
+    assert exploration.steps_done == 1
+
+
+def test_fixed_scaling_uses_the_scales_per_unit():
+    parameters = ExplorationParameters(
+        control_interval_s=0.1, sensor_scaling="fixed", acceleration_scale_g=0.5, strain_scale=0.2
+    )
+    exploration = simulated_exploration(load_robot("inchworm"), "tipi", parameters, seed=1)
+    exploration.reset(1)
+    np.testing.assert_array_equal(exploration.sensor_scale, [0.5, 0.5, 0.5, 0.2, 0.2, 0.2])

@@ -8,29 +8,39 @@ import numpy as np
 from controller.baselines import SineController, SineParams
 from controller.noise import ColouredUniformNoise, NoiseParams, NoisyController
 from controller.tipi import TipiController, TipiParams
-from exploration.loop import Exploration, SensorScaling, StepRecord
+from exploration.loop import Exploration, StepRecord
+from exploration.parameters import ExplorationParameters
 from sim.body import BodyParams, SimBody
+
+
+def calibrated_scales(body: SimBody, seed: int, steps: int = 10) -> np.ndarray:
+    """The documented calibration rule (`ExplorationParameters.sensor_scaling`), by hand:
+    rms deviation from rest of each channel over `steps` uniform random commands in [-1, 1]
+    drawn from numpy's generator seeded [seed, 0xCA1]."""
+    rest, _ = body.reset(seed)
+    rng = np.random.default_rng([seed, 0xCA1])
+    deviations = [body.step(rng.uniform(-1, 1, 3))[0] - rest for _ in range(steps)]
+    return np.sqrt(np.mean(np.square(deviations), axis=0))
 
 
 def tipi_run(robot: str, seed: int, steps: int, control_interval_s: float) -> list[StepRecord]:
     """`steps` steps of TiPI with the documented default parameters (docs/api.md): eps_c 10,
-    eps_a 0.2, noise 0.1 (τ 0.1), scales 0.05 g and 0.15, and the initial C that feeds each
-    cell's strain to its own motor (+1) and in a ring to the next (+1) and previous (−1) one."""
+    eps_a 0.2, noise 0.1 (τ 0.1), the neutral start C = I (sensor i drives motor i) and each
+    channel scaled by its rms over a 10-step calibration of random commands."""
     body = SimBody(robot, BodyParams(control_interval_s=control_interval_s))
     n_sensors, n_motors = len(body.sensor_channels), len(body.motor_channels)
-    initial_c = np.zeros((n_motors, n_sensors))
-    for cell in range(n_motors):
-        strain = n_sensors - n_motors + cell
-        initial_c[cell, strain] += 1.0
-        initial_c[(cell + 1) % n_motors, strain] += 1.0
-        initial_c[(cell - 1) % n_motors, strain] -= 1.0
     controller = NoisyController(
         TipiController(
-            n_sensors, n_motors, TipiParams(eps_c=10.0, eps_a=0.2, tau=2), initial_C=initial_c
+            n_sensors,
+            n_motors,
+            TipiParams(eps_c=10.0, eps_a=0.2, tau=2),
+            initial_C=np.eye(n_motors, n_sensors),
         ),
         ColouredUniformNoise(n_sensors, NoiseParams(strength=0.1, tau=0.1), seed=seed),
     )
-    exploration = Exploration(body, controller, SensorScaling(0.05, 0.15))
+    exploration = Exploration(body, controller, parameters=ExplorationParameters())
+    exploration.reset(seed)
+    np.testing.assert_array_equal(exploration.sensor_scale, calibrated_scales(body, seed))
     exploration.reset(seed)
     return [exploration.step() for _ in range(steps)]
 
