@@ -219,16 +219,23 @@ def test_a_diverging_simulation_ends_only_its_own_session(client, monkeypatch):
 
     healthy = create(client, controller="sine", parameters={"steps": 8})
     monkeypatch.setattr(builder, "sim_body", diverging_sim_body)
-    doomed = create(client, controller="sine", parameters={"steps": 8})
+    # Fixed scaling: no calibration phase, so the body's third step is the run's third.
+    fixed = {"steps": 8, "sensor_scaling": "fixed"}
+    doomed = create(client, controller="sine", parameters=fixed)
+    in_calibration = create(client, controller="sine", parameters={"steps": 8})
     client.post(f"/sessions/{doomed['id']}/start")
-
     ended = wait_state(client, doomed["id"], "diverged", "failed")
+    client.post(f"/sessions/{in_calibration['id']}/start")
+    ended_early = wait_state(client, in_calibration["id"], "diverged", "failed")
     monkeypatch.setattr(builder, "sim_body", real_sim_body)
     client.post(f"/sessions/{healthy['id']}/start")
 
     assert ended["state"] == "diverged"
     assert "voxel speed exploded" in ended["message"] and "steps are kept" in ended["message"]
     assert len(all_steps(client, doomed["id"])) == 2 == ended["steps_done"]
+    # Diverging in the calibration phase (10 steps before the run) ends it before step 1.
+    assert ended_early["state"] == "diverged" and ended_early["steps_done"] == 0
+    assert "voxel speed exploded" in ended_early["message"]
     assert wait_state(client, healthy["id"], "finished")["steps_done"] == 8
     assert client.get("/health").status_code == 200
 
