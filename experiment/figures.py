@@ -1,9 +1,11 @@
 """The report's figures as small PNGs (matplotlib, Agg backend: no display needed).
 
-* `plot_tipi`: TiPI estimate and COM displacement over the steps of each run.
+* `plot_tipi`: TiPI estimate and the COM's horizontal distance from its start over the steps of
+  each run.
 * `plot_patterns`: one run's motor commands with its pattern occurrences, and each pattern's
   cycle (motor prototype).
-* `plot_mi_vs_distance`: replay MI against replay travel per cycle, error bars = s.d.
+* `plot_mi_vs_distance`: replay MI against replay travel per cycle (the magnitude of the mean
+  horizontal displacement), error bars = s.d.
 * `plot_pattern_counts`: patterns found per run beside the surrogate counts.
 """
 
@@ -36,15 +38,17 @@ def _label(analysis: RunAnalysis) -> str:
 
 
 def plot_tipi(analyses: list[RunAnalysis], path: Path) -> Path:
-    """TiPI (nats) and displacement along x (mm) against the step, one line per run."""
+    """TiPI (nats) and the COM's horizontal distance from its start (mm) against the step, one
+    line per run (a robot that walks sideways moves too)."""
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     for analysis in analyses:
         run = analysis.run
         top.plot(run.step, run.tipi, label=_label(analysis), linewidth=1)
-        bottom.plot(run.step, 1e3 * run.displacement_m()[:, 0], linewidth=1)
+        moved = run.displacement_m()[:, :2]
+        bottom.plot(run.step, 1e3 * np.hypot(moved[:, 0], moved[:, 1]), linewidth=1)
     top.set_ylabel("TiPI estimate (nats)")
     top.legend(fontsize=7, ncol=3)
-    bottom.set_ylabel("COM displacement x (mm)")
+    bottom.set_ylabel("COM horizontal distance\nfrom the start (mm)")
     bottom.set_xlabel("control step")
     return _save(figure, path)
 
@@ -80,7 +84,8 @@ def plot_patterns(analysis: RunAnalysis, path: Path) -> Path:
         )
         panel.set_title(
             f"P{index + 1}: {result.pattern.period} steps\n"
-            f"{1e3 * result.distance_per_cycle_m:+.2f} mm/cycle",
+            f"{1e3 * result.distance_per_cycle_m:.2f} mm/cycle"
+            f" at {result.heading_deg:+.0f}°",
             fontsize=7,
             color=colours[index % 10],
         )
@@ -92,7 +97,8 @@ def plot_patterns(analysis: RunAnalysis, path: Path) -> Path:
 
 
 def plot_mi_vs_distance(analyses: list[RunAnalysis], path: Path) -> Path:
-    """Replay MI (bits) against replay distance per cycle (mm), mean ± s.d., by run."""
+    """Replay MI (bits) against replay distance per cycle (mm: magnitude of the mean horizontal
+    displacement ± s.d. of the replays along it), by run."""
     figure, axes = plt.subplots(figsize=(6, 4.5))
     for analysis in analyses:
         if not analysis.patterns:
@@ -104,8 +110,8 @@ def plot_mi_vs_distance(analyses: list[RunAnalysis], path: Path) -> Path:
         axes.errorbar(
             distance, mi, xerr=spread, yerr=mi_sd, fmt="o", capsize=3, label=_label(analysis)
         )
-    axes.axvline(0.0, color="grey", linewidth=0.5)
-    axes.set_xlabel("travel per cycle by replay (mm, mean ± s.d. over replays)")
+    axes.set_xlim(left=0.0)
+    axes.set_xlabel("travel per cycle by replay (mm, any direction; mean ± s.d. over replays)")
     axes.set_ylabel("sensor-motor MI of the replays (bits; bar: null s.d.)")
     if any(analysis.patterns for analysis in analyses):
         axes.legend(fontsize=7)

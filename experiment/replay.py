@@ -3,17 +3,20 @@
 `specs/analysis.md` §C.3: reset the body and let it rest (motors at 0, the cells' rest size)
 for `rest_steps`, play the pattern's cycle from its canonical phase for `warmup_cycles`
 (discarded), then for `measured_cycles`; the centre of mass is read at the end of a step at each
-cycle boundary, so intra-cycle wobble cancels. Distance per cycle is the signed projection of
-``COM(end) − COM(start)`` of the measured cycles on the body axis at the start of the measured
-cycles, divided by the number of cycles; lateral drift is the horizontal component across that
-axis. Per second divides by the cycle's duration.
+cycle boundary, so intra-cycle wobble cancels. Displacement per cycle is the horizontal vector
+``(COM(end) − COM(start)) ÷ cycles`` of the measured cycles, taken in the body's frame at their
+start (`analysis.travel.body_frame`): its magnitude is the distance per cycle, its heading the
+angle from the body's built +x axis (degrees, counter-clockwise positive), and its components
+along and across that axis are kept too. A robot that walks sideways travels. Per second divides
+by the cycle's duration.
 
 Each replay also keeps its measured steps' motor symbols and sensor samples, from which
 `replay_information` estimates the sensor-motor mutual information at an equal number of steps
 for every pattern (§B.4 point 5).
 
-The body axis is the principal direction of the voxels' horizontal positions, signed so that it
-points along the robot's own +x (its length axis as built).
+The body axis is the direction of the robot's built +x axis at the start of the measured cycles:
+the plane rotation that best maps the voxels as they were at reset onto where they are then
+(`analysis.travel.body_axis`), so it is defined for a square base too.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from analysis.information import discrete_entropy, nats_to_bits
 from analysis.neighbours import discrete_continuous_mi
 from analysis.patterns import symbolise
 from analysis.surrogates import surrogate_test
-from analysis.travel import body_axis
+from analysis.travel import body_axis, body_frame, heading_deg
 from exploration.robots import load_robot
 from sim.body import BodyParams, SimBody
 
@@ -108,17 +111,14 @@ class Replay:
     """What one open-loop replay measured.
 
     Attributes:
-        distance_per_cycle_m: signed displacement along the body axis per measured cycle (m).
-        lateral_per_cycle_m: signed horizontal displacement across the body axis per cycle (m).
-        cycle_displacements_m: (cycles, 3) COM displacement of each measured cycle (m).
-        body_axis: (3,) unit horizontal body axis at the start of the measured cycles.
+        cycle_displacements_m: (cycles, 3) COM displacement of each measured cycle (m, world).
+        body_axis: (3,) unit horizontal direction of the body's built +x axis at the start of
+            the measured cycles.
         cycle_duration_s: duration of one cycle (s).
         motors: (measured steps, n_motors) commands of the measured steps.
         sensor_samples: (measured steps, samples, n_sensors) sensor samples of those steps.
     """
 
-    distance_per_cycle_m: float
-    lateral_per_cycle_m: float
     cycle_displacements_m: np.ndarray
     body_axis: np.ndarray
     cycle_duration_s: float
@@ -126,8 +126,35 @@ class Replay:
     sensor_samples: np.ndarray
 
     @property
+    def displacement_per_cycle_m(self) -> np.ndarray:
+        """(2,) mean horizontal displacement per measured cycle in the body's frame: (along the
+        body axis, across it to the left), m."""
+        return body_frame(np.mean(self.cycle_displacements_m, axis=0), self.body_axis)
+
+    @property
+    def distance_per_cycle_m(self) -> float:
+        """Magnitude of the horizontal displacement per cycle (m)."""
+        return float(np.hypot(*self.displacement_per_cycle_m))
+
+    @property
+    def heading_deg(self) -> float:
+        """Heading of the displacement from the body's built +x axis (degrees, counter-clockwise
+        positive, in (−180, 180]; NaN for none)."""
+        return heading_deg(self.displacement_per_cycle_m)
+
+    @property
+    def along_axis_per_cycle_m(self) -> float:
+        """Signed displacement per cycle along the body axis (m)."""
+        return float(self.displacement_per_cycle_m[0])
+
+    @property
+    def lateral_per_cycle_m(self) -> float:
+        """Signed displacement per cycle across the body axis, positive to the left (m)."""
+        return float(self.displacement_per_cycle_m[1])
+
+    @property
     def distance_per_second_m_s(self) -> float:
-        """Signed speed along the body axis (m/s)."""
+        """Horizontal speed (m/s): distance per cycle over the cycle's duration."""
         return self.distance_per_cycle_m / self.cycle_duration_s
 
 
@@ -141,13 +168,13 @@ def replay_pattern(
     body = SimBody(load_robot(robot), settings.body_params())
     try:
         _, info = body.reset(seed=seed)
-        rest_x = info["voxel_position_m"][:, 0].copy()
+        rest_position = info["voxel_position_m"].copy()
         for _ in range(settings.rest_steps):
             _, info = body.step(np.zeros(body.n_motors))
         for _ in range(settings.warmup_cycles):
             for motors in cycle:
                 _, info = body.step(motors)
-        axis = body_axis(info["voxel_position_m"], rest_x)
+        axis = body_axis(info["voxel_position_m"], rest_position)
         boundaries = [info["com_position_m"]]
         measured_motors, measured_samples = [], []
         for _ in range(settings.cycles_measured(len(cycle))):
@@ -158,12 +185,8 @@ def replay_pattern(
             boundaries.append(info["com_position_m"])
     finally:
         body.close()
-    displacements = np.diff(np.array(boundaries), axis=0)
-    across = np.array([-axis[1], axis[0], 0.0])
     return Replay(
-        distance_per_cycle_m=float(np.mean(displacements @ axis)),
-        lateral_per_cycle_m=float(np.mean(displacements @ across)),
-        cycle_displacements_m=displacements,
+        cycle_displacements_m=np.diff(np.array(boundaries), axis=0),
         body_axis=axis,
         cycle_duration_s=len(cycle) * settings.control_interval_s,
         motors=np.array(measured_motors),

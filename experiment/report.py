@@ -16,15 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from analysis.summary import IN_RUN_MI_ESTIMATOR
+from analysis.travel import TRAVEL_THRESHOLD_M_PER_CYCLE
 from experiment import figures
 from experiment.claims import claims
 from experiment.explore import ExploreSettings
 from experiment.replay import REPLAY_MI_ESTIMATOR, ReplaySettings
-from experiment.run_analysis import (
-    TRAVEL_THRESHOLD_M_PER_CYCLE,
-    RunAnalysis,
-    information_vs_travel,
-)
+from experiment.run_analysis import RunAnalysis, information_vs_travel
 
 REPORT_JSON = "report.json"
 REPORT_MARKDOWN = "report.md"
@@ -109,7 +106,7 @@ def _number(value: Any, digits: int = 2) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
-        return f"{value:.{digits}f}"
+        return f"{value:.{digits}f}" if math.isfinite(value) else "–"
     return str(value)
 
 
@@ -121,6 +118,10 @@ def markdown_report(report: dict[str, Any]) -> str:
         "",
         f"Wall time {_number(report.get('wall_time_s'), 0)} s with "
         f"{report.get('workers')} worker process(es).",
+        "",
+        f"Start: {start_description(report['exploration'])}.",
+        "",
+        *_start_table(runs),
         "",
         "## Settings",
         "",
@@ -146,13 +147,61 @@ def markdown_report(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def start_description(exploration: dict[str, Any]) -> str:
+    """Which start a run's settings give, in words: the initial C, the sensor scaling, and
+    whether learning is off."""
+    if exploration.get("start") == "seeded_wave":
+        start = (
+            "seeded wave (a control: a hand-made ring oscillator in C₀, ring gain "
+            f"{exploration.get('initial_rotation')})"
+        )
+    elif exploration.get("start") == "neutral":
+        start = "neutral (C₀ = I, TiPI's own wiring: sensor i drives motor i)"
+    else:
+        start = "not recorded"
+    if exploration.get("sensor_scaling") == "calibrated":
+        scaling = (
+            "sensors calibrated (unit rms over "
+            f"{exploration.get('calibration_steps')} random-command steps)"
+        )
+    elif exploration.get("sensor_scaling") == "fixed":
+        scaling = (
+            f"fixed sensor scales ({exploration.get('acceleration_scale_g')} g and "
+            f"{exploration.get('strain_scale')} strain per controller unit)"
+        )
+    else:
+        scaling = "sensor scaling not recorded"
+    learning = (
+        ", learning off (control)"
+        if exploration.get("eps_c") == 0 and exploration.get("eps_a") == 0
+        else ""
+    )
+    return f"{start}, {scaling}{learning}"
+
+
+def _start_table(runs: list[dict[str, Any]]) -> list[str]:
+    rows = [
+        "| seed | start | sensor scaling | sensor scale per channel (its units per controller "
+        "unit) |",
+        "| --- | --- | --- | --- |",
+    ]
+    for run in runs:
+        scale = run.get("sensor_scale")
+        shown = ", ".join(f"{value:.3g}" for value in scale) if scale else "–"
+        rows.append(
+            f"| {run['seed']} | {_number(run.get('start'))} | "
+            f"{_number(run.get('sensor_scaling'))} | {shown} |"
+        )
+    return rows
+
+
 def _summary_table(runs: list[dict[str, Any]]) -> list[str]:
     rows = [
         "## Per seed",
         "",
         "| seed | patterns (control) | shuffled (p) | Markov (p; control p) | cycle lengths | "
         "travelling | TiPI first → last 20 learning steps (nats; control) | net travel mm "
-        "(control) | path mm | fell at step | Spearman MI vs abs(distance) |",
+        "(control) | path mm | fell at step | Spearman MI vs distance |",
         "|" + " --- |" * 11,
     ]
     for run in runs:
@@ -176,12 +225,18 @@ def _summary_table(runs: list[dict[str, Any]]) -> list[str]:
 
 def _pattern_table(runs: list[dict[str, Any]]) -> list[str]:
     rows = [
-        "## Patterns (distances by open-loop replay, mean ± s.d. over replays)",
+        "## Patterns (travel by open-loop replay, mean ± s.d. over replays)",
         "",
-        "| seed | # | key | period | cycles in run | mm / cycle | mm / s | lateral mm / cycle | "
-        f"travels | in situ mm / cycle | in situ MI bits ({IN_RUN_MI_ESTIMATOR}) | "
+        "Distance = magnitude of the mean horizontal displacement per cycle (± s.d. of the "
+        "replays' projections on its direction); heading = its angle from the body's built +x "
+        "axis, counter-clockwise positive; along / lateral = its components along and across "
+        "that axis.",
+        "",
+        "| seed | # | key | period | cycles in run | mm / cycle | heading ° | mm / s | "
+        "along mm / cycle | lateral mm / cycle | travels | in situ mm / cycle | "
+        f"in situ MI bits ({IN_RUN_MI_ESTIMATOR}) | "
         f"replay MI bits ({REPLAY_MI_ESTIMATOR}; null) | p | H(M) bits | MI / H |",
-        "|" + " --- |" * 15,
+        "|" + " --- |" * 17,
     ]
     for run in runs:
         for index, p in enumerate(run["pattern_table"], start=1):
@@ -189,7 +244,9 @@ def _pattern_table(runs: list[dict[str, Any]]) -> list[str]:
                 f"| {run['seed']} | {index} | {'-'.join(map(str, p['key']))} | "
                 f"{p['period_steps']} | {p['total_cycles']} | "
                 f"{_number(p['distance_per_cycle_mm'], 3)} ± "
-                f"{_number(p['distance_per_cycle_sd_mm'], 3)} | {_number(p['speed_mm_s'], 4)} | "
+                f"{_number(p['distance_per_cycle_sd_mm'], 3)} | "
+                f"{_number(p['heading_deg'], 0)} | {_number(p['speed_mm_s'], 4)} | "
+                f"{_number(p['along_axis_per_cycle_mm'], 3)} | "
                 f"{_number(p['lateral_per_cycle_mm'], 3)} | {_number(p['travels'])} | "
                 f"{_number(p['in_situ_distance_per_cycle_mm'], 3)} | "
                 f"{_number(p['in_situ_mi_bits'])} | {_number(p['mi_bits'])} "
@@ -220,9 +277,10 @@ def _claims(report: dict[str, Any]) -> list[str]:
         f"run(s) ({', '.join(str(r['patterns']) for r in runs)} per seed); more than the "
         f"Markov surrogates (p < 0.05) in {above_chance} of {len(runs)} run(s).",
         f"* Paper: cycles of 3 to 11 steps. Here: cycle lengths {lengths or 'none'}.",
-        f"* Paper: 4 of 6 patterns travel. Here: {travelling} of {found} travel (more than "
-        f"{report['travel_threshold_mm_per_cycle']} mm per cycle, same direction in every "
-        "replay, more than twice the replay s.d.).",
+        f"* Paper: 4 of 6 patterns travel. Here: {travelling} of {found} travel (mean "
+        f"displacement vector over the replays longer than "
+        f"{report['travel_threshold_mm_per_cycle']} mm per cycle and than twice the replays' "
+        "s.d. along it, every replay within 90° of its direction; any direction counts).",
     ]
     rho = pooled.get("spearman_rho")
     if rho is None:
@@ -237,7 +295,7 @@ def _claims(report: dict[str, Any]) -> list[str]:
         rows.append(
             f"* Paper: high-MI patterns travel further. Here, pooled over seeds: Spearman ρ = "
             f"{rho:.2f} (p = {pooled['spearman_p_value']:.3f}, {pooled['n_patterns']} patterns); "
-            f"mean |distance| {_number(high, 3)} mm/cycle above the median MI vs "
+            f"mean distance {_number(high, 3)} mm/cycle above the median MI vs "
             f"{_number(low, 3)} at or below; travelling share "
             f"{_number(pooled.get('high_mi_travelling_share'))} vs "
             f"{_number(pooled.get('low_mi_travelling_share'))}: **{verdict}**. With the in-run MI "

@@ -22,7 +22,7 @@ from analysis.gaits import gait_kind
 from analysis.patterns import Pattern, find_patterns, pattern_surrogates
 from analysis.posture import fell_over_step
 from analysis.summary import IN_RUN_MI_ESTIMATOR, PatternSummary, summarise
-from analysis.travel import net_travel_m, path_length_m
+from analysis.travel import PlanarTravel, net_travel_m, path_length_m, planar_travel
 from experiment.replay import (
     REPLAY_MI_ESTIMATOR,
     Replay,
@@ -32,11 +32,6 @@ from experiment.replay import (
     replay_pattern,
 )
 from experiment.runs import RunRecord
-
-TRAVEL_THRESHOLD_M_PER_CYCLE = 1e-4
-"""A pattern travels if its mean replay distance exceeds this (0.1 mm per cycle, a fifth of the
-inchworm's travelling wave at amplitude 0.2), in the same direction in every replay, and by more
-than twice the spread between replays."""
 
 PATTERN_SURROGATES = 200
 """Surrogate symbol sequences of each kind (shuffled, Markov) per run."""
@@ -66,40 +61,50 @@ class PatternResult:
     in_run: PatternSummary
 
     @property
-    def distances_per_cycle_m(self) -> np.ndarray:
-        """(replays,) signed distance per cycle of each replay (m)."""
-        return np.array([r.distance_per_cycle_m for r in self.replays])
+    def displacements_per_cycle_m(self) -> np.ndarray:
+        """(replays, 2) each replay's horizontal displacement per cycle in the body's frame
+        (along the body axis, across it to the left), m."""
+        return np.array([r.displacement_per_cycle_m for r in self.replays]).reshape(-1, 2)
+
+    @property
+    def travel(self) -> PlanarTravel:
+        """The replays' mean displacement vector, its magnitude, heading and spread, and whether
+        the pattern travels (`analysis.travel.planar_travel`)."""
+        return planar_travel(self.displacements_per_cycle_m)
 
     @property
     def distance_per_cycle_m(self) -> float:
-        """Mean over replays of the signed distance per cycle (m)."""
-        return float(np.mean(self.distances_per_cycle_m))
+        """Magnitude of the mean displacement per cycle over the replays (m)."""
+        return self.travel.distance_m
+
+    @property
+    def heading_deg(self) -> float:
+        """Heading of the mean displacement from the body's built +x axis (degrees, counter-
+        clockwise positive, in (−180, 180]; NaN for none)."""
+        return self.travel.heading_deg
 
     @property
     def distance_sd_m(self) -> float:
-        """Standard deviation over replays of the distance per cycle (m)."""
-        return _sd(self.distances_per_cycle_m)
+        """s.d. over replays of their displacements' projections on the mean direction (m)."""
+        return self.travel.spread_m
 
     @property
-    def sign_consistent(self) -> bool:
-        """Every replay moved in the same direction."""
-        signs = np.sign(self.distances_per_cycle_m)
-        return bool(np.all(signs == signs[0]) and signs[0] != 0)
+    def direction_consistent(self) -> bool:
+        """Every replay moved within 90° of the mean direction."""
+        return self.travel.direction_consistent
 
     @property
     def travels(self) -> bool:
-        """See `TRAVEL_THRESHOLD_M_PER_CYCLE`."""
-        mean = abs(self.distance_per_cycle_m)
-        return (
-            mean > TRAVEL_THRESHOLD_M_PER_CYCLE
-            and self.sign_consistent
-            and mean > 2 * self.distance_sd_m
-        )
+        """The travel rule of `analysis.travel.planar_travel`: the mean displacement vector's
+        magnitude is > 0.1 mm per cycle and > 2 s.d. (of the replays' projections on its
+        direction), and every replay moved within 90° of it."""
+        return self.travel.travels
 
     def as_dict(self) -> dict[str, Any]:
         """Plain values for the JSON report (distances in mm)."""
         speeds = np.array([r.distance_per_second_m_s for r in self.replays])
-        lateral = np.array([r.lateral_per_cycle_m for r in self.replays])
+        along, lateral = self.displacements_per_cycle_m.T
+        travel = self.travel
         info = self.information
         return {
             "key": list(self.pattern.key),
@@ -110,15 +115,19 @@ class PatternResult:
             ],
             "total_cycles": self.pattern.total_cycles,
             "motor_prototype": np.round(self.pattern.motor_prototype, 4).tolist(),
-            "distance_per_cycle_mm": 1e3 * self.distance_per_cycle_m,
-            "distance_per_cycle_sd_mm": 1e3 * self.distance_sd_m,
-            "distance_per_cycle_replays_mm": (1e3 * self.distances_per_cycle_m).tolist(),
+            "distance_per_cycle_mm": 1e3 * travel.distance_m,
+            "distance_per_cycle_sd_mm": 1e3 * travel.spread_m,
+            "heading_deg": travel.heading_deg,
+            "distance_per_cycle_replays_mm": [1e3 * r.distance_per_cycle_m for r in self.replays],
+            "heading_replays_deg": [r.heading_deg for r in self.replays],
+            "along_axis_per_cycle_mm": 1e3 * float(travel.mean_m[0]),
+            "along_axis_per_cycle_sd_mm": 1e3 * _sd(along),
+            "lateral_per_cycle_mm": 1e3 * float(travel.mean_m[1]),
+            "lateral_per_cycle_sd_mm": 1e3 * _sd(lateral),
             "speed_mm_s": 1e3 * float(np.mean(speeds)),
             "speed_sd_mm_s": 1e3 * _sd(speeds),
-            "lateral_per_cycle_mm": 1e3 * float(np.mean(lateral)),
-            "lateral_per_cycle_sd_mm": 1e3 * _sd(lateral),
-            "sign_consistent": self.sign_consistent,
-            "travels": self.travels,
+            "direction_consistent": travel.direction_consistent,
+            "travels": travel.travels,
             "in_situ_distance_per_cycle_mm": _mm(self.in_run.travel_per_cycle_m),
             "in_situ_displacement_per_cycle_mm": (
                 1e3 * self.in_run.displacement_per_cycle_m
@@ -158,6 +167,7 @@ class RunAnalysis:
         return {
             "seed": run.params.get("seed"),
             "robot": run.params.get("robot"),
+            **start_of(run),
             "steps": run.n_steps,
             "exploration_wall_time_s": run.params.get("wall_time_s"),
             "net_travel_mm": 1e3 * net_travel_m(run.com_position_m, run.start_com_position_m),
@@ -177,6 +187,15 @@ class RunAnalysis:
             "information_vs_travel": information_vs_travel(self.patterns),
             "pattern_table": [p.as_dict() for p in self.patterns],
         }
+
+
+def start_of(run: RunRecord) -> dict[str, Any]:
+    """Which start a run used: `start` (the initial C: "neutral" or the "seeded_wave" control),
+    `sensor_scaling` ("calibrated" or "fixed") and `sensor_scale`, the scale of each sensor
+    channel that its controller saw as 1 (the calibrated ones, in the channels' units); None
+    where the run's record does not say (runs recorded before these existed)."""
+    params = run.params
+    return {key: params.get(key) for key in ("start", "sensor_scaling", "sensor_scale")}
 
 
 def period_two_rows(run: RunRecord) -> list[dict[str, Any]]:
@@ -318,12 +337,12 @@ def _surrogate_counts(run: RunRecord, rng: np.random.Generator) -> dict[str, Any
 def information_vs_travel(patterns: Iterable[PatternResult]) -> dict[str, Any]:
     """Do high-MI patterns travel further? Rank correlation and a median split.
 
-    `spearman_rho` between MI (bits) and |distance per cycle| (`normalised_spearman_rho`: the
-    same with MI / H(M); `in_situ_spearman_rho`: with the in-run MI of the pattern's own noisy
-    occurrences, which can differ from H(M)); `high_mi_*` and `low_mi_*` are the mean |distance|
-    (mm per cycle) and
-    the share of travelling patterns above and at or below the median MI. Fewer than 3 patterns,
-    or no spread, give no correlation (None).
+    `spearman_rho` between MI (bits) and the distance per cycle, the magnitude of the mean
+    horizontal displacement (`normalised_spearman_rho`: the same with MI / H(M);
+    `in_situ_spearman_rho`: with the in-run MI of the pattern's own noisy occurrences, which can
+    differ from H(M)); `high_mi_*` and `low_mi_*` are the mean distance (mm per cycle) and the
+    share of travelling patterns above and at or below the median MI. Fewer than 3 patterns, or
+    no spread, give no correlation (None).
     """
     results = list(patterns)
     if not results:

@@ -1,4 +1,5 @@
-"""Travel distance by open-loop replay, against independent measurements of the same body."""
+"""Travel by open-loop replay, against independent measurements of the same body and against
+constructed centre-of-mass tracks whose displacement in the plane is known."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis.travel import body_axis
+from analysis.travel import body_axis, body_frame, heading_deg
 from experiment.replay import (
     Replay,
     ReplaySettings,
@@ -43,50 +44,115 @@ def forward() -> Replay:
     return replay_pattern("inchworm", WAVE, QUICK_REPLAY, seed=0)
 
 
+def angle_between_deg(a: float, b: float) -> float:
+    """Smallest angle between two headings (degrees)."""
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
 def test_a_travelling_wave_crawls_steadily_along_the_body_axis(forward):
     per_cycle_x = forward.cycle_displacements_m[:, 0]
     # Every measured cycle moves the same way by a clear amount (the crawl is ~0.5 mm/cycle).
     assert np.all(np.sign(per_cycle_x) == np.sign(per_cycle_x[0]))
-    assert abs(forward.distance_per_cycle_m) > 0.2 * MM
-    assert np.ptp(per_cycle_x) < 0.2 * abs(forward.distance_per_cycle_m)
+    assert abs(forward.along_axis_per_cycle_m) > 0.2 * MM
+    assert np.ptp(per_cycle_x) < 0.2 * abs(forward.along_axis_per_cycle_m)
     # The body stays aligned with x, so axis distance = x travel measured directly on a body.
     direct = direct_x_travel_per_cycle(WAVE, QUICK_REPLAY.replace(initial_jitter_m=0.0))
-    assert forward.distance_per_cycle_m == pytest.approx(direct, rel=0.05)
-    assert abs(forward.lateral_per_cycle_m) < 0.1 * abs(forward.distance_per_cycle_m)
+    assert forward.along_axis_per_cycle_m == pytest.approx(direct, rel=0.05)
+    assert abs(forward.lateral_per_cycle_m) < 0.1 * abs(forward.along_axis_per_cycle_m)
     assert forward.distance_per_second_m_s == pytest.approx(
         forward.distance_per_cycle_m / (3 * QUICK_REPLAY.control_interval_s)
     )
 
 
+def test_the_wave_moves_the_inchworm_backwards_half_a_millimetre_per_cycle(forward):
+    # The known crawl: rear, middle, front cell in turn moves the inchworm along −x, i.e.
+    # heading 180° from its built +x axis, by about 0.5 mm per cycle.
+    assert angle_between_deg(forward.heading_deg, 180.0) < 5.0
+    assert forward.distance_per_cycle_m == pytest.approx(0.5 * MM, rel=0.1)
+    moved = forward.cycle_displacements_m.mean(axis=0)
+    assert forward.distance_per_cycle_m == pytest.approx(np.hypot(moved[0], moved[1]))
+
+
 def test_reversing_the_wave_reverses_the_direction(forward):
     backward = replay_pattern("inchworm", WAVE[::-1], QUICK_REPLAY, seed=0)
-    assert np.sign(backward.distance_per_cycle_m) == -np.sign(forward.distance_per_cycle_m)
-    assert abs(backward.distance_per_cycle_m) > 0.2 * MM
+    assert np.sign(backward.along_axis_per_cycle_m) == -np.sign(forward.along_axis_per_cycle_m)
+    assert abs(backward.along_axis_per_cycle_m) > 0.2 * MM
+    assert angle_between_deg(backward.heading_deg, 0.0) < 5.0
 
 
 def test_a_constant_command_does_not_travel():
     held = replay_pattern("inchworm", np.tile([[1.0, -1.0, 1.0]], (3, 1)), QUICK_REPLAY, seed=1)
-    assert abs(held.distance_per_cycle_m) < 0.01 * MM
+    assert held.distance_per_cycle_m < 0.01 * MM
 
 
 def test_the_crawl_is_quasi_static_over_the_control_interval(forward):
     slow = replay_pattern("inchworm", WAVE, QUICK_REPLAY.replace(control_interval_s=2.0), seed=0)
-    assert slow.distance_per_cycle_m == pytest.approx(forward.distance_per_cycle_m, rel=0.05)
+    assert slow.along_axis_per_cycle_m == pytest.approx(forward.along_axis_per_cycle_m, rel=0.05)
+
+
+def rotation_deg(angle: float) -> np.ndarray:
+    a = math.radians(angle)
+    return np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
 
 
 def test_the_body_axis_follows_a_rotated_body():
     rng = np.random.default_rng(2)
     built = np.column_stack([rng.uniform(0, 0.12, 72), rng.uniform(0, 0.03, 72), np.zeros(72)])
-    angle = math.radians(150.0)
-    rotation = np.array(
-        [[math.cos(angle), -math.sin(angle), 0], [math.sin(angle), math.cos(angle), 0], [0, 0, 1]]
+    axis = body_axis(built @ rotation_deg(150.0).T + [0.3, -0.1, 0.0], built)
+    assert axis == pytest.approx([math.cos(math.radians(150)), math.sin(math.radians(150)), 0.0])
+
+
+def test_the_body_axis_of_a_square_base_is_its_built_x_turned_with_it():
+    # A square base has no principal axis; the built +x axis turned by the body still is one.
+    grid = np.array([[x, y, z] for x in range(4) for y in range(4) for z in range(2)], float)
+    built = 0.01 * grid
+    axis = body_axis(built @ rotation_deg(-35.0).T, built)
+    assert axis == pytest.approx([math.cos(math.radians(-35)), math.sin(math.radians(-35)), 0.0])
+    assert body_axis(built, built) == pytest.approx([1.0, 0.0, 0.0])
+
+
+def sideways_replay(axis_deg: float, heading: float, distance_m: float, cycles: int = 5) -> Replay:
+    """A replay whose COM moves `distance_m` per cycle at `heading` from a body axis at
+    `axis_deg` (both degrees, world frame)."""
+    world = math.radians(axis_deg + heading)
+    step = distance_m * np.array([math.cos(world), math.sin(world), 0.0])
+    axis = rotation_deg(axis_deg) @ np.array([1.0, 0.0, 0.0])
+    return Replay(np.tile(step, (cycles, 1)), axis, 6.0, np.ones((1, 3)), np.ones((1, 1, 1)))
+
+
+def test_a_body_along_x_moving_sideways_travels_at_ninety_degrees():
+    # COM track: +0.3 mm in y at every cycle boundary, nothing in x.
+    boundaries = np.column_stack([np.zeros(6), 0.3 * MM * np.arange(6), np.zeros(6)])
+    replay = Replay(
+        np.diff(boundaries, axis=0), np.array([1.0, 0, 0]), 6.0, np.ones((1, 3)), np.ones((1, 1, 1))
     )
-    axis = body_axis(built @ rotation.T, built[:, 0])
-    assert axis == pytest.approx([math.cos(angle), math.sin(angle), 0.0], abs=0.02)
+    assert replay.distance_per_cycle_m == pytest.approx(0.3 * MM)
+    assert replay.heading_deg == pytest.approx(90.0)
+    assert replay.along_axis_per_cycle_m == pytest.approx(0.0, abs=1e-15)
+    assert replay.lateral_per_cycle_m == pytest.approx(0.3 * MM)
+    assert replay.distance_per_second_m_s == pytest.approx(0.3 * MM / 6.0)
+
+
+@pytest.mark.parametrize(("axis_deg", "heading"), [(150.0, 90.0), (-60.0, -120.0), (30.0, 180.0)])
+def test_the_heading_is_relative_to_a_rotated_body(axis_deg: float, heading: float):
+    replay = sideways_replay(axis_deg, heading, 0.4 * MM)
+    assert replay.distance_per_cycle_m == pytest.approx(0.4 * MM)
+    assert angle_between_deg(replay.heading_deg, heading) < 1e-9
+    radians = math.radians(heading)
+    assert replay.along_axis_per_cycle_m == pytest.approx(0.4 * MM * math.cos(radians))
+    assert replay.lateral_per_cycle_m == pytest.approx(0.4 * MM * math.sin(radians))
+
+
+def test_headings_are_counter_clockwise_from_the_body_axis_within_a_half_turn():
+    axis = np.array([0.0, 1.0, 0.0])  # body turned to face +y
+    assert heading_deg(body_frame(np.array([-1.0, 0.0, 0.0]), axis)) == pytest.approx(90.0)
+    assert heading_deg(body_frame(np.array([1.0, 0.0, 0.0]), axis)) == pytest.approx(-90.0)
+    assert heading_deg(body_frame(np.array([0.0, -1.0, 0.0]), axis)) == 180.0
+    assert math.isnan(heading_deg(np.zeros(2)))
 
 
 def fake_replay(symbol_motors: np.ndarray, sensors: np.ndarray) -> Replay:
-    return Replay(0.0, 0.0, np.zeros((1, 3)), np.array([1.0, 0, 0]), 1.0, symbol_motors, sensors)
+    return Replay(np.zeros((1, 3)), np.array([1.0, 0, 0]), 1.0, symbol_motors, sensors)
 
 
 def test_replay_mi_reaches_the_motor_entropy_when_sensors_tell_the_symbol():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from analysis.patterns import Occurrence, Pattern
 from analysis.summary import PatternSummary
 from experiment.replay import Replay, ReplayInformation
 from experiment.run_analysis import PatternResult, analyse_runs, information_vs_travel
@@ -22,7 +23,9 @@ def test_the_injected_gait_is_the_only_pattern_and_it_travels(analysis):
     assert result.pattern.key == (1, 4, 2)
     assert result.pattern.period == 3 and result.pattern.total_cycles == 4
     assert len(result.replays) == QUICK_REPLAY.replays
-    assert result.travels and result.sign_consistent
+    assert result.travels and result.direction_consistent
+    # The wave crawls the inchworm backwards (−x): heading 180° from its built +x axis.
+    assert abs(abs(result.heading_deg) - 180.0) < 5.0
 
 
 def test_the_report_states_counts_against_surrogates(analysis):
@@ -40,22 +43,43 @@ def test_the_report_states_counts_against_surrogates(analysis):
     )
 
 
-def pattern_result(mi_bits: float, distance_m: float) -> PatternResult:
-    replays = tuple(
-        Replay(
-            distance_m,
-            0.0,
-            np.zeros((1, 3)),
-            np.array([1.0, 0, 0]),
-            6.0,
-            np.ones((1, 3)),
-            np.ones((1, 1, 1)),
-        )
-        for _ in range(3)
+def replay_moving(displacement_m: list[float]) -> Replay:
+    """A replay of a body along +x whose COM moves `displacement_m` (x, y) at every cycle."""
+    step = np.array([*displacement_m, 0.0])
+    return Replay(
+        np.tile(step, (5, 1)), np.array([1.0, 0, 0]), 6.0, np.ones((1, 3)), np.ones((1, 1, 1))
     )
+
+
+def pattern_result(
+    mi_bits: float, distance_m: float, moves: list[list[float]] | None = None
+) -> PatternResult:
+    replays = tuple(replay_moving(m) for m in moves or [[distance_m, 0.0]] * 3)
     information = ReplayInformation(mi_bits, 0.0, 0.1, mi_bits, 0.01, 1.6, 24)
+    pattern = Pattern((1, 2, 4), 3, (Occurrence(0, 6, 2, 0),), np.zeros((3, 3)))
     in_run = PatternSummary("1-2-4", 3, 2, (), np.zeros((3, 3)), np.zeros(3), 0.0, None)
-    return PatternResult(None, replays, information, in_run)  # type: ignore[arg-type]
+    return PatternResult(pattern, replays, information, in_run)
+
+
+def test_a_pattern_that_walks_sideways_travels_and_the_row_says_where_to():
+    # Three replays of a body along x drifting +y by 0.3 mm per cycle (one also a little in x).
+    moves = [[0.0, 0.3e-3], [0.0, 0.3e-3], [0.02e-3, 0.3e-3]]
+    result = pattern_result(1.0, 0.0, moves)
+    assert result.travels
+    row = result.as_dict()
+    mean_x, mean_y = 0.02 / 3, 0.3
+    assert row["distance_per_cycle_mm"] == pytest.approx(np.hypot(mean_x, mean_y))
+    assert row["heading_deg"] == pytest.approx(np.degrees(np.arctan2(mean_y, mean_x)))
+    assert row["along_axis_per_cycle_mm"] == pytest.approx(mean_x)
+    assert row["lateral_per_cycle_mm"] == pytest.approx(mean_y)
+    assert row["heading_replays_deg"][:2] == pytest.approx([90.0, 90.0])
+    assert row["travels"] is True and row["direction_consistent"] is True
+
+
+def test_replays_that_disagree_on_the_direction_do_not_travel():
+    result = pattern_result(1.0, 0.0, [[0.5e-3, 0.0], [0.5e-3, 0.0], [-0.5e-3, 0.1e-3]])
+    assert not result.direction_consistent and not result.travels
+    assert result.as_dict()["travels"] is False
 
 
 def test_information_vs_travel_sees_a_monotone_relation():

@@ -1,0 +1,79 @@
+"""When a pattern travels: the rule of `analysis.travel.planar_travel` on constructed replays
+whose displacements per cycle are known, in every direction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from analysis.travel import TRAVEL_THRESHOLD_M_PER_CYCLE, planar_travel
+
+MM = 1e-3
+
+
+def at(heading: float, distance_m: float) -> list[float]:
+    """A displacement in the body's frame: `distance_m` at `heading` degrees from +x."""
+    return [
+        distance_m * math.cos(math.radians(heading)),
+        distance_m * math.sin(math.radians(heading)),
+    ]
+
+
+def test_a_sideways_pattern_travels_though_it_has_no_along_axis_component():
+    replays = np.array([at(90.0, 0.30 * MM), at(85.0, 0.32 * MM), at(95.0, 0.28 * MM)])
+    travel = planar_travel(replays)
+    assert travel.travels and travel.direction_consistent
+    assert travel.heading_deg == pytest.approx(90.0, abs=0.5)
+    # The mean vector: (Σ cos, Σ sin)/3 of the three, computed here by hand.
+    along = (0.0 + 0.32 * math.cos(math.radians(85)) + 0.28 * math.cos(math.radians(95))) / 3
+    across = (0.30 + 0.32 * math.sin(math.radians(85)) + 0.28 * math.sin(math.radians(95))) / 3
+    assert travel.distance_m == pytest.approx(MM * math.hypot(along, across))
+    assert abs(travel.mean_m[0]) < 0.01 * MM
+
+
+def test_the_spread_is_that_of_the_projections_on_the_mean_direction():
+    # Along −x (heading 180°): projections 0.4, 0.5, 0.6 mm → s.d. 0.1 mm; lateral parts cancel.
+    replays = np.array([[-0.4 * MM, 0.1 * MM], [-0.5 * MM, 0.0], [-0.6 * MM, -0.1 * MM]])
+    travel = planar_travel(replays)
+    assert travel.heading_deg == pytest.approx(180.0)
+    assert travel.distance_m == pytest.approx(0.5 * MM)
+    assert travel.spread_m == pytest.approx(0.1 * MM)
+    assert travel.travels
+
+
+def test_too_short_a_displacement_does_not_travel():
+    short = 0.9 * TRAVEL_THRESHOLD_M_PER_CYCLE
+    travel = planar_travel(np.array([at(30.0, short)] * 3))
+    assert travel.direction_consistent and not travel.travels
+    assert planar_travel(np.array([at(30.0, 1.1 * TRAVEL_THRESHOLD_M_PER_CYCLE)] * 3)).travels
+
+
+def test_replays_spread_wider_than_half_their_mean_do_not_travel():
+    # Projections 0.1, 0.5, 0.9 mm on +y: mean 0.5 mm, s.d. 0.4 mm > mean / 2.
+    travel = planar_travel(np.array([at(90.0, 0.1 * MM), at(90.0, 0.5 * MM), at(90.0, 0.9 * MM)]))
+    assert travel.spread_m == pytest.approx(0.4 * MM)
+    assert travel.direction_consistent and not travel.travels
+
+
+def test_a_replay_more_than_ninety_degrees_off_the_mean_direction_stops_it_travelling():
+    # Two replays at +x, one at 120°: the mean points at ~+30°, the third is 90+° away from it.
+    replays = np.array([at(0.0, 1.0 * MM), at(0.0, 1.0 * MM), at(130.0, 1.0 * MM)])
+    travel = planar_travel(replays)
+    mean_direction = travel.mean_m / travel.distance_m
+    assert replays[2] @ mean_direction < 0  # the independent check of "more than 90°"
+    assert not travel.direction_consistent and not travel.travels
+    # Within 90°, however far apart: 0° and 80° both lie within 90° of their mean at 40°.
+    assert planar_travel(np.array([at(0.0, 1.0 * MM), at(80.0, 1.0 * MM)])).direction_consistent
+
+
+def test_no_displacement_has_no_heading_and_does_not_travel():
+    travel = planar_travel(np.zeros((3, 2)))
+    assert travel.distance_m == 0.0 and math.isnan(travel.heading_deg) and not travel.travels
+
+
+def test_one_replay_is_judged_on_its_length_alone():
+    travel = planar_travel(np.array([at(-45.0, 0.2 * MM)]))
+    assert travel.spread_m == 0.0 and travel.travels
+    assert travel.heading_deg == pytest.approx(-45.0)
