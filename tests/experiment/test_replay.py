@@ -80,6 +80,17 @@ def test_reversing_the_wave_reverses_the_direction(forward):
     assert angle_between_deg(backward.heading_deg, 0.0) < 5.0
 
 
+def test_the_non_bio_inspired_robot_walks_sideways_and_that_is_travel():
+    # Its base is nearly square; the 3-cell wave moves it across its built x axis (the issue's
+    # 0.3-0.75 mm per cycle sideways, once reported as no travel).
+    replay = replay_pattern("non-bio-inspired", WAVE, QUICK_REPLAY, seed=0)
+    assert abs(replay.lateral_per_cycle_m) > 2 * abs(replay.along_axis_per_cycle_m)
+    assert 60.0 < abs(replay.heading_deg) < 120.0
+    assert 0.3 * MM < replay.distance_per_cycle_m < 0.75 * MM
+    moved = replay.cycle_displacements_m.mean(axis=0)  # world frame: the length is the same
+    assert replay.distance_per_cycle_m == pytest.approx(np.hypot(moved[0], moved[1]))
+
+
 def test_a_constant_command_does_not_travel():
     held = replay_pattern("inchworm", np.tile([[1.0, -1.0, 1.0]], (3, 1)), QUICK_REPLAY, seed=1)
     assert held.distance_per_cycle_m < 0.01 * MM

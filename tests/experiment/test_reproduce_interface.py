@@ -59,6 +59,12 @@ def test_every_seed_runs_with_its_learning_off_control(tmp_path) -> None:
         np.testing.assert_array_equal(control.motors[0], learned.motors[0])
         moved = control.com_position_m[-1, :2] - control.start_com_position_m[:2]
         assert run["control_net_travel_mm"] == pytest.approx(1e3 * np.hypot(*moved))
+        # Which start it used: the default, and the scales its calibration found.
+        assert (run["start"], run["sensor_scaling"]) == ("neutral", "calibrated")
+        assert run["sensor_scale"] == learned.params["sensor_scale"]
+        assert len(run["sensor_scale"]) == len(learned.sensor_channels)
+    markdown = (out / "report.md").read_text()
+    assert "Start: neutral (C₀ = I" in markdown and "sensors calibrated" in markdown
     assert [claim["id"] for claim in report["claims"]] == list(CLAIM_IDS)
     for claim in report["claims"]:
         assert set(claim) == {"id", "statement", "holds", "value"}
@@ -121,3 +127,19 @@ def test_a_two_state_alternation_has_a_row_of_its_own() -> None:
     assert row["total_cycles"] == 5 and row["gait"] == "synchronous"
     # The straight COM path: 1 mm over 10 steps from x = 0 (start) to 1 mm, i.e. per 2 steps:
     assert row["in_situ_distance_per_cycle_mm"] == pytest.approx(1.0 / 5)
+
+
+def test_the_report_words_each_start() -> None:
+    from experiment.report import start_description
+
+    neutral = {"start": "neutral", "sensor_scaling": "calibrated", "calibration_steps": 10}
+    assert start_description(neutral | {"eps_c": 1.0, "eps_a": 0.1}) == (
+        "neutral (C₀ = I, TiPI's own wiring: sensor i drives motor i), sensors calibrated "
+        "(unit rms over 10 random-command steps)"
+    )
+    wave = {"start": "seeded_wave", "initial_rotation": 1.0, "sensor_scaling": "fixed"}
+    wave |= {"acceleration_scale_g": 0.05, "strain_scale": 0.15, "eps_c": 0.0, "eps_a": 0.0}
+    text = start_description(wave)
+    assert text.startswith("seeded wave (a control")
+    assert "fixed sensor scales (0.05 g and 0.15 strain" in text
+    assert text.endswith("learning off (control)")
