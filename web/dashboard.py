@@ -38,6 +38,18 @@ ParameterName = Literal["noise", "eps_c", "eps_a", "actuation_amplitude"]
 ControllerChoice = Literal["tipi", "sine", "babbling"]
 CONTROLLERS: tuple[ControllerChoice, ...] = ("tipi", "sine", "babbling")
 
+RunChoice = Literal["TiPI learning", "learning-off control", "seeded-wave control"]
+RUNS: dict[RunChoice, dict[str, Any]] = {
+    "TiPI learning": {},
+    "learning-off control": {"eps_c": 0.0, "eps_a": 0.0},
+    "seeded-wave control": {"start": "seeded_wave", "sensor_scaling": "fixed"},
+}
+"""The runs the "new session" folder offers: the parameters each sets over the defaults (the
+neutral start, C₀ = I, with calibrated sensors). The learning-off control keeps the start and
+switches learning off (eps_c = eps_a = 0); the seeded-wave control starts from the hand-made
+ring oscillator with the fixed sensor scales."""
+RUN_CHOICES: tuple[RunChoice, ...] = tuple(RUNS)
+
 STARTABLE = ALLOWED_FROM[Action.START][0] | ALLOWED_FROM[Action.RESUME][0]
 """States in which the start button starts or resumes the session."""
 PAUSABLE = ALLOWED_FROM[Action.PAUSE][0]
@@ -68,6 +80,26 @@ SLIDERS: tuple[SliderSpec, ...] = (
 ADVANCED_SLIDERS: tuple[SliderSpec, ...] = (
     SliderSpec("eps_a", "epsA", 0.0, 1.0, 0.01, "learning rate of the forward model A"),
 )
+
+
+def start_text(record: SessionRecord) -> str:
+    """Which start a TiPI session uses, in words ("" for the other controllers): the initial C,
+    the sensor scaling, and whether learning is off."""
+    if record.controller != "tipi":
+        return ""
+    parameters = record.parameters
+    if parameters.get("start") == "seeded_wave":
+        start = "start: seeded wave (control)"
+    else:
+        start = "start: neutral (C₀ = I)"
+    if parameters.get("sensor_scaling") == "fixed":
+        scaling = "fixed sensor scales"
+    else:
+        scaling = "sensors calibrated"
+    text = f"{start}, {scaling}"
+    if parameters.get("eps_c") == 0 and parameters.get("eps_a") == 0:
+        text += ", learning off (control)"
+    return text
 
 
 def session_label(record: SessionRecord) -> str:
@@ -137,6 +169,13 @@ class Dashboard:
             robots = tuple(self._manager.catalog.names())
             self.robot = gui.add_dropdown("robot", robots, initial_value=robots[0])
             self.controller = gui.add_dropdown("controller", CONTROLLERS, initial_value="tipi")
+            self.run = gui.add_dropdown(
+                "run",
+                RUN_CHOICES,
+                initial_value=RUN_CHOICES[0],
+                hint="TiPI from the neutral start, or one of its controls (learning off; the "
+                "hand-made seeded wave)",
+            )
             create = gui.add_button("create session", icon=viser.Icon.PLUS)
             create.on_click(self._control(self._create))
 
@@ -235,8 +274,21 @@ class Dashboard:
             return self._manager.start_session(session_id)
         return self._manager.resume(session_id)
 
+    @property
+    def run_choice(self) -> RunChoice:
+        """The run the "run" dropdown asks for."""
+        value = self.run.value
+        return value if value in RUNS else RUN_CHOICES[0]
+
     def _create(self) -> None:
-        request = SessionCreate(robot=self.robot.value, controller=self.controller.value)
+        # The body a POST /sessions would send: the chosen run's parameters over the defaults.
+        request = SessionCreate.model_validate(
+            {
+                "robot": self.robot.value,
+                "controller": self.controller.value,
+                "parameters": RUNS[self.run_choice],
+            }
+        )
         record = self._manager.create(request)
         self._select(record.id)
 
@@ -314,10 +366,12 @@ class Dashboard:
             enabled = (False, False, False)
         else:
             steps = record.parameters.get("steps", "?")
-            text = (
-                f"**{record.state}** · step {record.steps_done} of {steps} · "
-                f"`{record.id}`  \n{record.message}"
-            )
+            lines = [
+                f"**{record.state}** · step {record.steps_done} of {steps} · `{record.id}`",
+                start_text(record),
+                record.message,
+            ]
+            text = "  \n".join(line for line in lines if line)
             self._set_text("status", self.status, text)
             enabled = (
                 record.state in STARTABLE,

@@ -11,6 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from exploration.parameters import ExplorationParameters
 from server.frames import Frame, FrameBus
 from server.schemas import SessionCreate
 from server.sessions import SessionManager
@@ -230,5 +231,52 @@ def test_a_session_whose_robot_was_deleted_is_shown_without_a_scene(
         assert viewer.session_id is None  # nothing to draw it with
         newer = manager.create(SessionCreate(robot="inchworm", seed=2))
         wait_for(lambda: viewer.session_id == newer.id, TIMEOUT_S, "the newer session")
+    finally:
+        viewer.stop()
+
+
+RUNS_OFFERED = (
+    ("TiPI learning", {}, "start: neutral (C₀ = I), sensors calibrated"),
+    (
+        "learning-off control",
+        {"eps_c": 0.0, "eps_a": 0.0},
+        "start: neutral (C₀ = I), sensors calibrated, learning off (control)",
+    ),
+    (
+        "seeded-wave control",
+        {"start": "seeded_wave", "sensor_scaling": "fixed"},
+        "start: seeded wave (control), fixed sensor scales",
+    ),
+)
+
+
+def create_from_the_folder(
+    viewer: Viewer, manager: SessionManager, choice: str, shown: str
+) -> SessionRecord:
+    """Pick `choice` in the "run" dropdown and create, as the button does for an allowed browser;
+    the new session once it is on view with `shown` in its status."""
+    gui = viewer._dashboard
+    gui.run.value = choice
+    gui._create()
+    created = wait_for(lambda: viewer._requested, TIMEOUT_S, f"the {choice} session")
+    wait_for(lambda: gui._session_id == created, TIMEOUT_S, f"the {choice} on view")
+    wait_for(lambda: shown in gui.status.content, TIMEOUT_S, f"{shown!r} in the status")
+    return manager.get(created)
+
+
+def test_the_new_session_folder_creates_each_run_and_the_status_names_its_start(
+    manager: SessionManager,
+) -> None:
+    viewer = start_viewer(manager)
+    try:
+        gui = viewer._dashboard
+        assert tuple(gui.run.options) == tuple(choice for choice, _, _ in RUNS_OFFERED)
+        for choice, changes, shown in RUNS_OFFERED:
+            record = create_from_the_folder(viewer, manager, choice, shown)
+            # The defaults (the neutral start) with the run's changes, as a POST would store.
+            assert record.parameters == ExplorationParameters(**changes).model_dump()
+            assert record.controller == "tipi" and record.state == "created"
+            if choice != "learning-off control":
+                assert "learning off" not in gui.status.content
     finally:
         viewer.stop()
