@@ -317,8 +317,10 @@ def _claims(report: dict[str, Any]) -> list[str]:
         rows.append(
             f"* Replays ran at {check['replay_interval_s']} s per step; the furthest pattern "
             f"({'-'.join(map(str, check['pattern_key']))}) gave "
-            f"{check['distance_per_cycle_mm']:.3f} mm/cycle there and "
-            f"{check['distance_per_cycle_at_exploration_interval_mm']:.3f} mm/cycle at the "
+            f"{check['distance_per_cycle_mm']:.3f} mm/cycle at "
+            f"{_number(check.get('heading_deg'), 0)}° there and "
+            f"{check['distance_per_cycle_at_exploration_interval_mm']:.3f} mm/cycle at "
+            f"{_number(check.get('heading_at_exploration_interval_deg'), 0)}° at the "
             f"exploration's {check['exploration_interval_s']} s."
         )
     return rows

@@ -108,7 +108,7 @@ def replay_interval_check(
     results = [p for a in analyses for p in a.patterns]
     if not results:
         return None
-    furthest = max(results, key=lambda p: abs(p.distance_per_cycle_m))
+    furthest = max(results, key=lambda p: p.distance_per_cycle_m)
     slow = replay_pattern(
         settings.robot,
         furthest.pattern.motor_prototype,
@@ -119,8 +119,10 @@ def replay_interval_check(
         "pattern_key": list(furthest.pattern.key),
         "replay_interval_s": replay.control_interval_s,
         "distance_per_cycle_mm": 1e3 * furthest.replays[0].distance_per_cycle_m,
+        "heading_deg": furthest.replays[0].heading_deg,
         "exploration_interval_s": settings.control_interval_s,
         "distance_per_cycle_at_exploration_interval_mm": 1e3 * slow.distance_per_cycle_m,
+        "heading_at_exploration_interval_deg": slow.heading_deg,
     }
 
 
