@@ -63,6 +63,7 @@ CONTROL_KEYS = (
     "net_travel_mm",
     "path_mm",
     "patterns",
+    "travelling_patterns",
     "markov_p",
     "tipi_first",
     "tipi_last",
@@ -134,6 +135,8 @@ def markdown_report(report: dict[str, Any]) -> str:
         *[f"| {k} | {v} |" for k, v in report["replay"].items()],
         "",
         *_summary_table(runs),
+        "",
+        *_learning_minus_control(runs),
         "",
         *_pattern_table(runs),
         "",
@@ -220,6 +223,34 @@ def _summary_table(runs: list[dict[str, Any]]) -> list[str]:
             f"{_number(run['path_mm'])} | {_number(run['fell_over_step'])} | "
             f"{_number(info.get('spearman_rho'))} |"
         )
+    return rows
+
+
+def _difference(learned: Any, control: Any, digits: int = 2) -> str:
+    if not (_finite(learned) and _finite(control)):
+        return "–"
+    return f"{learned - control:+.{digits}f}"
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _learning_minus_control(runs: list[dict[str, Any]]) -> list[str]:
+    """What learning adds: each seed's learned value minus its learning-off control's."""
+    keys = ("net_travel_mm", "path_mm", "patterns", "travelling_patterns", "markov_p")
+    rows = [
+        "## Learning minus its control (same seed, noise and start, eps_c = eps_a = 0)",
+        "",
+        "| seed | net travel mm | path mm | patterns | travelling patterns | Markov p |",
+        "|" + " --- |" * 6,
+    ]
+    for run in runs:
+        cells = [
+            _difference(run.get(key), run.get(f"control_{key}"), 3 if key == "markov_p" else 2)
+            for key in keys
+        ]
+        rows.append(f"| {run['seed']} | " + " | ".join(cells) + " |")
     return rows
 
 

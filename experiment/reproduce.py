@@ -4,7 +4,8 @@
               replay=ReplaySettings(control_interval_s=0.5), out_dir=Path("out"), workers=2)
 
 Every seed runs twice: TiPI learning, and its learning-off control (eps_c = eps_a = 0, the same
-seed, noise and start), so the report can state what learning adds. Explorations and replays
+seed, noise and start), so the report can state what learning adds; the controls' patterns are
+replayed like the learned ones. Explorations and replays
 (one job per pattern and replay) run in a process pool of `workers` processes (1 = in this
 process). `analyse_run` does the analysis and report of one recorded run (`analyse_run_dir`: of
 a run directory written by `voxplore explore`).
@@ -66,7 +67,9 @@ def reproduce(
             write_run(out_dir / f"run-seed{run.params['seed']}", run)
         for run in control_runs:
             write_run(out_dir / f"run-seed{run.params['seed']}-control", run)
-        analyses = analyse_runs(learned_runs, replay, mapper)
+        # The controls' patterns are replayed too, so that "travelling" compares like with like.
+        analysed = analyse_runs(learned_runs + control_runs, replay, mapper)
+        analyses, control_analyses = analysed[: len(learned_runs)], analysed[len(learned_runs) :]
     check = replay_interval_check(analyses, settings, replay)
     extra = {
         "wall_time_s": time.perf_counter() - started,
@@ -74,7 +77,10 @@ def reproduce(
         "workers": workers,
         "check": check,
     }
-    summaries = [control_summary(run) for run in control_runs]
+    summaries = [
+        control_summary(a.run) | {"travelling_patterns": sum(p.travels for p in a.patterns)}
+        for a in control_analyses
+    ]
     return write_report(analyses, settings, replay, out_dir, extra, summaries)
 
 

@@ -65,6 +65,11 @@ def test_every_seed_runs_with_its_learning_off_control(tmp_path) -> None:
         assert len(run["sensor_scale"]) == len(learned.sensor_channels)
     markdown = (out / "report.md").read_text()
     assert "Start: neutral (C₀ = I" in markdown and "sensors calibrated" in markdown
+    for run in report["runs"]:
+        # The controls' patterns are replayed: their travelling ones are counted among them.
+        assert 0 <= run["control_travelling_patterns"] <= run["control_patterns"]
+        difference = run["net_travel_mm"] - run["control_net_travel_mm"]
+        assert f"| {run['seed']} | {difference:+.2f} |" in markdown
     assert [claim["id"] for claim in report["claims"]] == list(CLAIM_IDS)
     for claim in report["claims"]:
         assert set(claim) == {"id", "statement", "holds", "value"}
