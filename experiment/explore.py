@@ -21,7 +21,7 @@ from pydantic import Field, field_validator, model_validator
 
 from exploration.builder import check_parameters, simulated_exploration
 from exploration.loop import Exploration, StepRecord
-from exploration.parameters import ExplorationParameters
+from exploration.parameters import ExplorationParameters, as_recorded
 from exploration.records import RunRecord
 from exploration.robots import VOXCAD_SUFFIXES, load_robot
 from sim.robots import ROBOT_NAMES
@@ -73,8 +73,10 @@ class ExploreSettings(ExplorationParameters):
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> ExploreSettings:
-        """Settings from `as_dict` output; unknown keys are ignored."""
-        return cls(**{name: value for name, value in values.items() if name in cls.model_fields})
+        """Settings from `as_dict` output (of any version: `as_recorded`); unknown keys are
+        ignored."""
+        known = {name: value for name, value in values.items() if name in cls.model_fields}
+        return cls(**as_recorded(known))
 
 
 def build_exploration(settings: ExploreSettings) -> Exploration:

@@ -32,6 +32,7 @@ from experiment.replay import (
     replay_pattern,
 )
 from experiment.runs import RunRecord
+from exploration.parameters import as_recorded
 
 PATTERN_SURROGATES = 200
 """Surrogate symbol sequences of each kind (shuffled, Markov) per run."""
@@ -193,8 +194,9 @@ def start_of(run: RunRecord) -> dict[str, Any]:
     """Which start a run used: `start` (the initial C: "neutral" or the "seeded_wave" control),
     `sensor_scaling` ("calibrated" or "fixed") and `sensor_scale`, the scale of each sensor
     channel that its controller saw as 1 (the calibrated ones, in the channels' units); None
-    where the run's record does not say (runs recorded before these existed)."""
-    params = run.params
+    where the run's record does not say. A TiPI run recorded before the neutral default has no
+    `start` and ran the seeded wave with fixed scales (`as_recorded`)."""
+    params = as_recorded(run.params) if "eps_c" in run.params else run.params
     return {key: params.get(key) for key in ("start", "sensor_scaling", "sensor_scale")}
 
 

@@ -14,7 +14,7 @@ differ from the lpzrobots defaults (eps_c 0.1, eps_a 0.05).
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -124,6 +124,18 @@ class ExplorationParameters(BaseModel):
     start: Start = "neutral"
     initial_feedback: Coupling = 1.0
     initial_rotation: Coupling = 1.0
+
+
+PRE_NEUTRAL_START: dict[str, str] = {"start": "seeded_wave", "sensor_scaling": "fixed"}
+"""What runs and sessions recorded before the neutral default (voxplore 2026-12-16) ran under:
+their recorded parameters have no `start` key."""
+
+
+def as_recorded(values: dict[str, Any]) -> dict[str, Any]:
+    """Recorded parameters completed with the start they ran: ones without a `start` predate
+    the neutral default and ran the seeded wave with fixed scales (`PRE_NEUTRAL_START`), which
+    today's defaults would misstate (and a resumed session would not replay)."""
+    return values if "start" in values else PRE_NEUTRAL_START | values
 
 
 START_ONLY: tuple[str, ...] = (

@@ -33,6 +33,7 @@ def run_record(session: SessionRecord, steps: StepArrays) -> RunRecord:
             "seed": session.seed,
             "controller": session.controller,
             **session.parameters,
+            "sensor_scale": session.sensor_scale,
             "session_id": session.id,
             "backend": session.backend,
         },

@@ -34,6 +34,7 @@ class SessionRecord:
     sensor_channels: list[list[Any]]
     motor_channels: list[list[Any]]
     start_com_m: list[float] | None = None
+    sensor_scale: list[float] | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -107,6 +107,11 @@ class SessionPublic(BaseModel):
     replay_of: ReplaySource | None = None
     sensor_channels: list[ChannelPublic]
     motor_channels: list[ChannelPublic]
+    sensor_scale: list[float] | None = Field(
+        None,
+        description="what the controller sees as 1 on each sensor channel (channel units): "
+        "the calibrated scales once the session has started (null before)",
+    )
 
 
 class SessionsPublic(BaseModel):

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from exploration.parameters import as_recorded
 from server.records import SessionRecord, StepArrays, StoredStep
 from server.states import SessionState
 
@@ -44,7 +45,8 @@ CREATE TABLE IF NOT EXISTS sessions (
     sensor_channels TEXT NOT NULL,
     motor_channels TEXT NOT NULL,
     start_com_m TEXT,
-    controller_state TEXT
+    controller_state TEXT,
+    sensor_scale TEXT
 );
 CREATE TABLE IF NOT EXISTS steps (
     session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
@@ -70,7 +72,11 @@ CREATE TABLE IF NOT EXISTS robots (
 
 COM_COLUMNS = ("com_x_m", "com_y_m", "com_z_m")
 JSON_COLUMNS = {"parameters", "replay_of", "pattern", "sensor_channels", "motor_channels"}
-JSON_COLUMNS |= {"start_com_m", "controller_state"}
+JSON_COLUMNS |= {"start_com_m", "controller_state", "sensor_scale"}
+
+ADDED_COLUMNS = {"sessions": ("sensor_scale TEXT",)}
+"""Columns added to a table after its first release: a database of an older version gets them
+(NULL) when it opens."""
 
 
 def now_utc() -> str:
@@ -93,6 +99,7 @@ def _session(row: sqlite3.Row) -> SessionRecord:
         for name in SESSION_COLUMNS
     }
     values["state"] = SessionState(values["state"])
+    values["parameters"] = as_recorded(values["parameters"])
     return SessionRecord(**values)
 
 
@@ -115,6 +122,15 @@ class Storage:
         self._lock = threading.Lock()
         self._closed = False
         self._connection().executescript(SCHEMA)
+        self._add_missing_columns()
+
+    def _add_missing_columns(self) -> None:
+        connection = self._connection()
+        for table, columns in ADDED_COLUMNS.items():
+            present = {row["name"] for row in connection.execute(f"PRAGMA table_info({table})")}
+            for column in columns:
+                if column.split()[0] not in present:
+                    connection.execute(f"ALTER TABLE {table} ADD COLUMN {column}")
 
     def _connection(self) -> sqlite3.Connection:
         connection = getattr(self._local, "connection", None)

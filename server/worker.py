@@ -229,6 +229,9 @@ class SessionWorker(threading.Thread):
         if session.start_com_m is None:
             com = exploration.start_info.get("com_position_m", np.full(3, np.nan))
             self._storage.update_session(session.id, start_com_m=np.asarray(com).tolist())
+        if session.sensor_scale is None:
+            scale = exploration.sensor_scale.tolist()
+            self._storage.update_session(session.id, sensor_scale=scale)
         saved = self._storage.controller_state(session.id)
         if saved is not None:
             self._fast_forward(exploration, saved)

@@ -58,6 +58,7 @@ def session_public(record: SessionRecord) -> SessionPublic:
         replay_of=ReplaySource(**record.replay_of) if record.replay_of else None,
         sensor_channels=channels_public(record.sensor_channels),
         motor_channels=channels_public(record.motor_channels),
+        sensor_scale=record.sensor_scale,
     )
 
 

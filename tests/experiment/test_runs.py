@@ -155,3 +155,10 @@ def test_a_file_that_is_not_a_parquet_export_is_refused(tmp_path):
     (tmp_path / "steps.csv").write_text("step,time_s\n1,0.5\n")
     with pytest.raises(RunDirError, match=r"neither a run directory nor an exported \.parquet"):
         read_run(tmp_path / "steps.csv")
+
+
+def test_settings_recorded_before_the_neutral_default_read_back_as_the_seeded_wave():
+    old = {"robot": "inchworm", "seed": 2, "eps_c": 10.0, "initial_rotation": 1.0}
+    settings = ExploreSettings.from_dict(old)
+    assert (settings.start, settings.sensor_scaling) == ("seeded_wave", "fixed")
+    assert ExploreSettings.from_dict(old | {"start": "neutral"}).sensor_scaling == "calibrated"
