@@ -64,24 +64,31 @@ def inchworm() -> RobotDescription:
 
 
 def legged() -> RobotDescription:
-    """Legged robot: 73 voxels, a body on four legs with a head.
+    """Legged robot: 73 voxels, a body on four splayed legs with a head.
 
-    Shape: body 9×3×2 voxels (z = 2, 3), four legs of 2×1×2 voxels (z = 0, 1) under the body's
-    corners (x = 0–1 and 7–8, y = 0 and 2), a 1×3×1 head in front of the body (x = 9, z = 3).
-    Each leg is an active cell: swelling lengthens and thickens it, pushing the body up and
+    Shape: body 9×3×2 voxels (x = 0–8, y = 1–3, z = 1, 2); four legs of 2×1×2 voxels
+    (z = 0, 1) beside the body's corners (x = 0–1 and 7–8, y = 0 and 4), each joined to the
+    body's side along its upper voxels; a 1×3×1 head in front of the body (x = 9, z = 2).
+    Each leg is an active cell: swelling lengthens and thickens it, pushing that corner up and
     sideways; alternating legs rock and push the body along.
+    The legs stand out beside the body, as a lizard's do, rather than under it: the stance is
+    5 voxels wide (leg centres 4 cm apart) and the centre of mass 1.8 cm above the floor, so
+    one side's legs swollen and the other's shrunk (2 cm ± 20 %) tilt the body by about
+    atan(0.8 / 4) ≈ 11°, far from toppling. (Until this design the legs stood under a 3-wide
+    body, 2 cm apart, with the body on top of them, COM 2.6 cm up: it tipped onto its side
+    within 6–50 steps of an exploration.)
     Sensors: accelerometer x, y, z (g); strain of the four legs.
     Motors: legs rear-left, rear-right, front-left, front-right.
     """
-    grid = np.zeros((10, 3, 4), dtype=np.int64)
+    grid = np.zeros((10, 5, 3), dtype=np.int64)
     cells = np.full(grid.shape, PASSIVE)
-    grid[0:9, :, 2:4] = PASSIVE_ID
-    grid[9, :, 3] = PASSIVE_ID
+    grid[0:9, 1:4, 1:3] = PASSIVE_ID
+    grid[9, 1:4, 2] = PASSIVE_ID
     names = []
-    for cell, (x0, y) in enumerate(((0, 0), (0, 2), (7, 0), (7, 2))):
+    for cell, (x0, y) in enumerate(((0, 0), (0, 4), (7, 0), (7, 4))):
         grid[x0 : x0 + 2, y, 0:2] = PASSIVE_ID
         cells[x0 : x0 + 2, y, 0:2] = cell
-        names.append(f"{'rear' if x0 == 0 else 'front'}-{'left' if y == 2 else 'right'}")
+        names.append(f"{'rear' if x0 == 0 else 'front'}-{'left' if y == 4 else 'right'}")
     return _robot("legged", grid, cells, tuple(names))
 
 
