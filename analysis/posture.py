@@ -47,3 +47,41 @@ def fell_over_step(
         if run == sustained:
             return first_step + row - sustained + 1
     return None
+
+
+class FallWatch:
+    """`fell_over_step` one step at a time, for a run in progress: feed each step's
+    accelerometer reading to `add`; `fell_over_step` is then what `fell_over_step` gives on every
+    reading so far (the same detector, on the last `sustained` steps, until it fires).
+
+        watch = FallWatch()
+        for step, reading in enumerate(readings, start=1):
+            watch.add(step, reading)
+        watch.fell_over_step   # None, or the first step of the fall
+    """
+
+    def __init__(
+        self, threshold_deg: float = FALLEN_TILT_DEG, sustained: int = SUSTAINED_STEPS
+    ) -> None:
+        self.threshold_deg = threshold_deg
+        self.sustained = sustained
+        self.fell_over_step: int | None = None
+        self._steps: list[int] = []
+        self._readings: list[np.ndarray] = []
+
+    def add(self, step: int, acceleration_g: np.ndarray) -> int | None:
+        """Take one step's (3,) accelerometer reading (g); returns `fell_over_step`.
+
+        Steps must come in order, one apart (a run's numbering); once the robot has fallen,
+        later readings change nothing (the first fall is the one reported)."""
+        if self.fell_over_step is None:
+            self._steps = [*self._steps[1 - self.sustained :], int(step)]
+            self._readings = [*self._readings[1 - self.sustained :], np.asarray(acceleration_g)]
+            if len(self._readings) == self.sustained:
+                self.fell_over_step = fell_over_step(
+                    np.array(self._readings),
+                    first_step=self._steps[0],
+                    threshold_deg=self.threshold_deg,
+                    sustained=self.sustained,
+                )
+        return self.fell_over_step

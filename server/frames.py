@@ -47,6 +47,8 @@ class Frame:
         com_position_m: centre of mass (m).
         voxel_position_m: (n_voxels, 3) voxel centres (m).
         voxel_orientation: (n_voxels, 4) voxel orientations (unit quaternions, w first).
+        fell_over_step: the step at which the robot fell over (`analysis.posture`), or None
+            while it has not.
         published_at: monotonic clock when it was published (s).
     """
 
@@ -59,12 +61,13 @@ class Frame:
     com_position_m: np.ndarray
     voxel_position_m: np.ndarray
     voxel_orientation: np.ndarray
+    fell_over_step: int | None = None
     published_at: float = 0.0
 
     @classmethod
     def of(cls, session_id: str, step: int, time_s: float, **arrays: Any) -> Frame:
         """A frame holding read-only copies of `sensors`, `motors`, `com_position_m`,
-        `voxel_position_m`, `voxel_orientation` and a copy of `stats`."""
+        `voxel_position_m`, `voxel_orientation`, a copy of `stats` and `fell_over_step`."""
         return cls(
             session_id=session_id,
             step=step,
@@ -75,6 +78,7 @@ class Frame:
             com_position_m=_frozen(arrays["com_position_m"]),
             voxel_position_m=_frozen(arrays["voxel_position_m"]),
             voxel_orientation=_frozen(arrays["voxel_orientation"]),
+            fell_over_step=arrays.get("fell_over_step"),
             published_at=time.monotonic(),
         )
 
@@ -88,6 +92,7 @@ class Frame:
             "motors": _finite_list(self.motors),
             "stats": {name: _finite(value) for name, value in self.stats.items()},
             "com_position_m": _finite_list(self.com_position_m),
+            "fell_over_step": self.fell_over_step,
         }
         if voxels:
             message["voxel_position_m"] = _finite_list(self.voxel_position_m)

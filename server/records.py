@@ -11,12 +11,19 @@ from typing import Any
 
 import numpy as np
 
+from analysis.posture import FALLEN_TILT_DEG, SUSTAINED_STEPS
 from server.states import SessionState
 
 
 @dataclass(frozen=True)
 class SessionRecord:
-    """A stored session (JSON columns decoded)."""
+    """A stored session (JSON columns decoded).
+
+    Attributes:
+        message: why the session is in its state (set at each transition).
+        fell_over_step: the step at which its robot fell over (`analysis.posture`, marked by
+            the worker as it runs), or None while it has not.
+    """
 
     id: str
     robot: str
@@ -34,6 +41,23 @@ class SessionRecord:
     sensor_channels: list[list[Any]]
     motor_channels: list[list[Any]]
     start_com_m: list[float] | None = None
+    fell_over_step: int | None = None
+
+    @property
+    def status_message(self) -> str:
+        """The message with the fall, if the robot fell: what the API and the viewer show."""
+        if self.fell_over_step is None:
+            return self.message
+        return f"{self.message} {fall_notice(self.fell_over_step)}"
+
+
+def fall_notice(step: int) -> str:
+    """What a session says once its robot has fallen over at `step`."""
+    return (
+        f"⚠ fell over at step {step}: the body's up axis stayed more than "
+        f"{FALLEN_TILT_DEG:g}° from vertical for {SUSTAINED_STEPS} steps, so the movement "
+        "since is not locomotion"
+    )
 
 
 @dataclass(frozen=True, eq=False)

@@ -98,10 +98,18 @@ class SessionPublic(BaseModel):
     backend: Backend
     controller: Literal["tipi", "sine", "babbling", "pattern"]
     state: SessionState
-    message: str = Field(description="why the session is in its state, what to do next")
+    message: str = Field(
+        description="why the session is in its state, what to do next; once the robot has "
+        "fallen over, a line saying at which step"
+    )
     parameters: ExplorationParameters
     seed: int
     steps_done: int
+    fell_over_step: int | None = Field(
+        None,
+        description="the first step of a sustained tilt past 60° of the body's up axis "
+        "(analysis.posture), marked as the session runs; null while the robot has not fallen",
+    )
     created_at: str
     updated_at: str
     replay_of: ReplaySource | None = None

@@ -77,11 +77,17 @@ def pattern_public(row: PatternSummary, steps: StepArrays) -> PatternPublic:
     )
 
 
+def accelerometer_columns(sensor_units: list[str]) -> list[int] | None:
+    """The sensor columns of the accelerometer's x, y, z (unit g), or None without one."""
+    columns = [index for index, unit in enumerate(sensor_units) if unit == "g"]
+    return columns if len(columns) == 3 else None
+
+
 def fell_over(steps: StepArrays, sensor_units: list[str]) -> int | None:
     """The step at which the robot fell over (`analysis.posture`), from its accelerometer
     channels (unit g), or None (never, or no accelerometer)."""
-    columns = [index for index, unit in enumerate(sensor_units) if unit == "g"]
-    if len(columns) != 3 or len(steps.step) == 0:
+    columns = accelerometer_columns(sensor_units)
+    if columns is None or len(steps.step) == 0:
         return None
     row = fell_over_step(steps.sensors[:, columns], first_step=0)
     return None if row is None else int(steps.step[row])

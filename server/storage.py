@@ -44,7 +44,8 @@ CREATE TABLE IF NOT EXISTS sessions (
     sensor_channels TEXT NOT NULL,
     motor_channels TEXT NOT NULL,
     start_com_m TEXT,
-    controller_state TEXT
+    controller_state TEXT,
+    fell_over_step INTEGER
 );
 CREATE TABLE IF NOT EXISTS steps (
     session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
@@ -71,6 +72,8 @@ CREATE TABLE IF NOT EXISTS robots (
 COM_COLUMNS = ("com_x_m", "com_y_m", "com_z_m")
 JSON_COLUMNS = {"parameters", "replay_of", "pattern", "sensor_channels", "motor_channels"}
 JSON_COLUMNS |= {"start_com_m", "controller_state"}
+ADDED_SESSION_COLUMNS = {"fell_over_step": "INTEGER"}
+"""Session columns added after the first schema: a database made before gets them on open."""
 
 
 def now_utc() -> str:
@@ -115,6 +118,14 @@ class Storage:
         self._lock = threading.Lock()
         self._closed = False
         self._connection().executescript(SCHEMA)
+        self._add_missing_columns()
+
+    def _add_missing_columns(self) -> None:
+        connection = self._connection()
+        present = {row[1] for row in connection.execute("PRAGMA table_info(sessions)")}
+        for name, kind in ADDED_SESSION_COLUMNS.items():
+            if name not in present:
+                connection.execute(f"ALTER TABLE sessions ADD COLUMN {name} {kind}")
 
     def _connection(self) -> sqlite3.Connection:
         connection = getattr(self._local, "connection", None)

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.posture import FallWatch
 from exploration.builder import build_exploration, rig_body, simulated_exploration
 from exploration.loop import Exploration, StepRecord
 from exploration.parameters import BODY_FIELDS, ExplorationParameters
@@ -37,6 +38,7 @@ from hardware.errors import RigError
 from server.frames import Frame, FrameBus
 from server.records import SessionRecord, StoredStep
 from server.rig import RigLease
+from server.session_analysis import accelerometer_columns
 from server.states import SessionState
 from server.storage import Storage
 from sim.description import RobotDescription
@@ -129,6 +131,9 @@ class SessionWorker(threading.Thread):
         self._abandon = threading.Event()  # set once a Stop or Shutdown is queued
         self._parameters = ExplorationParameters.model_validate(session.parameters)
         self._exploration: Exploration | None = None
+        self._accelerometer = accelerometer_columns([row[1] for row in session.sensor_channels])
+        self._fall = FallWatch()
+        self._fall.fell_over_step = session.fell_over_step
 
     def send(self, command: Command) -> None:
         """Queue a command; it is applied before the worker's next step. `Stop` and `Shutdown`
@@ -253,6 +258,7 @@ class SessionWorker(threading.Thread):
         for stored in self._storage.steps(self.session.id):
             exploration.apply(self._parameters.model_copy(update=stored.body_params))
             exploration.replay_step(stored.motors)
+            self._watch_fall(stored.step, stored.sensors)
         exploration.controller.load_state_dict(controller_state)
         exploration.apply(self._parameters)
 
@@ -269,6 +275,10 @@ class SessionWorker(threading.Thread):
         )
         state = plain(exploration.controller.state_dict())
         self._storage.append_step(self.session.id, stored, state)
+        fell_before = self._fall.fell_over_step
+        fell_over_step = self._watch_fall(record.step, record.sensors)
+        if fell_over_step != fell_before:
+            self._storage.update_session(self.session.id, fell_over_step=fell_over_step)
         self._bus.publish(
             Frame.of(
                 self.session.id,
@@ -280,5 +290,12 @@ class SessionWorker(threading.Thread):
                 com_position_m=record.com_position_m,
                 voxel_position_m=record.info.get("voxel_position_m", np.zeros((0, 3))),
                 voxel_orientation=record.info.get("voxel_orientation", np.zeros((0, 4))),
+                fell_over_step=fell_over_step,
             )
         )
+
+    def _watch_fall(self, step: int, sensors: np.ndarray) -> int | None:
+        """Feed a step's accelerometer reading to the fall watch; the fall's step, or None."""
+        if self._accelerometer is None:
+            return None
+        return self._fall.add(step, np.asarray(sensors)[self._accelerometer])

@@ -316,7 +316,7 @@ class Dashboard:
             steps = record.parameters.get("steps", "?")
             text = (
                 f"**{record.state}** · step {record.steps_done} of {steps} · "
-                f"`{record.id}`  \n{record.message}"
+                f"`{record.id}`  \n{record.status_message}"
             )
             self._set_text("status", self.status, text)
             enabled = (

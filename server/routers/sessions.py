@@ -49,10 +49,11 @@ def session_public(record: SessionRecord) -> SessionPublic:
         backend=record.backend,  # type: ignore[arg-type]
         controller=record.controller,  # type: ignore[arg-type]
         state=record.state,
-        message=record.message,
+        message=record.status_message,
         parameters=ExplorationParameters.model_validate(record.parameters),
         seed=record.seed,
         steps_done=record.steps_done,
+        fell_over_step=record.fell_over_step,
         created_at=record.created_at,
         updated_at=record.updated_at,
         replay_of=ReplaySource(**record.replay_of) if record.replay_of else None,

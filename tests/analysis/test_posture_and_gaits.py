@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from analysis.gaits import gait_kind, onset_spread_steps, swell_onsets
-from analysis.posture import fell_over_step, tilt_deg
+from analysis.posture import FallWatch, fell_over_step, tilt_deg
 
 
 def test_tilt_is_the_angle_of_gravity_from_the_body_up_axis() -> None:
@@ -21,6 +21,17 @@ def test_a_robot_that_lies_on_its_side_fell_at_the_first_of_three_tilted_steps()
     readings = np.vstack([upright, rocking, upright[:2], side])
     assert fell_over_step(readings) == 10  # rows 9..12 are steps 10..13
     assert fell_over_step(np.vstack([upright, rocking, upright])) is None
+
+
+def test_a_watch_fed_step_by_step_marks_the_fall_once_three_tilted_steps_have_come() -> None:
+    upright, rocking, side = [0.02, 0.0, 1.0], [0.9, 0.0, 0.3], [0.0, 1.0, 0.05]
+    readings = [upright] * 3 + [rocking] + [upright] + [side] * 4 + [upright] * 2
+    watch = FallWatch()
+    seen = [watch.add(step, np.array(reading)) for step, reading in enumerate(readings, start=21)]
+    # Steps 21..31: the side readings are steps 26..29, so the third of them (28) reveals the
+    # fall, which began at 26; standing up again later does not undo it.
+    assert seen == [None] * 7 + [26] * 4
+    assert watch.fell_over_step == 26
 
 
 def test_gaits_by_the_spread_of_swelling_onsets() -> None:

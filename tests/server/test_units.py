@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sqlite3
 import threading
 import time
 
@@ -13,7 +14,7 @@ from server import session_analysis as analysis
 from server.cli import build_parser
 from server.frames import Frame, FrameBus
 from server.settings import Settings
-from server.storage import SessionRecord, StepArrays, Storage, StoredStep
+from server.storage import SCHEMA, SessionRecord, StepArrays, Storage, StoredStep
 
 
 def frame(session_id: str, step: int) -> Frame:
@@ -227,3 +228,46 @@ def test_the_analysis_says_when_the_robot_fell_over():
     units = ["g", "g", "g", "1", "1", "1"]
     assert analysis.analyse(steps, [0.0, 0.0, 0.0], units).fell_over_step == 8
     assert analysis.analyse(steps, [0.0, 0.0, 0.0], ["1"] * 6).fell_over_step is None
+
+
+def test_a_database_made_before_sessions_had_a_fall_gets_the_column_on_open(tmp_path):
+    path = tmp_path / "db.sqlite3"
+    connection = sqlite3.connect(path)
+    # The sessions table as it was created before `fell_over_step` (one row in it).
+    connection.executescript(SCHEMA.replace(",\n    fell_over_step INTEGER", ""))
+    columns = [row[1] for row in connection.execute("PRAGMA table_info(sessions)")]
+    assert "fell_over_step" not in columns
+    connection.execute(
+        "INSERT INTO sessions (id, robot, backend, controller, state, message, parameters, "
+        "seed, created_at, updated_at, sensor_channels, motor_channels) "
+        "VALUES ('old', 'inchworm', 'sim', 'tipi', 'finished', 'done', '{}', 1, 't', 't', "
+        "'[]', '[]')"
+    )
+    connection.commit()
+    connection.close()
+    storage = Storage(path)
+    old = storage.session("old")
+    assert old is not None and old.fell_over_step is None and old.status_message == "done"
+    storage.update_session("old", fell_over_step=4)
+    fallen = storage.session("old")
+    assert fallen is not None and fallen.fell_over_step == 4
+    assert fallen.status_message.startswith("done ⚠ fell over at step 4")
+    storage.close()
+
+
+def test_a_frame_carries_the_fall_into_its_json():
+    def frame(fell_over_step):
+        return Frame.of(
+            "a",
+            5,
+            10.0,
+            sensors=np.zeros(3),
+            motors=np.zeros(1),
+            com_position_m=np.zeros(3),
+            voxel_position_m=np.zeros((0, 3)),
+            voxel_orientation=np.zeros((0, 4)),
+            fell_over_step=fell_over_step,
+        )
+
+    assert frame(None).to_json()["fell_over_step"] is None
+    assert json.loads(frame(3).json_text())["fell_over_step"] == 3

@@ -232,3 +232,19 @@ def test_a_session_whose_robot_was_deleted_is_shown_without_a_scene(
         wait_for(lambda: viewer.session_id == newer.id, TIMEOUT_S, "the newer session")
     finally:
         viewer.stop()
+
+
+def test_the_status_says_when_the_robot_on_view_fell_over(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    viewer = start_viewer(manager)
+    try:
+        gui = viewer._dashboard
+        wait_for(lambda: session.id in gui.status.content, TIMEOUT_S, "the session's status")
+        assert "fell over" not in gui.status.content
+        manager.storage.update_session(session.id, fell_over_step=37)  # what the worker marks
+        wait_for(lambda: "fell over" in gui.status.content, TIMEOUT_S, "the fall in the status")
+        assert "⚠ fell over at step 37" in gui.status.content
+        assert f"`{session.id}`" in gui.status.content  # still the same session's status
+    finally:
+        viewer.stop()
