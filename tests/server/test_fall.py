@@ -9,13 +9,11 @@ import numpy as np
 from fastapi.testclient import TestClient
 
 from sim.description import PASSIVE, Environment, RobotDescription
-from sim.robots.designs import MATERIALS, PASSIVE_ID, VOXEL_SIZE_M
+from sim.robots.designs import ACTIVE_ID, MATERIALS, PASSIVE_ID, VOXEL_SIZE_M
 from sim.voxcad import dump_vxa
 from tests.server.conftest import FAST, create, wait_state
 from tests.server.test_robots import upload
 from tests.server.test_stream import read_until_closed
-
-ACTIVE_ID = 2
 
 
 def toppling_robot() -> RobotDescription:

@@ -80,7 +80,11 @@ def test_with_no_browser_frames_are_taken_into_bounded_buffers_and_nothing_is_se
         positions = view.look.voxel_initial_position_m
         for step in range(1, 1001):
             manager.bus.publish(inchworm_frame(session.id, step, positions))
-        wait_for(lambda: view.playback.latest.step == 1000, TIMEOUT_S, "the last frame")
+        wait_for(
+            lambda: view.playback.latest is not None and view.playback.latest.step == 1000,
+            TIMEOUT_S,
+            "the last frame",
+        )  # (no frame taken yet on a busy machine: latest is None, and we wait on)
         assert view.playback.frame_count <= 256
         assert len(viewer._dashboard._plots._steps) <= 300
         assert viewer.frames_rendered == 0
