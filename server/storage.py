@@ -46,7 +46,8 @@ CREATE TABLE IF NOT EXISTS sessions (
     motor_channels TEXT NOT NULL,
     start_com_m TEXT,
     controller_state TEXT,
-    sensor_scale TEXT
+    sensor_scale TEXT,
+    fell_over_step INTEGER
 );
 CREATE TABLE IF NOT EXISTS steps (
     session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
@@ -74,9 +75,8 @@ COM_COLUMNS = ("com_x_m", "com_y_m", "com_z_m")
 JSON_COLUMNS = {"parameters", "replay_of", "pattern", "sensor_channels", "motor_channels"}
 JSON_COLUMNS |= {"start_com_m", "controller_state", "sensor_scale"}
 
-ADDED_COLUMNS = {"sessions": ("sensor_scale TEXT",)}
-"""Columns added to a table after its first release: a database of an older version gets them
-(NULL) when it opens."""
+ADDED_SESSION_COLUMNS = {"sensor_scale": "TEXT", "fell_over_step": "INTEGER"}
+"""Session columns added after the first schema: a database made before gets them on open."""
 
 
 def now_utc() -> str:
@@ -126,11 +126,10 @@ class Storage:
 
     def _add_missing_columns(self) -> None:
         connection = self._connection()
-        for table, columns in ADDED_COLUMNS.items():
-            present = {row["name"] for row in connection.execute(f"PRAGMA table_info({table})")}
-            for column in columns:
-                if column.split()[0] not in present:
-                    connection.execute(f"ALTER TABLE {table} ADD COLUMN {column}")
+        present = {row[1] for row in connection.execute("PRAGMA table_info(sessions)")}
+        for name, kind in ADDED_SESSION_COLUMNS.items():
+            if name not in present:
+                connection.execute(f"ALTER TABLE sessions ADD COLUMN {name} {kind}")
 
     def _connection(self) -> sqlite3.Connection:
         connection = getattr(self._local, "connection", None)

@@ -369,7 +369,7 @@ class Dashboard:
             lines = [
                 f"**{record.state}** · step {record.steps_done} of {steps} · `{record.id}`",
                 start_text(record),
-                record.message,
+                record.status_message,
             ]
             text = "  \n".join(line for line in lines if line)
             self._set_text("status", self.status, text)

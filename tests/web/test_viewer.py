@@ -81,7 +81,11 @@ def test_with_no_browser_frames_are_taken_into_bounded_buffers_and_nothing_is_se
         positions = view.look.voxel_initial_position_m
         for step in range(1, 1001):
             manager.bus.publish(inchworm_frame(session.id, step, positions))
-        wait_for(lambda: view.playback.latest.step == 1000, TIMEOUT_S, "the last frame")
+        wait_for(
+            lambda: view.playback.latest is not None and view.playback.latest.step == 1000,
+            TIMEOUT_S,
+            "the last frame",
+        )  # (no frame taken yet on a busy machine: latest is None, and we wait on)
         assert view.playback.frame_count <= 256
         assert len(viewer._dashboard._plots._steps) <= 300
         assert viewer.frames_rendered == 0
@@ -278,5 +282,21 @@ def test_the_new_session_folder_creates_each_run_and_the_status_names_its_start(
             assert record.controller == "tipi" and record.state == "created"
             if choice != "learning-off control":
                 assert "learning off" not in gui.status.content
+    finally:
+        viewer.stop()
+
+
+def test_the_status_says_when_the_robot_on_view_fell_over(
+    manager: SessionManager, session: SessionRecord
+) -> None:
+    viewer = start_viewer(manager)
+    try:
+        gui = viewer._dashboard
+        wait_for(lambda: session.id in gui.status.content, TIMEOUT_S, "the session's status")
+        assert "fell over" not in gui.status.content
+        manager.storage.update_session(session.id, fell_over_step=37)  # what the worker marks
+        wait_for(lambda: "fell over" in gui.status.content, TIMEOUT_S, "the fall in the status")
+        assert "⚠ fell over at step 37" in gui.status.content
+        assert f"`{session.id}`" in gui.status.content  # still the same session's status
     finally:
         viewer.stop()
