@@ -15,10 +15,12 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from scipy.stats import combine_pvalues
+
 from analysis.summary import IN_RUN_MI_ESTIMATOR
 from analysis.travel import TRAVEL_THRESHOLD_M_PER_CYCLE
 from experiment import figures
-from experiment.claims import claims
+from experiment.claims import SIGNIFICANCE, claims
 from experiment.explore import ExploreSettings
 from experiment.replay import REPLAY_MI_ESTIMATOR, ReplaySettings
 from experiment.run_analysis import RunAnalysis, information_vs_travel
@@ -52,6 +54,7 @@ def write_report(
         "runs": runs,
         "claims": claims(runs, pooled),
         "pooled_information_vs_travel": pooled,
+        "markov_combined": markov_combined(runs),
         "figures": _figures(analyses, out_dir),
     } | extra
     (out_dir / REPORT_JSON).write_text(json.dumps(_jsonable(report), indent=2) + "\n")
@@ -76,6 +79,19 @@ def with_control(run: dict[str, Any], controls: dict[Any, dict[str, Any]]) -> di
     """A run's entry with its control's summary beside it (None where it has none)."""
     control = controls.get(run["seed"], {})
     return run | {f"control_{key}": control.get(key) for key in CONTROL_KEYS}
+
+
+def markov_combined(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The seeds' Markov-surrogate p-values (learned, and controls') combined by Fisher's method:
+    are there more patterns than a first-order Markov chain gives, over all seeds together?"""
+    combined: dict[str, Any] = {"method": "fisher"}
+    for prefix in ("", "control_"):
+        values = [r[f"{prefix}markov_p"] for r in runs if _finite(r.get(f"{prefix}markov_p"))]
+        p_value = float(combine_pvalues(values, method="fisher").pvalue) if values else None
+        combined[f"{prefix}p_value"] = p_value
+        combined[f"{prefix}seeds"] = len(values)
+        combined[f"{prefix}seeds_below_0_05"] = sum(value < SIGNIFICANCE for value in values)
+    return combined
 
 
 def _figures(analyses: list[RunAnalysis], out_dir: Path) -> list[str]:
@@ -292,6 +308,7 @@ def _claims(report: dict[str, Any]) -> list[str]:
     found = sum(r["patterns"] for r in runs)
     travelling = sum(r["travelling_patterns"] for r in runs)
     above_chance = sum(1 for r in runs if (r["surrogates"].get("markov_p_value") or 1.0) < 0.05)
+    combined = report.get("markov_combined", {})
     lengths = sorted({n for r in runs for n in r["cycle_lengths"]})
     pooled = report["pooled_information_vs_travel"]
     rows = [
@@ -306,7 +323,11 @@ def _claims(report: dict[str, Any]) -> list[str]:
         "",
         f"* Paper: six periodic patterns in 200 steps. Here: {found} patterns in {len(runs)} "
         f"run(s) ({', '.join(str(r['patterns']) for r in runs)} per seed); more than the "
-        f"Markov surrogates (p < 0.05) in {above_chance} of {len(runs)} run(s).",
+        f"Markov surrogates (p < 0.05) in {above_chance} of {len(runs)} run(s); "
+        f"all seeds together (Fisher's method) p = {_number(combined.get('p_value'), 3)}, "
+        f"their controls p = {_number(combined.get('control_p_value'), 3)} "
+        f"({combined.get('control_seeds_below_0_05')} of {combined.get('control_seeds')} "
+        "below 0.05).",
         f"* Paper: cycles of 3 to 11 steps. Here: cycle lengths {lengths or 'none'}.",
         f"* Paper: 4 of 6 patterns travel. Here: {travelling} of {found} travel (mean "
         f"displacement vector over the replays longer than "

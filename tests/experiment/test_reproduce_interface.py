@@ -148,3 +148,17 @@ def test_the_report_words_each_start() -> None:
     assert text.startswith("seeded wave (a control")
     assert "fixed sensor scales (0.05 g and 0.15 strain" in text
     assert text.endswith("learning off (control)")
+
+
+def test_the_seeds_markov_p_values_are_combined_by_fishers_method() -> None:
+    from experiment.report import markov_combined
+
+    # Independent truth: Fisher's statistic −2 Σ ln p on 2k degrees of freedom; for two seeds
+    # of p = 0.1 it is 2 ln 100 ≈ 9.21 on 4 d.o.f., whose survival is (1 + x/2) e^(−x/2).
+    runs = [{"markov_p": 0.1, "control_markov_p": 0.5}, {"markov_p": 0.1, "control_markov_p": None}]
+    combined = markov_combined(runs)
+    statistic = -2 * 2 * np.log(0.1)
+    expected = (1 + statistic / 2) * np.exp(-statistic / 2)
+    assert combined["p_value"] == pytest.approx(expected, rel=1e-12)
+    assert combined["seeds"] == 2 and combined["seeds_below_0_05"] == 0
+    assert combined["control_p_value"] == pytest.approx(0.5) and combined["control_seeds"] == 1
