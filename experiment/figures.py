@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from experiment.run_analysis import RunAnalysis
+from experiment.runs import RunRecord
 
 DPI = 80
 """Resolution of every figure; with the sizes below each PNG stays well under 200 KB."""
@@ -50,6 +51,31 @@ def plot_tipi(analyses: list[RunAnalysis], path: Path) -> Path:
     top.legend(fontsize=7, ncol=3)
     bottom.set_ylabel("COM horizontal distance\nfrom the start (mm)")
     bottom.set_xlabel("control step")
+    return _save(figure, path)
+
+
+def plot_tipi_against_controls(
+    analyses: list[RunAnalysis], controls: list[RunRecord], path: Path
+) -> Path:
+    """Each seed's online TiPI (nats) learning (colour) and in its learning-off control (grey,
+    dashed) against the step: what learning adds to the estimate."""
+    figure, axes = plt.subplots(figsize=(7, 3.5))
+    for index, analysis in enumerate(analyses):
+        run = analysis.run
+        axes.plot(run.step, run.tipi, linewidth=1, label="learning" if index == 0 else None)
+    for index, control in enumerate(controls):
+        axes.plot(
+            control.step,
+            control.tipi,
+            color="0.5",
+            linestyle="--",
+            linewidth=1,
+            label="learning off (control)" if index == 0 else None,
+        )
+    axes.set_xlabel("control step")
+    axes.set_ylabel("TiPI estimate (nats)")
+    axes.set_title("online TiPI, every seed: learning vs its control", fontsize=9)
+    axes.legend(fontsize=8)
     return _save(figure, path)
 
 

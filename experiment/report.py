@@ -24,6 +24,7 @@ from experiment.claims import SIGNIFICANCE, claims
 from experiment.explore import ExploreSettings
 from experiment.replay import REPLAY_MI_ESTIMATOR, ReplaySettings
 from experiment.run_analysis import RunAnalysis, information_vs_travel
+from experiment.runs import RunRecord
 
 REPORT_JSON = "report.json"
 REPORT_MARKDOWN = "report.md"
@@ -36,11 +37,13 @@ def write_report(
     out_dir: Path,
     extra: dict[str, Any],
     controls: list[dict[str, Any]] | None = None,
+    control_runs: list[RunRecord] | None = None,
 ) -> dict[str, Any]:
     """Write report.json, report.md and the PNG figures into `out_dir`; return the report.
 
     `controls` are the learning-off controls' summaries (`control_summary`), one per seed; each
-    run's entry gets them as `control_*` keys (None without a control)."""
+    run's entry gets them as `control_*` keys (None without a control); `control_runs`, their
+    records, add the TiPI figure of learning against control."""
     out_dir.mkdir(parents=True, exist_ok=True)
     all_patterns = [p for a in analyses for p in a.patterns]
     by_seed = {control["seed"]: control for control in controls or []}
@@ -55,7 +58,7 @@ def write_report(
         "claims": claims(runs, pooled),
         "pooled_information_vs_travel": pooled,
         "markov_combined": markov_combined(runs),
-        "figures": _figures(analyses, out_dir),
+        "figures": _figures(analyses, out_dir, control_runs),
     } | extra
     (out_dir / REPORT_JSON).write_text(json.dumps(_jsonable(report), indent=2) + "\n")
     (out_dir / REPORT_MARKDOWN).write_text(markdown_report(report))
@@ -94,9 +97,20 @@ def markov_combined(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return combined
 
 
-def _figures(analyses: list[RunAnalysis], out_dir: Path) -> list[str]:
+def _figures(
+    analyses: list[RunAnalysis], out_dir: Path, control_runs: list[RunRecord] | None = None
+) -> list[str]:
     paths = [
         figures.plot_tipi(analyses, out_dir / "tipi.png"),
+        *(
+            [
+                figures.plot_tipi_against_controls(
+                    analyses, control_runs, out_dir / "tipi_controls.png"
+                )
+            ]
+            if control_runs
+            else []
+        ),
         figures.plot_mi_vs_distance(analyses, out_dir / "mi_vs_distance.png"),
         figures.plot_pattern_counts(analyses, out_dir / "pattern_counts.png"),
     ]

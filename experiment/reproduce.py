@@ -81,7 +81,7 @@ def reproduce(
         control_summary(a.run) | {"travelling_patterns": sum(p.travels for p in a.patterns)}
         for a in control_analyses
     ]
-    return write_report(analyses, settings, replay, out_dir, extra, summaries)
+    return write_report(analyses, settings, replay, out_dir, extra, summaries, control_runs)
 
 
 def analyse_run_dir(

@@ -64,6 +64,7 @@ def test_every_seed_runs_with_its_learning_off_control(tmp_path) -> None:
         assert run["sensor_scale"] == learned.params["sensor_scale"]
         assert len(run["sensor_scale"]) == len(learned.sensor_channels)
     markdown = (out / "report.md").read_text()
+    assert "tipi_controls.png" in report["figures"] and (out / "tipi_controls.png").is_file()
     assert "Start: neutral (C₀ = I" in markdown and "sensors calibrated" in markdown
     for run in report["runs"]:
         # The controls' patterns are replayed: their travelling ones are counted among them.
