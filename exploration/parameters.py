@@ -9,7 +9,8 @@ loop can run (`exploration.builder.check_parameters` builds every part to make s
     parameters.model_copy(update={"noise": 0.05})     # a changed copy (validate it again)
 
 The TiPI learning rates are sized for 200 slow (2 s) steps; `docs/reproduce.md` says why they
-differ from the lpzrobots defaults (eps_c 0.1, eps_a 0.05).
+differ from the lpzrobots defaults (eps_c 0.1, eps_a 0.05), and how eps_c = 5 was chosen on
+seeds 1–20 from the neutral start.
 """
 
 from __future__ import annotations
@@ -107,7 +108,7 @@ class ExplorationParameters(BaseModel):
     initial_jitter_m: Jitter = 0.0
     noise: NoiseStrength = 0.1
     noise_tau: NoiseTau = 0.1
-    eps_c: Rate = 10.0
+    eps_c: Rate = 5.0
     eps_a: Rate = 0.2
     sense: Factor = 1.0
     damping: Factor = 1e-5

@@ -24,7 +24,7 @@ def calibrated_scales(body: SimBody, seed: int, steps: int = 10) -> np.ndarray:
 
 
 def tipi_run(robot: str, seed: int, steps: int, control_interval_s: float) -> list[StepRecord]:
-    """`steps` steps of TiPI with the documented default parameters (docs/api.md): eps_c 10,
+    """`steps` steps of TiPI with the documented default parameters (docs/api.md): eps_c 5,
     eps_a 0.2, noise 0.1 (τ 0.1), the neutral start C = I (sensor i drives motor i) and each
     channel scaled by its rms over a 10-step calibration of random commands."""
     body = SimBody(robot, BodyParams(control_interval_s=control_interval_s))
@@ -33,7 +33,7 @@ def tipi_run(robot: str, seed: int, steps: int, control_interval_s: float) -> li
         TipiController(
             n_sensors,
             n_motors,
-            TipiParams(eps_c=10.0, eps_a=0.2, tau=2),
+            TipiParams(eps_c=5.0, eps_a=0.2, tau=2),
             initial_C=np.eye(n_motors, n_sensors),
         ),
         ColouredUniformNoise(n_sensors, NoiseParams(strength=0.1, tau=0.1), seed=seed),
