@@ -44,9 +44,16 @@ def simulate(args: argparse.Namespace) -> int:
 
 
 def serve(args: argparse.Namespace) -> int:
-    """Run the exploration service and the viewer until interrupted (Ctrl-C)."""
+    """Run the exploration service and the viewer until SIGTERM or Ctrl-C.
+
+    A start that cannot succeed (an address this machine lacks, a port in use, a non-loopback
+    address without a token, a bad TLS pair, invalid settings) ends at once with one line on
+    stderr and exit status 2, before anything listens.
+    """
+    from pydantic import ValidationError
+
     from server.app import create_app
-    from server.serve import run_service
+    from server.serve import BAD_START_EXIT_CODE, ServeError, prepare, run_service
     from server.settings import Settings
     from web.wiring import start_viewer
 
@@ -55,19 +62,36 @@ def serve(args: argparse.Namespace) -> int:
         for name, value in (("host", args.host), ("port", args.port), ("data_dir", args.data_dir))
         if value is not None
     }
-    settings = Settings(**overrides)
-    print(f"voxplore data folder: {settings.data_dir}")
+    try:
+        settings = Settings(**overrides)
+        sock = prepare(settings)
+    except ValidationError as error:
+        problems = "; ".join(
+            f"{'.'.join(str(part) for part in problem['loc']) or 'settings'}: {problem['msg']}"
+            for problem in error.errors()
+        )
+        print(f"voxplore serve: invalid settings: {problems}", file=sys.stderr)
+        return BAD_START_EXIT_CODE
+    except ServeError as error:
+        print(f"voxplore serve: {error}", file=sys.stderr)
+        return BAD_START_EXIT_CODE
+    print(f"voxplore data folder: {settings.data_dir}", flush=True)
     if settings.api_token is None:
         print(
             "no VOXPLORE_API_TOKEN set: every change is open to whoever can reach the service's "
-            "port or the viewer's (both answer only this machine's names and pages)"
+            "port or the viewer's (both answer only this machine's names and pages)",
+            flush=True,
+        )
+    if settings.tls_certfile is not None and settings.viewer_enabled:
+        print(
+            "TLS on: the viewer (no TLS of its own) listens on 127.0.0.1 only; reach it from "
+            "elsewhere through a TLS reverse proxy (docs/remote.md)",
+            flush=True,
         )
     app = create_app(settings, viewer=start_viewer)
-    try:
-        run_service(app, settings)
-    except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its clean shutdown
-        print("voxplore stopped")
-    return 0
+    code = run_service(app, settings, sock)
+    print("voxplore stopped", flush=True)
+    return code
 
 
 def build_parser() -> argparse.ArgumentParser:

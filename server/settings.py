@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 from typing import Literal
+from urllib.parse import urlsplit
 
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -53,7 +54,14 @@ class Settings(BaseSettings):
         cors_origins: origins allowed by CORS (none by default: closed); they also pass the
             origin rule of `server.origins`.
         allowed_hosts: host names the service and the viewer answer besides the loopback names
-            and the bound address (e.g. the lab machine's name behind a reverse proxy).
+            and the bound address (e.g. the lab machine's name, `lab-rig.example`).
+        public_origins: origins our pages are served from besides the service's and the
+            viewer's own ports, e.g. a TLS reverse proxy's `https://lab-rig.example`: their
+            pages may change things (the origin rule) and their host names are answered.
+        tls_certfile: PEM certificate (chain) the service serves HTTPS with (uvicorn's own
+            TLS); with `tls_keyfile`, both or neither. The viewer (viser) has no TLS: with TLS
+            on, it binds loopback only, for a reverse proxy to put behind HTTPS.
+        tls_keyfile: the certificate's PEM private key (unencrypted).
         shutdown_timeout_s: how long shutdown waits for each worker's step in flight (s).
         worker_nice: niceness added to worker threads (Linux), so that on a machine whose cores
             the simulations fill, the scheduler still serves API requests first.
@@ -91,6 +99,9 @@ class Settings(BaseSettings):
     max_json_bytes: int = Field(1_000_000, ge=1)
     cors_origins: list[str] = Field(default_factory=list)
     allowed_hosts: list[str] = Field(default_factory=list)
+    public_origins: list[str] = Field(default_factory=list)
+    tls_certfile: Path | None = None
+    tls_keyfile: Path | None = None
     shutdown_timeout_s: float = Field(10.0, gt=0)
     worker_nice: int = Field(10, ge=0, le=19)
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
@@ -129,6 +140,26 @@ class Settings(BaseSettings):
             )
         return token
 
+    @field_validator("public_origins")
+    @classmethod
+    def _origins_are_urls(cls, origins: list[str]) -> list[str]:
+        for origin in origins:
+            parts = urlsplit(origin)
+            if parts.scheme not in ("http", "https") or not parts.hostname or parts.path.strip("/"):
+                raise ValueError(
+                    f"{origin!r} is not an origin: give scheme://host[:port], e.g. "
+                    "https://lab-rig.example"
+                )
+        return origins
+
+    @model_validator(mode="after")
+    def _tls_pair(self) -> Settings:
+        if (self.tls_certfile is None) != (self.tls_keyfile is None):
+            raise ValueError(
+                "TLS needs both VOXPLORE_TLS_CERTFILE and VOXPLORE_TLS_KEYFILE (or neither)"
+            )
+        return self
+
     @model_validator(mode="after")
     def _rig_config_is_valid(self) -> Settings:
         try:
@@ -150,9 +181,19 @@ class Settings(BaseSettings):
     def origin_policy(self, viewer_port: int | None = None) -> OriginPolicy:
         """The origin rule of the service's port and (when running) the viewer's."""
         ports = (self.port,) if viewer_port is None else (self.port, viewer_port)
+        public_hosts = tuple(urlsplit(origin).hostname or "" for origin in self.public_origins)
         return OriginPolicy.of(
-            self.host, ports, tuple(self.allowed_hosts), tuple(self.cors_origins)
+            self.host,
+            ports,
+            (*self.allowed_hosts, *public_hosts),
+            (*self.cors_origins, *self.public_origins),
         )
+
+    @property
+    def viewer_host(self) -> str:
+        """The viewer's interface: the service's, or loopback when the service serves TLS
+        (viser cannot, so a remote browser reaches it through a TLS reverse proxy only)."""
+        return "127.0.0.1" if self.tls_certfile is not None else self.host
 
     @property
     def database_path(self) -> Path:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -40,6 +41,8 @@ from web.scene import RobotLook, SessionScene, add_floor, robot_look
 
 logger = logging.getLogger(__name__)
 
+START_TIMEOUT_S = 30.0
+"""The longest viser may take to start listening."""
 SYNC_PERIOD_S = 0.5
 """How often the GUI re-reads the sessions (states, parameters changed over REST)."""
 PATTERN_PERIOD_S = 5.0
@@ -118,10 +121,7 @@ class Viewer:
         """Start viser and the viewer's thread; returns self."""
         if self._server is not None:
             raise ViewerError("the viewer is already started")
-        with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner; we print a URL
-            server = viser.ViserServer(
-                host=self._host, port=self._asked_port, label="voxplore", verbose=False
-            )
+        server = self._start_viser()
         settings = self._manager.settings
         token = settings.api_token.get_secret_value() if settings.api_token else None
         access = ViewerAccess(settings.origin_policy(server.get_port()), token)
@@ -138,6 +138,39 @@ class Viewer:
         self._thread = threading.Thread(target=self._run, name="viewer", daemon=True)
         self._thread.start()
         return self
+
+    def _start_viser(self) -> viser.ViserServer:
+        """viser's server, or `ViewerError` at once: viser 1.1.1 waits for good when it cannot
+        bind (a foreign address, or every port it tries busy), so the address is tried first
+        and the start is given `START_TIMEOUT_S`."""
+        try:
+            with socket.create_server((self._host, 0)):
+                pass
+        except OSError as error:
+            raise ViewerError(
+                f"the viewer cannot listen on {self._host}: {error.strerror or error}"
+            ) from None
+        started: Future[viser.ViserServer] = Future()
+
+        def start() -> None:
+            try:
+                with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner
+                    started.set_result(
+                        viser.ViserServer(
+                            host=self._host, port=self._asked_port, label="voxplore", verbose=False
+                        )
+                    )
+            except BaseException as error:
+                started.set_exception(error)
+
+        threading.Thread(target=start, name="viewer-start", daemon=True).start()
+        try:
+            return started.result(timeout=START_TIMEOUT_S)
+        except TimeoutError:
+            raise ViewerError(
+                f"the viewer did not start on {self._host} within {START_TIMEOUT_S:.0f} s "
+                f"(no free port from {self._asked_port} up?)"
+            ) from None
 
     def stop(self) -> None:
         """Stop the thread and the viser server. Idempotent."""

@@ -14,7 +14,9 @@ from web.viewer import Viewer
 
 def start_viewer(manager: SessionManager, settings: Settings, announce: bool = True) -> Viewer:
     """Start the viewer on the service's interface and port; print where it is."""
-    viewer = Viewer(manager, manager.bus, host=settings.host, port=settings.viewer_port).start()
+    viewer = Viewer(
+        manager, manager.bus, host=settings.viewer_host, port=settings.viewer_port
+    ).start()
     if announce:
         print(f"voxplore viewer on {viewer.url}", flush=True)
     return viewer

@@ -43,7 +43,7 @@ def test_serve_reuses_a_live_session(manager: SessionManager) -> None:
 def test_the_viewer_starts_on_the_services_interface_and_says_where(
     manager: SessionManager, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    settings = SimpleNamespace(host="127.0.0.1", viewer_port=0)
+    settings = SimpleNamespace(host="127.0.0.1", viewer_host="127.0.0.1", viewer_port=0)
     viewer = start_viewer(manager, settings)  # type: ignore[arg-type]
     try:
         assert f"voxplore viewer on http://127.0.0.1:{viewer.port}/" in capsys.readouterr().out
