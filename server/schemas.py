@@ -148,6 +148,25 @@ class StepsPublic(BaseModel):
     count: int
 
 
+class FramePublic(BaseModel):
+    """One message of `WS /sessions/{id}/stream`: the newest step of a running session."""
+
+    session_id: str
+    step: int
+    time_s: float
+    sensors: list[float | None]
+    motors: list[float | None]
+    stats: dict[str, float | None]
+    com_position_m: list[float | None] = Field(description="m; nulls on the rig (unknown)")
+    fell_over_step: int | None = None
+    voxel_position_m: list[float | None] | None = Field(
+        None, description="with ?voxels=true: flattened (n_voxels, 3), m"
+    )
+    voxel_orientation: list[float | None] | None = Field(
+        None, description="with ?voxels=true: flattened (n_voxels, 4) quaternions"
+    )
+
+
 class OccurrencePublic(BaseModel):
     """One stretch of steps that repeats a pattern (steps are 1-based, end exclusive)."""
 

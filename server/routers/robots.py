@@ -15,7 +15,7 @@ from fastapi import APIRouter, File, Form, Response, UploadFile, status
 
 from server.catalog import BrokenRobot, CatalogRobot, broken_message
 from server.dependencies import CHANGES, WITH_BODY, Authorised, Manager, errors
-from server.errors import InvalidInput
+from server.errors import InvalidInput, NotFound
 from server.schemas import ChannelPublic, RobotPublic, RobotsPublic
 
 router = APIRouter(prefix="/robots", tags=["robots"])
@@ -66,6 +66,25 @@ def get_robot(name: str, manager: Manager) -> RobotPublic:
     if isinstance(robot, BrokenRobot):
         raise InvalidInput(broken_message(robot), ("path", "name"))
     return robot_public(robot)
+
+
+@router.get(
+    "/{name}/file",
+    responses={200: {"content": {"application/octet-stream": {}}}, **errors(404)},
+    response_class=Response,
+)
+def download_robot(name: str, manager: Manager) -> Response:
+    """The stored file of an uploaded robot, as it was uploaded (built-in robots have none)."""
+    data = manager.storage.robot_file(name)
+    if data is None:
+        raise NotFound(
+            f"no uploaded robot {name!r} (built-in robots have no file); GET /robots lists them"
+        )
+    return Response(
+        data,
+        media_type="application/octet-stream",
+        headers={"Content-Disposition": f'attachment; filename="{name}"'},
+    )
 
 
 @router.delete(
