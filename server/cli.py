@@ -9,6 +9,7 @@ import time
 from collections.abc import Sequence
 
 from experiment.cli import add_commands as add_analysis_commands
+from server.remote_cli import add_commands as add_remote_commands
 from server.rig_cli import add_commands as add_rig_commands
 
 
@@ -108,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim_cmd.set_defaults(run=simulate)
     add_analysis_commands(commands)
     add_rig_commands(commands)
+    add_remote_commands(commands)
     serve_cmd = commands.add_parser(
         "serve", help="run the exploration service (settings also from VOXPLORE_* variables)"
     )
