@@ -130,6 +130,15 @@ class Dashboard:
         self._pattern_keys: tuple[str, ...] = ()
         self._plots: PlotSet | None = None
         gui = server.gui
+        # Above the tabs, so it is there on every tab; shown while a rig is connected.
+        self.estop_button = gui.add_button(
+            "E-STOP rig",
+            color="red",
+            icon=viser.Icon.HAND_STOP,
+            hint="vent every chamber, fail the rig session, latch until cleared",
+            visible=self._rig_in_use(),
+        )
+        self.estop_button.on_click(self._control(self._estop))
         tabs = gui.add_tab_group()
         with tabs.add_tab("Session"):
             self._build_session_tab(gui)
@@ -304,19 +313,33 @@ class Dashboard:
     def _replayer(self, pattern: PatternPublic) -> Callable[[viser.GuiEvent], None]:
         return self._control(lambda: self._replay(pattern.key, pattern.motor_prototype))
 
+    def _estop(self) -> str:
+        """The viewer's e-stop: the same call as `POST /rig/estop` (vent all, latch)."""
+        self._manager.rig.estop()
+        return (
+            "🛑 Rig e-stopped: vented and latched; clear it with POST /rig/estop/clear once "
+            "the rig is checked."
+        )
+
+    def _rig_in_use(self) -> bool:
+        snapshot = self._manager.rig.snapshot()
+        return snapshot.status is not None and (
+            snapshot.connected or snapshot.session_id is not None
+        )
+
     def _want_patterns(self) -> None:
         self._patterns_wanted = True
 
     def _run(self, action: Callable[[], Any]) -> None:
         """Do what a control asked; a refusal is shown, not raised into viser's pool."""
         try:
-            action()
+            result = action()
         except ServiceError as error:
             self.notice.content = f"⚠ {error.message}"
         except ValidationError as error:  # e.g. a slider value outside a parameter's range
             self.notice.content = f"⚠ {validation_message(error)}"
         else:
-            self.notice.content = ""
+            self.notice.content = result if isinstance(result, str) else ""
 
     # --- the viewer's thread ----------------------------------------------------------------
 
@@ -353,6 +376,9 @@ class Dashboard:
         wanted = session_label(current) if current is not None else NO_SESSION
         if self.picker.value != wanted and wanted in options:
             self.picker.value = wanted  # type: ignore[misc]  # viser types it read-only; its setter syncs
+        rig_in_use = self._rig_in_use()
+        if self.estop_button.visible != rig_in_use:
+            self.estop_button.visible = rig_in_use
         self._show_state(current)
         self._sync_sliders(current)
         robots = tuple(self._manager.catalog.names())
