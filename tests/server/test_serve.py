@@ -21,6 +21,9 @@ from pathlib import Path
 import httpx
 import pytest
 
+from hardware.device_model import RigPhysics
+from hardware.emulator import EmulatedRig
+from hardware.protocol import Action
 from server.origins import OriginPolicy
 from server.serve import BAD_START_EXIT_CODE, is_loopback
 from server.settings import Settings
@@ -176,3 +179,46 @@ def test_settings_refuse_half_a_tls_pair_and_origins_that_are_not_origins(tmp_pa
         Settings(data_dir=tmp_path, tls_certfile=tmp_path / "cert.pem")
     with pytest.raises(ValueError, match="scheme://host"):
         Settings(data_dir=tmp_path, public_origins=["lab-rig.example"])
+
+
+def test_sigterm_during_a_rig_session_vents_the_rig_and_ends_the_service(tmp_path: Path):
+    """SIGTERM goes through the lifespan's shutdown: the rig session's step ends, the rig is
+    vented and disconnected (the emulator's snapshot), the process ends."""
+    port = free_port()
+    with EmulatedRig(physics=RigPhysics().noiseless(), seed=3) as rig:
+        process = serve_process(
+            tmp_path,
+            "--port",
+            str(port),
+            VOXPLORE_VIEWER_ENABLED="false",
+            VOXPLORE_RIG_SETTLE_S="0.1",
+            VOXPLORE_RIG_COMMAND_MARGIN_S="0.2",
+        )
+        give_up = time.monotonic() + DEADLINE_S
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10.0) as client:
+            while True:
+                try:
+                    if client.get("/health").status_code == 200:
+                        break
+                except httpx.TransportError:
+                    pass
+                if process.poll() is not None or time.monotonic() > give_up:
+                    process.kill()
+                    pytest.fail(f"the service did not start: {process.communicate()}")
+                time.sleep(0.05)
+            assert client.post("/rig/connect", json={"port": rig.port}).status_code == 200
+            session = client.post(
+                "/sessions",
+                json={
+                    "backend": "rig",
+                    "controller": "sine",
+                    "parameters": {"steps": 500, "control_interval_s": 0.1},
+                },
+            ).json()
+            assert client.post(f"/sessions/{session['id']}/start").status_code == 200
+            assert rig.wait_for(lambda s: Action.INFLATE in s.actions, DEADLINE_S)
+        process.send_signal(signal.SIGTERM)
+        code, _, err = ended(process)
+        assert code == SIGTERM_EXIT, err
+        assert "Application shutdown complete" in err
+        assert rig.wait_for(lambda s: all(a is Action.DEFLATE for a in s.actions), DEADLINE_S)
