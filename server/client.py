@@ -511,8 +511,14 @@ class AsyncVoxploreClient(_Base):
         await self._http.aclose()
 
     async def _send(self, call: Call[Model]) -> Model:
+        return self._parsed(call, await self._request(call))
+
+    async def _download(self, path: str) -> bytes:
+        return self._content(await self._request(Call("GET", path, BaseModel)))
+
+    async def _request(self, call: Call[Any]) -> httpx.Response:
         try:
-            response = await self._http.request(
+            return await self._http.request(
                 call.method,
                 call.path,
                 json=call.json,
@@ -522,7 +528,6 @@ class AsyncVoxploreClient(_Base):
             )
         except httpx.TransportError as error:
             raise self._unreachable(error) from None
-        return self._parsed(call, response)
 
     async def create(self, request: SessionCreate) -> SessionPublic:
         """Create a session (state `created`)."""
@@ -559,6 +564,45 @@ class AsyncVoxploreClient(_Base):
     async def steps(self, session_id: str, offset: int = 0, limit: int = 100) -> StepsPublic:
         """Recorded steps, paged."""
         return await self._send(_Calls.steps(session_id, offset, limit))
+
+    async def patterns(self, session_id: str) -> PatternsPublic:
+        """The periodic motor patterns found so far."""
+        return await self._send(Call("GET", f"/sessions/{session_id}/patterns", PatternsPublic))
+
+    async def analysis(self, session_id: str) -> AnalysisPublic:
+        """TiPI over time, travel, sensor-motor MI, patterns."""
+        return await self._send(Call("GET", f"/sessions/{session_id}/analysis", AnalysisPublic))
+
+    async def export(self, session_id: str, kind: str = "parquet") -> bytes:
+        """Every step as a Parquet or CSV file's bytes."""
+        if kind not in ("parquet", "csv"):
+            raise ClientError(f"export kind {kind!r}: give 'parquet' or 'csv'")
+        return await self._download(f"/sessions/{session_id}/steps.{kind}")
+
+    async def robots(self) -> RobotsPublic:
+        """Built-in and uploaded robots."""
+        return await self._send(Call("GET", "/robots", RobotsPublic))
+
+    async def robot(self, name: str) -> RobotPublic:
+        """One robot."""
+        return await self._send(Call("GET", f"/robots/{name}", RobotPublic))
+
+    async def upload_robot(self, path: str | Path, name: str | None = None) -> RobotPublic:
+        """Upload a VoxCAD .vxa/.vxc file."""
+        return await self._send(_Calls.upload(Path(path), name))
+
+    async def download_robot(self, name: str) -> bytes:
+        """An uploaded robot's file, as uploaded."""
+        return await self._download(f"/robots/{name}/file")
+
+    async def rig_connect(self, port: str | None = None) -> RigPublic:
+        """Open and handshake the rig."""
+        request = RigConnect(port=port) if port else None
+        return await self._send(_Calls.rig("/connect", request))
+
+    async def rig_disconnect(self) -> RigPublic:
+        """Vent and close the rig."""
+        return await self._send(_Calls.rig("/disconnect"))
 
     async def rig(self) -> RigPublic:
         """The rig link's state."""

@@ -20,6 +20,10 @@ def viewer_address(request: Request) -> str | None:
     viewer = getattr(request.app.state, "viewer", None)
     if viewer is None:
         return None
+    settings = getattr(request.app.state, "settings", None)
+    if settings is not None and settings.tls_certfile is not None:
+        # viser has no TLS: with TLS on it listens on loopback, for a reverse proxy to serve
+        return f"http://127.0.0.1:{viewer.port}/"
     return f"{request.url.scheme}://{request.url.hostname}:{viewer.port}/"
 
 

@@ -146,6 +146,11 @@ def test_the_async_client_runs_a_session_and_streams_it(service: LiveService):
             steps = [frame.step async for frame in client.stream(session_id)]
             while (await client.session(session_id)).state.value != "finished":
                 await asyncio.sleep(0.02)
+            csv = (await client.export(session_id, "csv")).decode()
+            assert len(csv.splitlines()) == 1 + 4 and (await client.analysis(session_id)).steps == 4
+            assert "inchworm" in [robot.name for robot in (await client.robots()).data]
+            with pytest.raises(NotFound, match="no session"):
+                await client.patterns("nope")
             return steps, (await client.rig()).state
 
     steps, rig_state = asyncio.run(run())
