@@ -113,7 +113,11 @@ def build_parser() -> argparse.ArgumentParser:
     serve_cmd = commands.add_parser(
         "serve", help="run the exploration service (settings also from VOXPLORE_* variables)"
     )
-    serve_cmd.add_argument("--host", help="interface to bind (default 127.0.0.1)")
+    serve_cmd.add_argument(
+        "--host",
+        help="interface to bind (default 127.0.0.1; any other needs VOXPLORE_API_TOKEN, "
+        "docs/remote.md)",
+    )
     serve_cmd.add_argument("--port", type=int, help="TCP port (default 8000)")
     serve_cmd.add_argument("--data-dir", help="folder of the database (default ./data)")
     serve_cmd.set_defaults(run=serve)

@@ -27,7 +27,7 @@ import asyncio
 import ssl
 import time
 from collections.abc import AsyncIterator, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 from urllib.parse import urlsplit, urlunsplit
@@ -222,7 +222,6 @@ class _StreamPosition:
     last_step: int = 0
     lost_since: float | None = None
     tries: int = 0
-    problem: str = field(default="")
 
     def fresh(self, frame: FramePublic) -> bool:
         if frame.step <= self.last_step:

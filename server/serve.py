@@ -108,7 +108,6 @@ def bind_socket(host: str, port: int) -> socket.socket:
     except OSError as error:
         sock.close()
         raise ServeError(f"cannot serve on {where}: {_bind_problem(error, host, port)}") from None
-    sock.set_inheritable(True)
     return sock
 
 

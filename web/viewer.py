@@ -144,9 +144,12 @@ class Viewer:
         bind (a foreign address, or every port it tries busy), so the address is tried first
         and the start is given `START_TIMEOUT_S`."""
         try:
-            with socket.create_server((self._host, 0)):
-                pass
-        except OSError as error:
+            family, kind, proto, _, address = socket.getaddrinfo(
+                self._host or None, 0, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
+            )[0]
+            with socket.socket(family, kind, proto) as probe:
+                probe.bind(address)
+        except OSError as error:  # socket.gaierror included
             raise ViewerError(
                 f"the viewer cannot listen on {self._host}: {error.strerror or error}"
             ) from None

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
@@ -15,6 +16,7 @@ from server.serve import ready_session
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import Storage
+from web.viewer import START_TIMEOUT_S, Viewer, ViewerError
 from web.wiring import start_viewer, stop_viewer
 
 
@@ -50,3 +52,12 @@ def test_the_viewer_starts_on_the_services_interface_and_says_where(
     finally:
         stop_viewer(viewer)
     stop_viewer(None)
+
+
+def test_a_viewer_on_an_address_this_machine_lacks_fails_at_once(manager: SessionManager) -> None:
+    """viser 1.1.1 waits for good when it cannot bind (what hung `voxplore serve --host
+    192.0.2.1`); the viewer tries the address first and says so. Nothing is sent anywhere."""
+    started = time.monotonic()
+    with pytest.raises(ViewerError, match=r"cannot listen on 192\.0\.2\.1"):
+        Viewer(manager, manager.bus, host="192.0.2.1", port=0).start()
+    assert time.monotonic() - started < START_TIMEOUT_S
