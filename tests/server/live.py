@@ -7,12 +7,14 @@ with `server.serve.bind_socket` like `voxplore serve` binds it (TLS too when ask
 
 from __future__ import annotations
 
+import queue
 import socket
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import IO, Any
 
 import uvicorn
 
@@ -71,3 +73,46 @@ class LiveService:
         self.server.should_exit = True
         self._thread.join(timeout=30.0)
         self._socket.close()
+
+
+class Lines:
+    """The lines a child process prints, read in a thread of their own, so that waiting for one
+    has a deadline even when the child prints nothing (a bare `readline` would block)."""
+
+    def __init__(self, stream: IO[str]) -> None:
+        self.seen: list[str] = []
+        self._queue: queue.Queue[str | None] = queue.Queue()
+        threading.Thread(target=self._read, args=(stream,), daemon=True).start()
+
+    def _read(self, stream: IO[str]) -> None:
+        for line in stream:
+            self._queue.put(line.rstrip("\n"))
+        self._queue.put(None)  # end of output
+
+    def wait_for(self, done: Callable[[list[str]], bool], deadline_s: float) -> list[str]:
+        """Lines until `done(lines so far)`; AssertionError at the deadline or the output's end."""
+        give_up = time.monotonic() + deadline_s
+        while not done(self.seen):
+            try:
+                line = self._queue.get(timeout=max(0.0, give_up - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"not seen within {deadline_s} s: {self.seen}") from None
+            if line is None:
+                raise AssertionError(f"the output ended first: {self.seen}")
+            self.seen.append(line)
+        return self.seen
+
+    def to_the_end(self, deadline_s: float) -> list[str]:
+        """Every line, once the output has ended (AssertionError at the deadline)."""
+        give_up = time.monotonic() + deadline_s
+        while True:
+            try:
+                line = self._queue.get(timeout=max(0.0, give_up - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(
+                    f"the output went on past {deadline_s} s: {self.seen}"
+                ) from None
+            if line is None:
+                self._queue.put(None)  # ended for any later call too
+                return self.seen
+            self.seen.append(line)

@@ -25,7 +25,7 @@ from server.cli import main as voxplore
 from server.client import Unauthorized, VoxploreClient
 from server.schemas import SessionCreate, SessionPublic
 from tests.conftest import REPO_ROOT
-from tests.server.live import LiveService
+from tests.server.live import Lines, LiveService
 
 HOST = "127.0.0.2"
 TOKEN = "lab-token-18"
@@ -96,18 +96,18 @@ def remote(service: LiveService, cert: Path, *arguments: str) -> subprocess.Pope
     )  # fmt: skip
 
 
-def progress_lines(process: subprocess.Popen[str], count: int) -> list[str]:
-    """Read the watch's output until `count` progress lines came (with the deadline)."""
+def progress_lines(process: subprocess.Popen[str], count: int) -> Lines:
+    """The watch's output, once `count` progress lines came (with the deadline)."""
     assert process.stdout is not None
-    give_up = time.monotonic() + DEADLINE_S
-    lines: list[str] = []
-    while len([line for line in lines if " step " in line]) < count:
-        line = process.stdout.readline()
-        if not line or time.monotonic() > give_up:
-            process.kill()
-            pytest.fail(f"the watch printed {lines} and {process.stderr and process.stderr.read()}")
-        lines.append(line.rstrip("\n"))
-    return lines
+    output = Lines(process.stdout)
+    try:
+        output.wait_for(
+            lambda lines: len([line for line in lines if " step " in line]) >= count, DEADLINE_S
+        )
+    except AssertionError:
+        process.kill()
+        raise
+    return output
 
 
 def rig_session(client: VoxploreClient, steps: int) -> str:
@@ -149,8 +149,8 @@ def test_a_rig_session_over_tls_through_the_client_and_the_remote_cli(
     assert "running" in capsys.readouterr().out
 
     watch = remote(service, cert, "watch", session_id)
-    lines = progress_lines(watch, 3)  # three steps watched, live
-    assert all("TiPI" in line for line in lines if " step " in line)
+    output = progress_lines(watch, 3)  # three steps watched, live
+    assert all("TiPI" in line for line in output.seen if " step " in line)
     assert rig.wait_for(lambda s: Action.INFLATE in s.actions, DEADLINE_S)
 
     assert voxplore(["remote", "--ca-file", str(cert), service.url, "estop"]) == 0
@@ -158,9 +158,9 @@ def test_a_rig_session_over_tls_through_the_client_and_the_remote_cli(
     assert rig.wait_for(
         lambda s: s.estop_latched and all(a is Action.DEFLATE for a in s.actions), DEADLINE_S
     )  # the emulator vented and latched
-    out, err = watch.communicate(timeout=DEADLINE_S)  # the watch ends with the session
-    assert watch.returncode == 1, err
-    assert out.splitlines()[-1].startswith(f"session {session_id}") and "failed" in out
+    lines = output.to_the_end(DEADLINE_S)  # the watch ends with the session
+    assert watch.wait(DEADLINE_S) == 1
+    assert lines[-1].startswith(f"session {session_id}") and "failed" in lines[-1]
     assert "e-stop" in client.session(session_id).message
     assert voxplore(["remote", "--ca-file", str(cert), service.url, "status"]) == 0
     assert "E-STOP LATCHED" in capsys.readouterr().out

@@ -28,6 +28,7 @@ from server.origins import OriginPolicy
 from server.serve import BAD_START_EXIT_CODE, is_loopback
 from server.settings import Settings
 from tests.conftest import REPO_ROOT
+from tests.server.live import Lines
 
 DEADLINE_S = 60.0
 """The longest a start or a shutdown may take here, imports included, on a loaded machine."""
@@ -134,17 +135,17 @@ def test_sigterm_shuts_a_started_service_down(tmp_path: Path):
 def test_sigterm_during_start_up_ends_it(tmp_path: Path):
     process = serve_process(tmp_path, "--port", str(free_port()))
     assert process.stderr is not None
-    give_up = time.monotonic() + DEADLINE_S
-    seen = ""
-    while "Waiting for application startup" not in seen:  # the lifespan is under way
-        line = process.stderr.readline()
-        if not line or time.monotonic() > give_up:
-            process.kill()
-            pytest.fail(f"no start-up seen: {seen}")
-        seen += line
+    try:  # SIGTERM once the lifespan is under way
+        Lines(process.stderr).wait_for(
+            lambda lines: any("Waiting for application startup" in line for line in lines),
+            DEADLINE_S,
+        )
+    except AssertionError:
+        process.kill()
+        raise
     process.send_signal(signal.SIGTERM)
     code, out, err = ended(process)
-    assert code == SIGTERM_EXIT, seen + err
+    assert code == SIGTERM_EXIT, err
     assert "Traceback" not in err and "voxplore stopped" in out
 
 
