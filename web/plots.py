@@ -60,7 +60,12 @@ class PlotSet:
         steps = np.array(self._steps)
         sensors = np.array(self._sensors)
         motors = np.array(self._motors)
-        self.tipi.data = (steps, np.array(self._tipi))
+        tipi = np.array(self._tipi)
+        # uPlot ranges its axis over the values, and a NaN (no estimate yet: the first 4n steps)
+        # makes that range NaN and the whole curve vanish, so only estimated steps are sent.
+        estimated = np.isfinite(tipi)
+        if estimated.any():
+            self.tipi.data = (steps[estimated], tipi[estimated])
         self.acceleration.data = (steps, *(sensors[:, i] for i in self._acceleration))
         self.strain.data = (steps, *(sensors[:, i] for i in self._strain))
         self.motors.data = (steps, *motors.T)

@@ -4,6 +4,7 @@ buffers, sends the frame's voxels to the scene, and its sliders use the REST PAT
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
@@ -300,3 +301,32 @@ def test_the_status_says_when_the_robot_on_view_fell_over(
         assert f"`{session.id}`" in gui.status.content  # still the same session's status
     finally:
         viewer.stop()
+
+
+class _FakePlot:
+    def __init__(self) -> None:
+        self.data: tuple = ()
+
+    def remove(self) -> None:
+        pass
+
+
+class _FakeGui:
+    def add_uplot(self, **_: object) -> _FakePlot:
+        return _FakePlot()
+
+
+def test_the_tipi_plot_draws_the_estimated_steps_and_no_nan(session: SessionRecord) -> None:
+    from web.plots import PlotSet
+
+    plots = PlotSet(_FakeGui(), session)  # type: ignore[arg-type]
+    # The controller reports no estimate (NaN, or null from the API) for its first steps.
+    for step in range(1, 6):
+        tipi = math.nan if step <= 2 else (None if step == 3 else 0.5 * step)
+        plots.add(step, {"tipi": tipi}, np.zeros(6), np.zeros(3))
+    plots.draw()
+
+    steps, values = plots.tipi.data
+    np.testing.assert_array_equal(steps, [4.0, 5.0])
+    np.testing.assert_array_equal(values, [2.0, 2.5])
+    assert len(plots.motors.data[0]) == 5  # the other plots keep every step
