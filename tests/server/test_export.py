@@ -42,6 +42,7 @@ def test_a_parquet_export_reads_back_into_the_sessions_run(client):
         "controller": "sine",
         "session_id": session["id"],
         "backend": "sim",
+        "sensor_scale": done["sensor_scale"],  # what its calibration found, as REST shows it
         **done["parameters"],
     }
 
