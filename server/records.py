@@ -46,10 +46,28 @@ class SessionRecord:
 
     @property
     def status_message(self) -> str:
-        """The message with the fall, if the robot fell: what the API and the viewer show."""
-        if self.fell_over_step is None:
-            return self.message
-        return f"{self.message} {fall_notice(self.fell_over_step)}"
+        """What the API and the viewer show: the message, with the calibration while it runs
+        and the fall if the robot fell."""
+        parts = [self.message]
+        if self.calibrating:
+            steps = self.parameters.get("calibration_steps")
+            parts.append(
+                f"(calibrating the sensors: {steps} steps of random commands before step 1)"
+            )
+        if self.fell_over_step is not None:
+            parts.append(fall_notice(self.fell_over_step))
+        return " ".join(parts)
+
+    @property
+    def calibrating(self) -> bool:
+        """Whether the session is in its calibration phase: running, calibrated scaling, and
+        no scales recorded yet (the worker records them as the calibration ends)."""
+        return (
+            self.state is SessionState.RUNNING
+            and self.steps_done == 0
+            and self.sensor_scale is None
+            and self.parameters.get("sensor_scaling") == "calibrated"
+        )
 
 
 def fall_notice(step: int) -> str:

@@ -57,3 +57,42 @@ def test_a_database_from_before_the_neutral_default_opens_and_states_the_seeded_
     assert reopened["parameters"]["start"] == "seeded_wave"
     assert reopened["parameters"]["sensor_scaling"] == "fixed"
     assert reopened["sensor_scale"] is None
+
+
+class _HeldBody:
+    """A real body whose steps wait for `go` (so a test can look at the calibration phase)."""
+
+    def __init__(self, body, go):
+        self._body, self._go = body, go
+
+    def __getattr__(self, name):
+        return getattr(self._body, name)
+
+    def step(self, motors):
+        assert self._go.wait(timeout=60.0), "the test never let the body step"
+        return self._body.step(motors)
+
+
+def test_the_session_says_it_is_calibrating_until_its_scales_are_recorded(client, monkeypatch):
+    import threading
+
+    from exploration import builder
+
+    go = threading.Event()
+    real_sim_body = builder.sim_body
+
+    def held_sim_body(*args):
+        body, update = real_sim_body(*args)
+        return _HeldBody(body, go), update
+
+    monkeypatch.setattr(builder, "sim_body", held_sim_body)
+    session = create(client, robot="inchworm", seed=3, parameters={"steps": 2})
+    client.post(f"/sessions/{session['id']}/start")
+    # The worker is held in the calibration's first step: the session says so.
+    shown = client.get(f"/sessions/{session['id']}").json()
+    assert shown["state"] == "running" and shown["steps_done"] == 0
+    assert "calibrating the sensors: 10 steps of random commands before step 1" in shown["message"]
+
+    go.set()
+    done = wait_state(client, session["id"], "finished")
+    assert "calibrating" not in done["message"] and done["sensor_scale"] is not None
