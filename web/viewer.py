@@ -182,7 +182,9 @@ class Viewer:
             self._thread.join(timeout=5.0)
             self._thread = None
         if self._analysis is not None:
-            self._analysis.shutdown(wait=False, cancel_futures=True)
+            # Wait for a pattern search in flight: it reads the storage, which whoever stops
+            # the viewer may close next (a query on a closed SQLite connection can crash).
+            self._analysis.shutdown(wait=True, cancel_futures=True)
             self._analysis = None
         if self._server is not None:
             with contextlib.redirect_stdout(io.StringIO()):
