@@ -131,7 +131,7 @@ def make_controller(
             n_motors,
             parameters.initial_feedback,
             parameters.initial_rotation,
-            parameters.start,
+            start=parameters.start,
         )
         tipi = TipiController(
             n_sensors, n_motors, tipi_params(TipiParams(), parameters), initial_C=initial

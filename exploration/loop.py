@@ -58,7 +58,8 @@ def initial_controller_matrix(
     n_motors: int,
     feedback: float,
     rotation: float = 0.0,
-    start: Literal["neutral", "seeded_wave"] = "seeded_wave",
+    *,
+    start: Literal["neutral", "seeded_wave"],
 ) -> np.ndarray:
     """(n_motors, n_sensors) initial C of TiPI for `start`.
 

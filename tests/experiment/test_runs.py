@@ -101,7 +101,7 @@ def test_the_seeded_wave_start_feeds_each_cells_strain_to_that_cell():
 def test_the_ring_coupling_excites_the_next_cell_and_inhibits_the_previous():
     from exploration.loop import initial_controller_matrix
 
-    ring = initial_controller_matrix(6, 3, 0.0, 1.0, "seeded_wave")[:, 3:]  # motor x strain
+    ring = initial_controller_matrix(6, 3, 0.0, 1.0, start="seeded_wave")[:, 3:]  # motor x strain
     np.testing.assert_array_equal(ring, [[0, -1, 1], [1, 0, -1], [-1, 1, 0]])
     eigenvalues = np.linalg.eigvals(ring)
     np.testing.assert_allclose(np.sort(np.abs(eigenvalues.imag)), [0, np.sqrt(3), np.sqrt(3)])
