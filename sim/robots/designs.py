@@ -3,6 +3,16 @@
 All use 1 cm voxels and two silicone-like materials: a soft active one (cells whose rest size the
 motors set) and a stiffer passive one. Floor friction μ_s = 1, μ_k = 0.5; bond ζ = 1, collision
 ζ = 0.8, a little global damping so slow body modes settle.
+
+Each robot also actuates in VoxCAD itself, which knows no cells: the active material has a CTE
+(`ACTIVE_CTE_PER_C`) and the environment a thermal wave (`VOXCAD_TEMPERATURE_AMPLITUDE_C`,
+`VOXCAD_TEMPERATURE_PERIOD_S`) whose size change, CTE × amplitude = ±20 %, is that of the
+motors at |m| = 1 (`sim.body.BodyParams.actuation_amplitude`). A per-voxel phase offset of
+c / n_cells cycles on cell c makes the wave run from cell 0 to the last one in the engines that
+read VoxCAD's `PhaseOffset` layer (evosoro, voxcraft); VoxCAD heats every voxel in phase.
+voxplore's motors drive the cells and never this wave (`sim.body.SimBody` gives the kernels no
+temperature), so the CTE changes nothing in an exploration; `sim.voxcad.thermal_control` replays
+the wave as VoxCAD runs it.
 """
 
 from __future__ import annotations
@@ -12,6 +22,9 @@ import numpy as np
 from sim.description import PASSIVE, Environment, Material, RobotDescription
 
 VOXEL_SIZE_M = 0.01
+ACTIVE_CTE_PER_C = 0.01
+VOXCAD_TEMPERATURE_AMPLITUDE_C = 20.0
+VOXCAD_TEMPERATURE_PERIOD_S = 1.0
 
 _COMMON = dict(
     density_kg_m3=1000.0,
@@ -22,7 +35,11 @@ _COMMON = dict(
     collision_damping_ratio=0.8,
 )
 ACTIVE = Material(
-    name="active silicone", youngs_modulus_pa=1e5, colour_rgba=(0.90, 0.36, 0.30, 1.0), **_COMMON
+    name="active silicone",
+    youngs_modulus_pa=1e5,
+    cte_per_c=ACTIVE_CTE_PER_C,
+    colour_rgba=(0.90, 0.36, 0.30, 1.0),
+    **_COMMON,
 )
 PASSIVE_MATERIAL = Material(
     name="passive silicone", youngs_modulus_pa=2e5, colour_rgba=(0.32, 0.55, 0.85, 1.0), **_COMMON
@@ -35,13 +52,21 @@ def _robot(name: str, grid: np.ndarray, cells: np.ndarray, cell_names: tuple[str
     grid = grid.astype(np.int64)
     active = cells >= 0
     grid[active & (grid > 0)] = ACTIVE_ID
+    cell_grid = np.where(grid > 0, cells, PASSIVE).astype(np.int64)
     return RobotDescription(
         name=name,
         voxel_size_m=VOXEL_SIZE_M,
         materials=MATERIALS,
         material_grid=grid,
-        cell_grid=np.where(grid > 0, cells, PASSIVE).astype(np.int64),
-        environment=Environment(gravity_g=1.0, floor_enabled=True, dt_fraction=0.9),
+        cell_grid=cell_grid,
+        phase_offset_grid=np.where(cell_grid >= 0, cell_grid / len(cell_names), 0.0),
+        environment=Environment(
+            gravity_g=1.0,
+            floor_enabled=True,
+            dt_fraction=0.9,
+            temperature_amplitude_c=VOXCAD_TEMPERATURE_AMPLITUDE_C,
+            temperature_period_s=VOXCAD_TEMPERATURE_PERIOD_S,
+        ),
         cell_names=cell_names,
     )
 

@@ -26,11 +26,13 @@ from sim.errors import RobotFileError
 from sim.voxcad.format import MAX_GRID_POSITIONS, Encoding, VoxcadWarning
 from sim.voxcad.reader import DEFAULT_ROBOT_NAME, loads_vxa
 from sim.voxcad.structure import derive_cells
+from sim.voxcad.values import collected_warnings
 from sim.voxcad.writer import dump_vxa, dump_vxc, write_vxa, write_vxc
 
 __all__ = [
     "Encoding",
     "VoxcadWarning",
+    "collected_warnings",
     "derive_cells",
     "dump_vxa",
     "dump_vxc",

@@ -3,7 +3,7 @@
 Each helper finds a tag by its path below an element that may be absent (None: the block is not
 in the file), reads its text as the type asked for, and raises `RobotFileError` naming where it
 is (`where`, then the path as tags) when the text is not of that type. `warn` reports a quirk as
-a `VoxcadWarning`.
+a `VoxcadWarning`, or into the list of the innermost `collected_warnings()` of this thread.
 """
 
 from __future__ import annotations
@@ -11,6 +11,9 @@ from __future__ import annotations
 import math
 import warnings
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 
 from sim.description import Range
 from sim.errors import RobotFileError
@@ -85,6 +88,28 @@ def flag(parent: ET.Element | None, path: str, where: str) -> bool:
     return number(parent, path, 0.0, where) != 0.0
 
 
+# Per context (so per thread), unlike `warnings.catch_warnings`, whose filters are global: two
+# uploads read at once in two threads each get their own warnings.
+_collector: ContextVar[list[str] | None] = ContextVar("voxcad_warnings", default=None)
+
+
+@contextmanager
+def collected_warnings() -> Iterator[list[str]]:
+    """Within the block, quirks go into the yielded list (in the order found) instead of being
+    issued as `VoxcadWarning`s; safe to use from several threads at once."""
+    found: list[str] = []
+    token = _collector.set(found)
+    try:
+        yield found
+    finally:
+        _collector.reset(token)
+
+
 def warn(message: str) -> None:
-    """Report a quirk of the file as a `VoxcadWarning`."""
+    """Report a quirk of the file: into the list of `collected_warnings`, else as a
+    `VoxcadWarning`."""
+    found = _collector.get()
+    if found is not None:
+        found.append(message)
+        return
     warnings.warn(message, VoxcadWarning, stacklevel=4)

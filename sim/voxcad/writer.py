@@ -156,13 +156,16 @@ def _environment(description: RobotDescription) -> ET.Element:
         _add(gravity, GRAVITY_G_TAG, env.gravity_g)
     _add(gravity, "FloorEnabled", env.floor_enabled)
 
-    # Enabled whenever either number is set, so that both read back as written.
+    # Enabled whenever either number is set, so that both read back as written. The amplitude
+    # goes twice: `TempAmplitude` (VoxCAD's current readers, voxcraft) and the legacy absolute
+    # `TempAmp` = base + amplitude (VoxCAD's own files, evosoro's engine), one wave either way.
     thermal = env.temperature_amplitude_c != 0.0 or env.temperature_period_s != 0.0
     _add_all(
         _add(environment, "Thermal"),
         {
             "TempEnabled": thermal,
             "TempAmplitude": env.temperature_amplitude_c,
+            "TempAmp": DEFAULT_TEMPERATURE_BASE_C + env.temperature_amplitude_c,
             "TempBase": DEFAULT_TEMPERATURE_BASE_C,
             "VaryTempEnabled": thermal,
             "TempPeriod": env.temperature_period_s,
