@@ -28,6 +28,7 @@ from pydantic import ValidationError
 
 from experiment.explore import ExploreSettings
 from experiment.replay import ReplaySettings
+from experiment.robot_files import SHA256_PARAM, SOURCE_PARAM, keep_robot_file, replay_robot
 from exploration.errors import ExplorationError
 from exploration.loop import StepRecord
 from exploration.records import RunRecord
@@ -267,8 +268,13 @@ def explore(args: argparse.Namespace) -> int:
     from experiment.runs import write_run
 
     settings = _explore_settings(args, args.seed)
-    out = args.out or Path("runs") / f"{settings.robot}-seed{settings.seed}"
-    record = run_exploration(settings, progress=ProgressBar())
+    out = args.out or Path("runs") / f"{Path(settings.robot).stem}-seed{settings.seed}"
+    # A robot file is copied into the run directory first and the run reads the copy, so that
+    # `analyse` replays on the very robot explored (checked by the recorded SHA-256).
+    kept = keep_robot_file(settings, out)
+    record = run_exploration(kept, progress=ProgressBar())
+    if kept.robot != settings.robot:
+        record = replace(record, params=record.params | {SOURCE_PARAM: settings.robot})
     write_run(out, record)
     moved = 1e3 * record.displacement_m()[-1]
     print(f"wrote {out} ({record.n_steps} steps, moved x {moved[0]:+.2f} mm, y {moved[1]:+.2f} mm)")
@@ -281,7 +287,8 @@ def analyse(args: argparse.Namespace) -> int:
     from experiment.reproduce import analyse_run
 
     run, default_out = _recorded_run(args.source, args.service)
-    run = _with_loadable_robot(run, args.robot)
+    run_path = None if args.service is not None else Path(args.source)
+    run = _with_loadable_robot(run, args.robot, run_path)
     settings = ExploreSettings.from_dict(run.params)
     out = args.out or default_out
     report = analyse_run(run, _replay_settings(args, settings), out, args.workers)
@@ -303,23 +310,23 @@ def _recorded_run(source: str, service_url: str | None) -> tuple[RunRecord, Path
     return run, path / "analysis" if path.is_dir() else path.with_name(f"{path.stem}-analysis")
 
 
-def _with_loadable_robot(run: RunRecord, robot_file: Path | None) -> RunRecord:
-    """The run with a robot the replays can load: `--robot PATH` when given, else its own."""
-    if robot_file is not None:
-        load_robot(str(robot_file))  # refused here, with its reason, rather than in a replay
-        return replace(run, params=run.params | {"robot": str(robot_file)})
-    robot = str(run.params.get("robot", _default("robot")))
-    if robot in ROBOT_NAMES:
-        return run
-    try:
-        load_robot(robot)
-    except ExplorationError as error:
-        raise ValueError(
-            f"the run's robot {robot!r} is not a built-in robot ({', '.join(ROBOT_NAMES)}) and "
-            f"cannot be loaded ({error}); give its VoxCAD file with --robot PATH (for a robot "
-            "uploaded to the service, the file that was uploaded)"
-        ) from None
-    return run
+def _with_loadable_robot(
+    run: RunRecord, robot_file: Path | None, run_path: Path | None
+) -> RunRecord:
+    """The run with a robot the replays can load, the same the run explored (`replay_robot`):
+    `--robot PATH` when given, else the run directory's copy or the path it recorded."""
+    recorded = str(run.params.get("robot", _default("robot")))
+    if robot_file is None and recorded not in ROBOT_NAMES and SHA256_PARAM not in run.params:
+        try:
+            load_robot(recorded)
+        except ExplorationError as error:
+            raise ValueError(
+                f"the run's robot {recorded!r} is not a built-in robot ({', '.join(ROBOT_NAMES)}) "
+                f"and cannot be loaded ({error}); give its VoxCAD file with --robot PATH (for a "
+                "robot uploaded to the service, GET /robots/{name}.vxa downloads it)"
+            ) from None
+    robot = replay_robot(run, run_path, robot_file)
+    return run if robot == recorded else replace(run, params=run.params | {"robot": robot})
 
 
 @_guarded

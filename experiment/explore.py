@@ -19,11 +19,12 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from experiment.robot_files import read_run_robot, run_robot_params
 from exploration.builder import check_parameters, simulated_exploration
 from exploration.loop import Exploration, StepRecord
 from exploration.parameters import ExplorationParameters, as_recorded
 from exploration.records import RunRecord
-from exploration.robots import VOXCAD_SUFFIXES, load_robot
+from exploration.robots import VOXCAD_SUFFIXES
 from sim.robots import ROBOT_NAMES
 
 Progress = Callable[[StepRecord, int, np.ndarray], None]
@@ -81,14 +82,20 @@ class ExploreSettings(ExplorationParameters):
 
 def build_exploration(settings: ExploreSettings) -> Exploration:
     """A simulated body and a noisy TiPI controller wired together (not yet reset)."""
-    return simulated_exploration(
-        load_robot(settings.robot), "tipi", settings.parameters, settings.seed
-    )
+    return _built(settings)[0]
+
+
+def _built(settings: ExploreSettings) -> tuple[Exploration, str | None]:
+    """The exploration, and the SHA-256 of the robot file it read (None: a built-in robot)."""
+    description, digest = read_run_robot(settings.robot)
+    exploration = simulated_exploration(description, "tipi", settings.parameters, settings.seed)
+    return exploration, digest
 
 
 def run_exploration(settings: ExploreSettings, progress: Progress | None = None) -> RunRecord:
-    """Run one exploration from rest and return everything it recorded."""
-    exploration = build_exploration(settings)
+    """Run one exploration from rest and return everything it recorded; a robot given as a file
+    is recorded with the SHA-256 of the bytes that were read (`robot_sha256`)."""
+    exploration, digest = _built(settings)
     started = time.perf_counter()
     exploration.reset(seed=settings.seed)
     start_com = np.asarray(exploration.start_info["com_position_m"], dtype=np.float64)
@@ -101,11 +108,15 @@ def run_exploration(settings: ExploreSettings, progress: Progress | None = None)
                 progress(record, settings.steps, start_com)
     finally:
         exploration.body.close()
-    params = settings.as_dict() | {
-        "controller": "tipi",
-        "sensor_scale": exploration.sensor_scale.tolist(),
-        "wall_time_s": time.perf_counter() - started,
-    }
+    params = (
+        settings.as_dict()
+        | run_robot_params(settings.robot, digest)
+        | {
+            "controller": "tipi",
+            "sensor_scale": exploration.sensor_scale.tolist(),
+            "wall_time_s": time.perf_counter() - started,
+        }
+    )
     stat_names = sorted(records[0].stats)
     return RunRecord(
         params=params,

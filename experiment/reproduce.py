@@ -29,6 +29,7 @@ from typing import Any
 from experiment.explore import ExploreSettings, run_exploration
 from experiment.replay import ReplaySettings, replay_pattern
 from experiment.report import write_report
+from experiment.robot_files import copy_kept_file, keep_robot_file
 from experiment.run_analysis import Mapper, RunAnalysis, analyse_runs, control_summary
 from experiment.runs import RunRecord, read_run, write_run
 
@@ -56,6 +57,8 @@ def reproduce(
     """Run one exploration per seed, and with `controls` its learning-off control (eps_c =
     eps_a = 0, the same seed, noise and start); analyse them; write runs, figures and report."""
     started = time.perf_counter()
+    # A robot file is copied into out_dir first, and every run and replay reads the copy.
+    settings = keep_robot_file(settings, out_dir)
     learning = [settings.replace(seed=seed) for seed in seeds]
     control = [run.replace(eps_c=0.0, eps_a=0.0) for run in learning] if controls else []
     with worker_pool(workers) as mapper:
@@ -63,10 +66,12 @@ def reproduce(
         explored = time.perf_counter()
         _log(f"explored {len(runs)} runs in {explored - started:.0f} s; replaying patterns")
         learned_runs, control_runs = runs[: len(learning)], runs[len(learning) :]
-        for run in learned_runs:
-            write_run(out_dir / f"run-seed{run.params['seed']}", run)
-        for run in control_runs:
-            write_run(out_dir / f"run-seed{run.params['seed']}-control", run)
+        for run, suffix in [(r, "") for r in learned_runs] + [
+            (r, "-control") for r in control_runs
+        ]:
+            run_dir = out_dir / f"run-seed{run.params['seed']}{suffix}"
+            write_run(run_dir, run)
+            copy_kept_file(settings.robot, run_dir)  # `analyse RUN_DIR` finds it there
         # The controls' patterns are replayed too, so that "travelling" compares like with like.
         analysed = analyse_runs(learned_runs + control_runs, replay, mapper)
         analyses, control_analyses = analysed[: len(learned_runs)], analysed[len(learned_runs) :]
