@@ -16,9 +16,10 @@ cached as its problem: it is listed as broken, and using it is a 422 naming the 
 from __future__ import annotations
 
 import hashlib
+import re
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 from exploration.body import Channel
@@ -32,7 +33,9 @@ from server.states import TERMINAL, SessionState
 from server.storage import Storage
 from sim.description import RobotDescription
 from sim.model import VoxelModel
-from sim.robots import ROBOT_NAMES, load_robot
+from sim.robots import ROBOT_NAMES, load_robot, robot_file
+
+VOXCAD_FILE_ENCODING = "iso-8859-1"  # VoxCAD's files, and the packaged ones, are Latin-1
 
 RobotSource = Literal["built-in", "upload"]
 
@@ -58,6 +61,8 @@ class CatalogRobot:
         model: its physics model (voxel order of the frames, lattice pitch, cells).
         sensor_channels: the sensor table a simulated body of it has.
         motor_channels: its motor table (one per actuated cell).
+        warnings: what its file holds that voxplore changes, ignores or does not simulate
+            (`sim.voxcad.VoxcadWarning` messages, in the order found); none for built-in ones.
     """
 
     name: str
@@ -66,6 +71,7 @@ class CatalogRobot:
     model: VoxelModel
     sensor_channels: tuple[Channel, ...]
     motor_channels: tuple[Channel, ...]
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -80,6 +86,53 @@ class BrokenRobot:
     name: str
     problem: str
     source: RobotSource = "upload"
+
+
+@dataclass(frozen=True)
+class StoredUpload:
+    """An uploaded robot as stored, and how its name came from the one asked for.
+
+    Attributes:
+        robot: the robot, under its final name.
+        requested_name: the name given, or else the file's name stem.
+        naming: one sentence saying what the final name is and why.
+    """
+
+    robot: CatalogRobot
+    requested_name: str
+    naming: str
+
+
+def upload_name(requested: str | None, filename: str | None, data: bytes) -> tuple[str, str, str]:
+    """The name an upload is stored under, the name asked for, and a sentence on how one came
+    from the other.
+
+    Always the requested name (else the file's stem), cut to letters, digits, `_` and `-`, plus
+    `-` and the first 8 hex digits of the file's SHA-256: a name then always means the same
+    bytes, so a recorded session's robot never comes to mean another robot, and the same name
+    given to two different files (or a built-in robot's name) cannot collide.
+    """
+    asked = requested or (filename or "robot").rsplit(".", 1)[0]
+    stem = re.sub(r"[^A-Za-z0-9_-]+", "-", asked).strip("-") or "robot"
+    digest = hashlib.sha256(data).hexdigest()[:8]
+    name = f"{stem}-{digest}"
+    naming = (
+        f"stored as {name!r}: the name {asked!r}"
+        + ("" if stem == asked else f" (as {stem!r})")
+        + f" plus the first 8 hex digits of the file's SHA-256 ({digest}), so that a robot "
+        "name always means the same file"
+    )
+    return name, asked, naming
+
+
+def check_upload_size(size_bytes: int, limit_bytes: int) -> None:
+    """`InvalidInput` (422) for a robot file over the service's upload limit."""
+    if size_bytes > limit_bytes:
+        raise InvalidInput(
+            f"the file is over {limit_bytes} bytes (VOXPLORE_MAX_UPLOAD_BYTES); upload a "
+            "smaller one",
+            ("body", "file"),
+        )
 
 
 class RobotCatalog:
@@ -126,7 +179,7 @@ class RobotCatalog:
         """The robot of this name, `BrokenRobot` when its stored file cannot be used, or
         `NotFound`."""
         if name in ROBOT_NAMES:
-            built_in = self._cached(name, name, lambda: load_robot(name), "built-in")
+            built_in = self._cached(name, name, lambda: (load_robot(name), ()), "built-in")
             if isinstance(built_in, str):  # never: the tests build every built-in robot
                 raise RuntimeError(f"built-in robot {name!r} cannot be used: {built_in}")
             return built_in
@@ -155,7 +208,7 @@ class RobotCatalog:
             known = self._built.get(key)
         if not isinstance(known, CatalogRobot):  # new, or stored broken: read it anew
             try:
-                robot = _built(name, self._read(data), "upload")
+                robot = _built(name, *self._read(data), "upload")
             except BadRobotFile:
                 raise
             except (ValueError, ArithmeticError) as error:  # the model of a hostile file
@@ -165,6 +218,24 @@ class RobotCatalog:
             known = robot
         self._storage.add_robot(name, filename, data)
         return _renamed(known, name, "upload")
+
+    def upload(self, data: bytes, filename: str | None, name: str | None = None) -> StoredUpload:
+        """Store an uploaded file under `upload_name`'s name (`add`): what `POST /robots` and
+        the viewer's upload button both do; `BadRobotFile` (and nothing stored) when it cannot
+        be used."""
+        final, requested, naming = upload_name(name, filename, data)
+        robot = self.add(final, filename or "upload", data)
+        return StoredUpload(robot, requested, naming)
+
+    def file(self, name: str) -> bytes:
+        """The VoxCAD file of a robot: a built-in one's packaged `.vxa`, an uploaded one's bytes
+        as uploaded (a broken one's too); `NotFound` for an unknown name."""
+        if name in ROBOT_NAMES:
+            return robot_file(name).encode(VOXCAD_FILE_ENCODING)
+        data = self._storage.robot_file(name)
+        if data is None:
+            raise NotFound(f"unknown robot {name!r}; GET /robots lists the robots")
+        return data
 
     def delete(self, name: str) -> None:
         """Remove an uploaded robot: `WrongState` (409) for a built-in one or one that a
@@ -191,11 +262,19 @@ class RobotCatalog:
         with self._lock:
             self._built.pop(_content_key(data), None)
 
-    def _read(self, data: bytes) -> RobotDescription:
-        return read_robot_file(data, max_voxels=self._max_voxels, max_cells=self._max_cells)
+    def _read(self, data: bytes) -> tuple[RobotDescription, tuple[str, ...]]:
+        found: list[str] = []
+        description = read_robot_file(
+            data, max_voxels=self._max_voxels, max_cells=self._max_cells, warnings=found
+        )
+        return description, tuple(found)
 
     def _cached(
-        self, key: str, name: str, read: Callable[[], RobotDescription], source: RobotSource
+        self,
+        key: str,
+        name: str,
+        read: Callable[[], tuple[RobotDescription, tuple[str, ...]]],
+        source: RobotSource,
     ) -> CatalogRobot | str:
         """The robot of `key`, read and built on first use; a stored file's problem instead
         when it cannot be used (cached too, so a broken file is read once per process)."""
@@ -203,7 +282,7 @@ class RobotCatalog:
             known = self._built.get(key)
         if known is None:
             try:
-                known = _built(name, read(), source)
+                known = _built(name, *read(), source)
             except BadRobotFile as error:
                 known = str(error)
             except (ValueError, ArithmeticError) as error:
@@ -225,7 +304,9 @@ def _content_key(data: bytes) -> str:
     return "sha256:" + hashlib.sha256(data).hexdigest()
 
 
-def _built(name: str, description: RobotDescription, source: RobotSource) -> CatalogRobot:
+def _built(
+    name: str, description: RobotDescription, warnings: tuple[str, ...], source: RobotSource
+) -> CatalogRobot:
     body, _ = sim_body(description, ExplorationParameters())
     body.close()
     time_step_s = body.model.dt_s
@@ -238,7 +319,13 @@ def _built(name: str, description: RobotDescription, source: RobotSource) -> Cat
             "softer or denser materials, or a larger DtFrac (up to 1)"
         )
     return CatalogRobot(
-        name, source, description, body.model, body.sensor_channels, body.motor_channels
+        name,
+        source,
+        description,
+        body.model,
+        body.sensor_channels,
+        body.motor_channels,
+        warnings,
     )
 
 
@@ -246,6 +333,4 @@ def _renamed(robot: CatalogRobot, name: str, source: RobotSource) -> CatalogRobo
     """The same robot under another name (the same file uploaded twice)."""
     if robot.name == name:
         return robot
-    return CatalogRobot(
-        name, source, robot.description, robot.model, robot.sensor_channels, robot.motor_channels
-    )
+    return replace(robot, name=name, source=source)

@@ -47,6 +47,7 @@ from server.schemas import (
     RigPublic,
     RobotPublic,
     RobotsPublic,
+    RobotUploaded,
     SessionCreate,
     SessionPublic,
     SessionsPublic,
@@ -207,10 +208,10 @@ class _Calls:
         return Call(method, f"/rig{action}", RigPublic, json=_body(request))
 
     @staticmethod
-    def upload(path: Path, name: str | None) -> Call[RobotPublic]:
+    def upload(path: Path, name: str | None) -> Call[RobotUploaded]:
         files = {"file": (path.name, path.read_bytes(), "application/octet-stream")}
         data = {"name": name} if name else None
-        return Call("POST", "/robots", RobotPublic, files=files, data=data)
+        return Call("POST", "/robots", RobotUploaded, files=files, data=data)
 
 
 @dataclass
@@ -447,12 +448,12 @@ class VoxploreClient(_Base):
         """One robot."""
         return self._send(Call("GET", f"/robots/{name}", RobotPublic))
 
-    def upload_robot(self, path: str | Path, name: str | None = None) -> RobotPublic:
+    def upload_robot(self, path: str | Path, name: str | None = None) -> RobotUploaded:
         """Upload a VoxCAD .vxa/.vxc file; sessions then use the returned `name`."""
         return self._send(_Calls.upload(Path(path), name))
 
     def download_robot(self, name: str) -> bytes:
-        """An uploaded robot's file, as uploaded."""
+        """A robot's VoxCAD file: an uploaded one as uploaded, a built-in one's packaged .vxa."""
         return self._download(f"/robots/{name}/file")
 
     # --- the rig ----------------------------------------------------------------------------
@@ -586,12 +587,12 @@ class AsyncVoxploreClient(_Base):
         """One robot."""
         return await self._send(Call("GET", f"/robots/{name}", RobotPublic))
 
-    async def upload_robot(self, path: str | Path, name: str | None = None) -> RobotPublic:
+    async def upload_robot(self, path: str | Path, name: str | None = None) -> RobotUploaded:
         """Upload a VoxCAD .vxa/.vxc file."""
         return await self._send(_Calls.upload(Path(path), name))
 
     async def download_robot(self, name: str) -> bytes:
-        """An uploaded robot's file, as uploaded."""
+        """A robot's VoxCAD file: an uploaded one as uploaded, a built-in one's packaged .vxa."""
         return await self._download(f"/robots/{name}/file")
 
     async def rig_connect(self, port: str | None = None) -> RigPublic:

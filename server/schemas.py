@@ -241,6 +241,22 @@ class RobotPublic(BaseModel):
     cell_count: int | None = Field(description="null when broken")
     sensor_channels: list[ChannelPublic] = Field(description="empty when broken")
     motor_channels: list[ChannelPublic] = Field(description="empty when broken")
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="what the robot's file holds that voxplore changes, ignores or does not "
+        "simulate (e.g. self-collision, Poisson's ratio without volume effects), one line each; "
+        "empty for built-in robots",
+    )
+
+
+class RobotUploaded(RobotPublic):
+    """An uploaded robot as stored: its final `name`, and how it came from the one asked for."""
+
+    requested_name: str = Field(description="the name given, or else the file's name stem")
+    naming: str = Field(
+        description="one sentence: the stored name is the requested one (sanitised) plus the "
+        "first 8 hex digits of the file's SHA-256, so a name always means the same file"
+    )
 
 
 class RobotsPublic(BaseModel):

@@ -7,16 +7,21 @@ listed with `status: broken` and its problem; reading it alone or creating a ses
 
 from __future__ import annotations
 
-import hashlib
-import re
 from typing import Annotated
 
 from fastapi import APIRouter, File, Form, Response, UploadFile, status
 
-from server.catalog import BrokenRobot, CatalogRobot, broken_message
+from server.catalog import (
+    VOXCAD_FILE_ENCODING,
+    BrokenRobot,
+    CatalogRobot,
+    broken_message,
+    check_upload_size,
+)
 from server.dependencies import CHANGES, WITH_BODY, Authorised, Manager, errors
-from server.errors import InvalidInput, NotFound
-from server.schemas import ChannelPublic, RobotPublic, RobotsPublic
+from server.errors import InvalidInput
+from server.schemas import ChannelPublic, RobotPublic, RobotsPublic, RobotUploaded
+from sim.voxcad import dump_vxa
 
 router = APIRouter(prefix="/robots", tags=["robots"])
 
@@ -43,6 +48,7 @@ def robot_public(robot: CatalogRobot | BrokenRobot) -> RobotPublic:
         cell_count=robot.description.cell_count,
         sensor_channels=channels_public(robot.sensor_channels),
         motor_channels=channels_public(robot.motor_channels),
+        warnings=list(robot.warnings),
     )
 
 
@@ -57,6 +63,40 @@ def list_robots(manager: Manager) -> RobotsPublic:
     with `status: broken` and its `problem`). Each file is read once per process."""
     robots = [robot_public(robot) for robot in manager.catalog.entries()]
     return RobotsPublic(data=robots, count=len(robots))
+
+
+VXA_SUFFIX = ".vxa"
+
+
+@router.get(
+    "/{name}.vxa",
+    responses={200: {"content": {"application/octet-stream": {}}}, **errors(404)},
+    response_class=Response,
+)
+def download_robot_vxa(name: str, manager: Manager) -> Response:
+    """Any robot, built-in or uploaded, as a VoxCAD `.vxa` file, to open in VoxCAD or to give
+    `voxplore explore --robot`: a built-in robot's packaged file, an uploaded `.vxa` as
+    uploaded; an uploaded `.vxc` (no simulation settings) written as a `.vxa` of the robot as
+    voxplore reads it. Declared before `/{name}`, which would take `inchworm.vxa` as a name."""
+    data = manager.catalog.file(name)
+    if not _is_vxa(data):
+        robot = manager.catalog.get(name)  # 422 for a broken one: nothing to convert
+        data = dump_vxa(robot.description).encode(VOXCAD_FILE_ENCODING, "xmlcharrefreplace")
+    return _attachment(data, f"{name}{VXA_SUFFIX}")
+
+
+def _is_vxa(data: bytes) -> bool:
+    """Whether a stored file's root element is <VXA> (else <VXC>, or not VoxCAD at all)."""
+    start = data.find(b"<V")
+    return start >= 0 and data[start : start + 4] == b"<VXA"
+
+
+def _attachment(data: bytes, filename: str) -> Response:
+    return Response(
+        data,
+        media_type="application/octet-stream",
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )
 
 
 @router.get("/{name}", responses=errors(404))
@@ -74,17 +114,9 @@ def get_robot(name: str, manager: Manager) -> RobotPublic:
     response_class=Response,
 )
 def download_robot(name: str, manager: Manager) -> Response:
-    """The stored file of an uploaded robot, as it was uploaded (built-in robots have none)."""
-    data = manager.storage.robot_file(name)
-    if data is None:
-        raise NotFound(
-            f"no uploaded robot {name!r} (built-in robots have no file); GET /robots lists them"
-        )
-    return Response(
-        data,
-        media_type="application/octet-stream",
-        headers={"Content-Disposition": f'attachment; filename="{name}"'},
-    )
+    """The VoxCAD file of a robot: an uploaded one's as it was uploaded, a built-in one's
+    packaged `.vxa` (`GET /robots/{name}.vxa` always gives a `.vxa`)."""
+    return _attachment(manager.catalog.file(name), name)
 
 
 @router.delete(
@@ -110,9 +142,11 @@ def upload_robot(
     manager: Manager,
     file: Annotated[UploadFile, File(description="a VoxCAD .vxa or .vxc file")],
     name: Annotated[str | None, Form(max_length=100)] = None,
-) -> RobotPublic:
-    """Upload a VoxCAD file; sessions then use it by the returned `name` (the given name, or
-    the file's, with the first 8 hex digits of the file's SHA-256 appended).
+) -> RobotUploaded:
+    """Upload a VoxCAD file; sessions then use it by the returned `name`: the given name, or
+    the file's, with the first 8 hex digits of the file's SHA-256 appended, so a name always
+    means the same file (`naming` says so, `requested_name` is the name asked for). `warnings`
+    lists what the file holds that voxplore changes, ignores or does not simulate.
 
     422, with nothing stored, for a file that cannot be used: not a VoxCAD file, a DTD or
     entity declarations, a grid over VOXPLORE_MAX_ROBOT_VOXELS positions or more cells than
@@ -120,11 +154,10 @@ def upload_robot(
     the range), or a stable time step under 1e-7 s."""
     limit = manager.settings.max_upload_bytes
     data = file.file.read(limit + 1)
-    if len(data) > limit:
-        raise InvalidInput(
-            f"the file is over {limit} bytes (VOXPLORE_MAX_UPLOAD_BYTES); upload a smaller one",
-            ("body", "file"),
-        )
-    stem = re.sub(r"[^A-Za-z0-9_-]+", "-", name or (file.filename or "robot").rsplit(".", 1)[0])
-    robot_name = f"{stem.strip('-') or 'robot'}-{hashlib.sha256(data).hexdigest()[:8]}"
-    return robot_public(manager.catalog.add(robot_name, file.filename or "upload", data))
+    check_upload_size(len(data), limit)
+    stored = manager.catalog.upload(data, file.filename, name)
+    return RobotUploaded(
+        **robot_public(stored.robot).model_dump(),
+        requested_name=stored.requested_name,
+        naming=stored.naming,
+    )
