@@ -21,6 +21,7 @@ import viser
 from pydantic import ValidationError
 
 from exploration.errors import validation_message
+from server.catalog import StoredUpload
 from server.errors import ServiceError
 from server.frames import Frame
 from server.records import SessionRecord, StoredStep
@@ -31,6 +32,7 @@ from web.access import ViewerAccess
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
+from web.robot_upload import RobotUploadPanel
 
 logger = logging.getLogger(__name__)
 
@@ -187,6 +189,13 @@ class Dashboard:
             )
             create = gui.add_button("create session", icon=viser.Icon.PLUS)
             create.on_click(self._control(self._create))
+            self.upload = RobotUploadPanel(
+                self._server,
+                self._manager.catalog,
+                self._access,
+                self._manager.settings.max_upload_bytes,
+                self._uploaded,
+            )
 
     def _add_slider(self, gui: viser.GuiApi, spec: SliderSpec) -> None:
         slider = gui.add_slider(
@@ -289,11 +298,18 @@ class Dashboard:
         value = self.run.value
         return value if value in RUNS else RUN_CHOICES[0]
 
-    def _create(self) -> None:
+    def _uploaded(self, stored: StoredUpload) -> None:
+        """A robot uploaded in the panel: pick it, and create a session on it."""
+        name = stored.robot.name
+        self.robot.options = tuple(self._manager.catalog.names())
+        self.robot.value = name  # type: ignore[misc]  # viser types it read-only; its setter syncs
+        self._run(lambda: self._create(name))
+
+    def _create(self, robot: str | None = None) -> None:
         # The body a POST /sessions would send: the chosen run's parameters over the defaults.
         request = SessionCreate.model_validate(
             {
-                "robot": self.robot.value,
+                "robot": robot or self.robot.value,
                 "controller": self.controller.value,
                 "parameters": RUNS[self.run_choice],
             }
