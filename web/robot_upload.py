@@ -64,7 +64,7 @@ def guard_uploads(
     interface = gui._websock_interface
     states: dict[str, dict[str, Any]] = gui._current_file_upload_states
 
-    def drop(client_id: int, component: str, transfer: str, size: int, why: str) -> None:
+    def drop(client_id: int, component: str | None, transfer: str, size: int, why: str) -> None:
         states.pop(transfer, None)
         # Acknowledged as complete, so the browser's button does not wait for ever; `refused`
         # tells the truth in the panel and a notification.
