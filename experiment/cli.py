@@ -287,10 +287,14 @@ def analyse(args: argparse.Namespace) -> int:
     from experiment.reproduce import analyse_run
 
     run, default_out = _recorded_run(args.source, args.service)
+    out = args.out or default_out
+    if args.service is not None and args.robot is None:
+        from experiment.remote import fetch_session_robot
+
+        run = fetch_session_robot(run, args.service, out)  # an uploaded robot's file
     run_path = None if args.service is not None else Path(args.source)
     run = _with_loadable_robot(run, args.robot, run_path)
     settings = ExploreSettings.from_dict(run.params)
-    out = args.out or default_out
     report = analyse_run(run, _replay_settings(args, settings), out, args.workers)
     _print_summary(report, out)
     return 0

@@ -4,17 +4,33 @@
 
 Downloads `GET {URL}/sessions/{id}/steps.parquet` (the service's export, in the one recorded-run
 format of `exploration.records`) with `Authorization: Bearer $VOXPLORE_API_TOKEN` when that
-variable is set.
+variable is set; `fetch_session_robot` gets the file of a session's uploaded robot
+(`GET {URL}/robots/{name}/file`) for its replays, checked against the SHA-256 digits its name ends
+in.
 """
 
 from __future__ import annotations
 
 import os
+import re
+from dataclasses import replace
+from pathlib import Path
 from urllib.parse import quote
 
 import httpx
 
+from experiment.robot_files import (
+    ROBOT_FILE_STEM,
+    SHA256_PARAM,
+    SOURCE_PARAM,
+    RobotFileChanged,
+    file_digest,
+    is_robot_file,
+)
 from exploration.records import RecordError, RunRecord, read_parquet
+
+UPLOAD_NAME_DIGEST = re.compile(r"-([0-9a-f]{8})$")
+"""How an uploaded robot's name ends: the first 8 hex digits of its file's SHA-256."""
 
 TOKEN_VARIABLE = "VOXPLORE_API_TOKEN"
 DOWNLOAD_TIMEOUT_S = 60.0
@@ -38,7 +54,29 @@ def download_session(
     `client` is the HTTP client to use (default: a fresh one, closed after the download, with a
     `DOWNLOAD_TIMEOUT_S` timeout).
     """
-    url = export_url(service_url, session_id)
+    missing = (
+        f"the service at {service_url} has no session {session_id!r} "
+        f"(GET {service_url.rstrip('/')}/sessions lists them)"
+    )
+    return _download(service_url, export_url(service_url, session_id), missing, client)
+
+
+def robot_file_url(service_url: str, robot: str) -> str:
+    """Where the service at `service_url` gives robot `robot` as a `.vxa`."""
+    return f"{service_url.rstrip('/')}/robots/{quote(robot, safe='')}.vxa"
+
+
+def download_robot_file(service_url: str, robot: str, client: httpx.Client | None = None) -> bytes:
+    """The `.vxa` of a robot of the service (`GET /robots/{name}.vxa`); `ServiceError` says why
+    not (`client` as for `download_session`)."""
+    missing = (
+        f"the service at {service_url} has no robot {robot!r} any more (deleted since?); give "
+        "its file with --robot PATH"
+    )
+    return _download(service_url, robot_file_url(service_url, robot), missing, client)
+
+
+def _download(service_url: str, url: str, missing: str, client: httpx.Client | None) -> bytes:
     token = os.environ.get(TOKEN_VARIABLE)
     headers = {"Authorization": f"Bearer {token}"} if token else {}
     http = client or httpx.Client(timeout=DOWNLOAD_TIMEOUT_S)
@@ -55,10 +93,7 @@ def download_session(
         if client is None:
             http.close()
     if response.status_code == httpx.codes.NOT_FOUND:
-        raise ServiceError(
-            f"the service at {service_url} has no session {session_id!r} "
-            f"(GET {service_url.rstrip('/')}/sessions lists them)"
-        )
+        raise ServiceError(missing)
     if response.status_code in (httpx.codes.UNAUTHORIZED, httpx.codes.FORBIDDEN):
         raise ServiceError(
             f"the service at {service_url} refused the download ({response.status_code}); "
@@ -84,3 +119,33 @@ def fetch_session_run(
         raise ServiceError(
             f"session {session_id!r} of {service_url} is not a recorded run: {error}"
         ) from None
+
+
+def fetch_session_robot(
+    run: RunRecord, service_url: str, folder: Path, client: httpx.Client | None = None
+) -> RunRecord:
+    """The run with its robot file fetched from the service into `folder` (a built-in robot's
+    run, or one that already records a file, comes back unchanged).
+
+    An uploaded robot's name ends in the first 8 hex digits of its file's SHA-256; a file that
+    does not is refused (`RobotFileChanged`), so the replays run on the robot the session used.
+    """
+    robot = str(run.params.get("robot", "inchworm"))
+    if not is_robot_file(robot) or SHA256_PARAM in run.params:
+        return run
+    data = download_robot_file(service_url, robot, client)
+    digest = file_digest(data)
+    named = UPLOAD_NAME_DIGEST.search(robot)
+    if named is None or not digest.startswith(named.group(1)):
+        raise RobotFileChanged(
+            f"the service's file of robot {robot!r} has SHA-256 {digest[:8]}…, not the digits "
+            "its name ends in; give the session's own file with --robot PATH"
+        )
+    suffix = ".vxa" if b"<VXA" in data[:4096] else ".vxc"  # after at most an XML declaration
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{ROBOT_FILE_STEM}{suffix}"
+    path.write_bytes(data)
+    source = robot_file_url(service_url, robot)
+    return replace(
+        run, params=run.params | {"robot": str(path), SHA256_PARAM: digest, SOURCE_PARAM: source}
+    )

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -77,3 +79,31 @@ def test_analyse_refuses_a_robot_file_with_other_bytes(tmp_path, capsys):
     error = capsys.readouterr().err
     assert "the file differs" in error and "--robot PATH" in error and error.count("\n") == 1
     assert not (run_dir / "analysis").exists()
+
+
+def test_analyse_of_a_session_on_an_uploaded_robot_fetches_its_file(tmp_path, monkeypatch):
+    """`analyse ID --service URL`: the session's uploaded robot is fetched from the service,
+    checked against the SHA-256 digits its name ends in, and replayed on."""
+    from tests.experiment.test_analyse_sources import DEADLINE_S, SINE_SESSION
+    from tests.web.service import LiveService
+
+    for name in [name for name in os.environ if name.startswith("VOXPLORE_")]:
+        monkeypatch.delenv(name)
+    data = robot_file("inchworm").encode("iso-8859-1")
+    with LiveService(tmp_path / "service", viewer_enabled=False) as service:
+        files = {"file": ("walker.vxa", data, "text/xml")}
+        robot = service.api.post("/robots", files=files).json()["name"]
+        assert robot == f"walker-{hashlib.sha256(data).hexdigest()[:8]}"
+        created = service.api.post("/sessions", json=SINE_SESSION | {"robot": robot}).json()
+        assert service.api.post(f"/sessions/{created['id']}/start").status_code == 200
+        give_up = time.monotonic() + DEADLINE_S
+        while service.api.get(f"/sessions/{created['id']}").json()["state"] != "finished":
+            assert time.monotonic() < give_up, "the session never finished"
+            time.sleep(0.05)
+        out = tmp_path / "analysis"
+        args = ["analyse", created["id"], "--service", str(service.api.base_url)]
+        assert main([*args, "--out", str(out), *TINY_REPLAY_ARGS]) == 0
+    assert (out / "robot.vxa").read_bytes() == data
+    report = json.loads((out / "report.json").read_text())
+    assert report["robot"] == str(out / "robot.vxa")
+    assert report["runs"][0]["cycle_lengths"] == [5]
