@@ -15,7 +15,9 @@ An upload changes the service's state, so it obeys the same rules as `POST /robo
 
 from __future__ import annotations
 
+import html
 import logging
+import re
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -38,13 +40,20 @@ def upload_text(stored: StoredUpload) -> str:
     """What the panel says of a stored upload: its name, how the name was made, its warnings."""
     robot = stored.robot
     text = (
-        f"✅ **{robot.name}**: {robot.model.voxel_count} voxels, "
-        f"{robot.description.cell_count} cells; {stored.naming}."
+        f"**{robot.name}**: {robot.model.voxel_count} voxels, "
+        f"{robot.description.cell_count} cells; {markdown_safe(stored.naming)}."
     )
     if robot.warnings:
         text += f"\n\n⚠ {len(robot.warnings)} warning(s) about the file:\n\n"
-        text += "\n".join(f"- {warning}" for warning in robot.warnings)
+        text += "\n".join(f"- {markdown_safe(warning)}" for warning in robot.warnings)
     return text
+
+
+def markdown_safe(text: str) -> str:
+    """`text` shown as written in the panel's Markdown, whose HTML would swallow VoxCAD's tag
+    names (`<SelfColEnabled>`) and whose emphasis characters would restyle it."""
+    escaped = html.escape(text, quote=False)
+    return re.sub(r"([\\`*_\[\]#|])", r"\\\1", escaped)
 
 
 def guard_uploads(
@@ -153,14 +162,15 @@ class RobotUploadPanel:
                 stored = self._catalog.upload(file.content, file.name)
             except (ServiceError, BadRobotFile) as error:
                 text = error.message if isinstance(error, ServiceError) else str(error)
-                self.message.content = f"⚠ **{file.name}** was not stored: {text}"
+                name = markdown_safe(file.name)
+                self.message.content = f"⚠ **{name}** was not stored: {markdown_safe(text)}"
                 return
             self.message.content = upload_text(stored)
         logger.info("viewer upload %r stored as %r", file.name, stored.robot.name)
         self._on_stored(stored)
 
     def _refused(self, client_id: int, why: str) -> None:
-        self.message.content = f"⚠ upload refused: {why}"
+        self.message.content = f"⚠ upload refused: {markdown_safe(why)}"
         client = self._server.get_clients().get(client_id)
         if client is not None:
             client.add_notification("upload refused", why, color="red", auto_close_seconds=5.0)

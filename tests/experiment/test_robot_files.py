@@ -107,3 +107,17 @@ def test_analyse_of_a_session_on_an_uploaded_robot_fetches_its_file(tmp_path, mo
     report = json.loads((out / "report.json").read_text())
     assert report["robot"] == str(out / "robot.vxa")
     assert report["runs"][0]["cycle_lengths"] == [5]
+
+
+def test_reproduce_on_a_file_explores_and_keeps_one_copy(tmp_path):
+    source = _robot_file(tmp_path)
+    out = tmp_path / "repro"
+    args = ["reproduce", "--robot", str(source), "--seeds", "1", "--out", str(out)]
+    tiny = ["--steps", "6", "--interval", "0.1", "--no-controls", "--replay-interval", "0.5"]
+    assert main([*args, *tiny, *TINY_REPLAY_ARGS]) == 0
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()
+    for folder in (out, out / "run-seed1"):
+        assert (folder / "robot.vxa").read_bytes() == source.read_bytes()
+    run = read_run(out / "run-seed1")
+    assert run.params["robot_sha256"] == digest and run.params["robot"] == str(out / "robot.vxa")
+    assert json.loads((out / "report.json").read_text())["robot"] == str(out / "robot.vxa")
