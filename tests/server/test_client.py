@@ -29,7 +29,7 @@ from server.client import (
     VoxploreClient,
 )
 from server.schemas import ParametersUpdate, SessionCreate
-from sim.robots import load_robot
+from sim.robots import load_robot, robot_file
 from sim.voxcad import dump_vxa
 from tests.server.live import LiveService, free_port
 
@@ -133,8 +133,10 @@ def test_robots_upload_list_download(client: VoxploreClient, tmp_path: Path):
     assert robot.name in [entry.name for entry in client.robots().data]
     assert client.robot(robot.name).cell_count == 3
     assert client.download_robot(robot.name) == data
-    with pytest.raises(NotFound, match="built-in robots have no file"):
-        client.download_robot("inchworm")
+    assert robot.requested_name == "worm" and robot.warnings == []
+    assert client.download_robot("inchworm") == robot_file("inchworm").encode("iso-8859-1")
+    with pytest.raises(NotFound, match="unknown robot 'octopus'"):
+        client.download_robot("octopus")
 
 
 def test_the_async_client_runs_a_session_and_streams_it(service: LiveService):
