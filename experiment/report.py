@@ -25,6 +25,7 @@ from experiment.explore import ExploreSettings
 from experiment.replay import REPLAY_MI_ESTIMATOR, ReplaySettings
 from experiment.run_analysis import RunAnalysis, information_vs_travel
 from experiment.runs import RunRecord
+from exploration.parameters import describe_start
 
 REPORT_JSON = "report.json"
 REPORT_MARKDOWN = "report.md"
@@ -150,7 +151,7 @@ def markdown_report(report: dict[str, Any]) -> str:
         f"Wall time {_number(report.get('wall_time_s'), 0)} s with "
         f"{report.get('workers')} worker process(es).",
         "",
-        f"Start: {start_description(report['exploration'])}.",
+        f"Start: {describe_start(report['exploration'])}.",
         "",
         *_start_table(runs),
         "",
@@ -178,38 +179,6 @@ def markdown_report(report: dict[str, Any]) -> str:
         "",
     ]
     return "\n".join(lines)
-
-
-def start_description(exploration: dict[str, Any]) -> str:
-    """Which start a run's settings give, in words: the initial C, the sensor scaling, and
-    whether learning is off."""
-    if exploration.get("start") == "seeded_wave":
-        start = (
-            "seeded wave (a control: a hand-made ring oscillator in C₀, ring gain "
-            f"{exploration.get('initial_rotation')})"
-        )
-    elif exploration.get("start") == "neutral":
-        start = "neutral (C₀ = I, TiPI's own wiring: sensor i drives motor i)"
-    else:
-        start = "not recorded"
-    if exploration.get("sensor_scaling") == "calibrated":
-        scaling = (
-            "sensors calibrated (unit rms over "
-            f"{exploration.get('calibration_steps')} random-command steps)"
-        )
-    elif exploration.get("sensor_scaling") == "fixed":
-        scaling = (
-            f"fixed sensor scales ({exploration.get('acceleration_scale_g')} g and "
-            f"{exploration.get('strain_scale')} strain per controller unit)"
-        )
-    else:
-        scaling = "sensor scaling not recorded"
-    learning = (
-        ", learning off (control)"
-        if exploration.get("eps_c") == 0 and exploration.get("eps_a") == 0
-        else ""
-    )
-    return f"{start}, {scaling}{learning}"
 
 
 def _start_table(runs: list[dict[str, Any]]) -> list[str]:

@@ -15,6 +15,7 @@ seeds 1–20 from the neutral start.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -156,3 +157,41 @@ LIVE_FIELDS: tuple[str, ...] = tuple(
     name for name in ExplorationParameters.model_fields if name not in START_ONLY
 )
 """The parameters that may change while an exploration runs, from its next step on."""
+
+
+def describe_start(parameters: Mapping[str, Any], detailed: bool = True) -> str:
+    """Which start a run's parameters give, in words: the initial C, the sensor scaling, and
+    whether learning is off. `detailed` says how (the report); the short form is the viewer's.
+    The one wording of a start, so a control is labelled a control wherever it is shown."""
+    start_kind, scaling_kind = parameters.get("start"), parameters.get("sensor_scaling")
+    if start_kind == "seeded_wave":
+        start = (
+            "seeded wave (a control: a hand-made ring oscillator in C₀, ring gain "
+            f"{parameters.get('initial_rotation')})"
+            if detailed
+            else "seeded wave (control)"
+        )
+    elif start_kind == "neutral":
+        start = (
+            "neutral (C₀ = I, TiPI's own wiring: sensor i drives motor i)"
+            if detailed
+            else "neutral (C₀ = I)"
+        )
+    else:
+        start = "not recorded"
+    if scaling_kind == "calibrated":
+        scaling = "sensors calibrated"
+        if detailed:
+            steps = parameters.get("calibration_steps")
+            scaling += f" (unit rms over {steps} random-command steps)"
+    elif scaling_kind == "fixed":
+        scaling = "fixed sensor scales"
+        if detailed:
+            scaling += (
+                f" ({parameters.get('acceleration_scale_g')} g and "
+                f"{parameters.get('strain_scale')} strain per controller unit)"
+            )
+    else:
+        scaling = "sensor scaling not recorded"
+    learning_off = parameters.get("eps_c") == 0 and parameters.get("eps_a") == 0
+    return f"{start}, {scaling}" + (", learning off (control)" if learning_off else "")

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from analysis.posture import FALLEN_TILT_DEG, SUSTAINED_STEPS
+from exploration.parameters import describe_start
 from server.states import SessionState
 
 
@@ -57,6 +58,13 @@ class SessionRecord:
         if self.fell_over_step is not None:
             parts.append(fall_notice(self.fell_over_step))
         return " ".join(parts)
+
+    @property
+    def start_text(self) -> str:
+        """Which start a TiPI session uses, in words ("" for the other controllers)."""
+        if self.controller != "tipi":
+            return ""
+        return f"start: {describe_start(self.parameters, detailed=False)}"
 
     @property
     def calibrating(self) -> bool:

@@ -82,26 +82,6 @@ ADVANCED_SLIDERS: tuple[SliderSpec, ...] = (
 )
 
 
-def start_text(record: SessionRecord) -> str:
-    """Which start a TiPI session uses, in words ("" for the other controllers): the initial C,
-    the sensor scaling, and whether learning is off."""
-    if record.controller != "tipi":
-        return ""
-    parameters = record.parameters
-    if parameters.get("start") == "seeded_wave":
-        start = "start: seeded wave (control)"
-    else:
-        start = "start: neutral (C₀ = I)"
-    if parameters.get("sensor_scaling") == "fixed":
-        scaling = "fixed sensor scales"
-    else:
-        scaling = "sensors calibrated"
-    text = f"{start}, {scaling}"
-    if parameters.get("eps_c") == 0 and parameters.get("eps_a") == 0:
-        text += ", learning off (control)"
-    return text
-
-
 def session_label(record: SessionRecord) -> str:
     """How a session is named in the picker (stable while its state changes)."""
     return f"{record.robot} · {record.controller} · {record.id}"
@@ -394,7 +374,7 @@ class Dashboard:
             steps = record.parameters.get("steps", "?")
             lines = [
                 f"**{record.state}** · step {record.steps_done} of {steps} · `{record.id}`",
-                start_text(record),
+                record.start_text,
                 record.status_message,
             ]
             text = "  \n".join(line for line in lines if line)

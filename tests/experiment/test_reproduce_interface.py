@@ -136,7 +136,7 @@ def test_a_two_state_alternation_has_a_row_of_its_own() -> None:
 
 
 def test_the_report_words_each_start() -> None:
-    from experiment.report import start_description
+    from exploration.parameters import describe_start as start_description
 
     neutral = {"start": "neutral", "sensor_scaling": "calibrated", "calibration_steps": 10}
     assert start_description(neutral | {"eps_c": 1.0, "eps_a": 0.1}) == (
