@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -22,6 +23,7 @@ from pydantic import Field, field_validator, model_validator
 from exploration.builder import check_parameters, simulated_exploration
 from exploration.loop import Exploration, StepRecord
 from exploration.parameters import ExplorationParameters, as_recorded
+from exploration.recording import encode_frames, join_encoded
 from exploration.records import RunRecord
 from exploration.robots import VOXCAD_SUFFIXES, load_robot
 from sim.robots import ROBOT_NAMES
@@ -93,12 +95,17 @@ def run_exploration(settings: ExploreSettings, progress: Progress | None = None)
     exploration.reset(seed=settings.seed)
     start_com = np.asarray(exploration.start_info["com_position_m"], dtype=np.float64)
     records = []
+    # Each step's poses are kept encoded (a few kB) and its raw info dropped, so that a long
+    # run's memory grows by its recording's size only.
+    poses = [] if exploration.rest_poses is None else [encode_frames(exploration.rest_poses)]
     try:
         for _ in range(settings.steps):
             record = exploration.step()
-            records.append(record)
             if progress is not None:
                 progress(record, settings.steps, start_com)
+            if record.poses is not None:
+                poses.append(encode_frames(record.poses))
+            records.append(replace(record, info={}, poses=None))
     finally:
         exploration.body.close()
     params = settings.as_dict() | {
@@ -119,4 +126,5 @@ def run_exploration(settings: ExploreSettings, progress: Progress | None = None)
         start_com_position_m=start_com,
         sensor_channels=exploration.body.sensor_channels,
         motor_channels=exploration.body.motor_channels,
+        poses=join_encoded(poses) if poses else None,
     )

@@ -22,6 +22,7 @@ import numpy as np
 from controller.protocol import Controller
 from exploration.body import Body, Channel
 from exploration.parameters import ExplorationParameters
+from exploration.recording import PoseFrames, pose_frames_of
 
 
 @dataclass(frozen=True)
@@ -122,6 +123,8 @@ class StepRecord:
         stats: the controller's statistics of this step (TiPI estimate, errors, norms).
         com_position_m: centre of mass at the end of the step (m), NaN where unknown (rig).
         info: the body's info dict of the step (samples, voxel positions, ...).
+        poses: the voxel pose frames taken during the step (its last frame is the end state),
+            None for a body that records none (the rig).
     """
 
     step: int
@@ -132,6 +135,7 @@ class StepRecord:
     stats: dict[str, float]
     com_position_m: np.ndarray
     info: dict[str, Any]
+    poses: PoseFrames | None = None
 
 
 class Exploration:
@@ -173,6 +177,9 @@ class Exploration:
         self.rest_sensors = np.zeros(len(body.sensor_channels))
         self.sensor_scale = self._fixed_scales()
         self.start_info: dict[str, Any] = {}
+        self.rest_poses: PoseFrames | None = None
+        """The pose at rest after the last `reset` (one frame of step 0), None for a body
+        that records none."""
 
     def apply(self, parameters: ExplorationParameters) -> None:
         """Make body, scaling and controller follow `parameters` from the next step on."""
@@ -198,6 +205,7 @@ class Exploration:
         else:
             self.sensor_scale = self._fixed_scales()
         self.sensors, self.start_info = self.body.reset(seed)
+        self.rest_poses = pose_frames_of(self.start_info, 0)
         self.rest_sensors = self.sensors.copy()
         self.controller.reset()
         self.steps_done = 0
@@ -235,4 +243,5 @@ class Exploration:
             stats=dict(self.controller.stats),
             com_position_m=com,
             info=info,
+            poses=pose_frames_of(info, self.steps_done),
         )

@@ -15,7 +15,9 @@ the zlib compression of the container.
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -84,6 +86,24 @@ class PoseFrames:
         )
 
 
+FRAME_KEYS = ("frame_time_s", "frame_voxel_position_m", "frame_voxel_orientation")
+"""The keys of a body's info dict that hold the pose frames of a step (`sim.body.SimBody`)."""
+
+
+def pose_frames_of(info: Mapping[str, Any], step: int) -> PoseFrames | None:
+    """The pose frames a body's info dict of control step `step` holds (0: the rest pose after
+    reset), or None for a body that records none (the rig)."""
+    if any(key not in info for key in FRAME_KEYS):
+        return None
+    time_s = np.asarray(info["frame_time_s"], dtype=np.float64)
+    return PoseFrames(
+        time_s,
+        np.full(time_s.shape, step, dtype=np.int64),
+        np.asarray(info["frame_voxel_position_m"], dtype=np.float64),
+        np.asarray(info["frame_voxel_orientation"], dtype=np.float64),
+    )
+
+
 def position_error_bound_m(frames: PoseFrames) -> np.ndarray:
     """(f,) the largest position error `encode_frames` may make in each frame (m)."""
     offsets = frames.voxel_position_m - frames.voxel_position_m.mean(axis=1, keepdims=True)
@@ -122,6 +142,41 @@ def decode_frames(blob: bytes) -> PoseFrames:
         norm = np.linalg.norm(quaternion, axis=2, keepdims=True)
         orientation = quaternion / np.where(norm > 0, norm, 1.0)
         return PoseFrames(data["time_s"], data["step"].astype(np.int64), position, orientation)
+
+
+ENCODED_ARRAYS = (
+    "time_s",
+    "step",
+    "origin_m",
+    "position_unit_m",
+    "position_code",
+    "orientation_code",
+)
+"""The arrays of an `encode_frames` blob, each with one row per frame."""
+
+
+def join_encoded(blobs: list[bytes]) -> bytes:
+    """One blob of the frames of `blobs` one after the other (at least one): their codes joined
+    as they are, so nothing is quantised twice (the same as encoding the joined frames)."""
+    if not blobs:
+        raise ValueError("join_encoded needs at least one blob")
+    parts: dict[str, list[np.ndarray]] = {name: [] for name in ENCODED_ARRAYS}
+    for blob in blobs:
+        with np.load(io.BytesIO(blob), allow_pickle=False) as data:
+            for name in ENCODED_ARRAYS:
+                parts[name].append(data[name])
+    joined = {name: np.concatenate(parts[name]) for name in ENCODED_ARRAYS}
+    buffer = io.BytesIO()
+    np.savez_compressed(
+        buffer,
+        time_s=joined["time_s"],
+        step=joined["step"],
+        origin_m=joined["origin_m"],
+        position_unit_m=joined["position_unit_m"],
+        position_code=joined["position_code"],
+        orientation_code=joined["orientation_code"],
+    )
+    return buffer.getvalue()
 
 
 def _position_unit(offsets: np.ndarray) -> np.ndarray:

@@ -84,6 +84,9 @@ class RunRecord:
         sensor_channels: (name, unit, low, high) of each sensor column; left empty, channels
             named by their index ("0", "1", ...) with no unit and NaN bounds.
         motor_channels: (name, unit, low, high) of each motor column; the same default.
+        poses: the run's voxel pose frames as one `exploration.recording` blob (the rest pose
+            as step 0, then every step's frames), None when the run recorded none (a rig run,
+            or a service export, which has them under `GET /sessions/{id}/recording`).
     """
 
     params: dict[str, Any]
@@ -97,6 +100,7 @@ class RunRecord:
     start_com_position_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     sensor_channels: tuple[Channel, ...] = ()
     motor_channels: tuple[Channel, ...] = ()
+    poses: bytes | None = None
 
     def __post_init__(self) -> None:
         for name in ("motors", "sensors", "controller_input", "com_position_m"):

@@ -7,6 +7,10 @@ the open files stay as many as the live threads that use the storage. A step and
 the controller state after it are committed in one transaction before the worker starts the next
 step (`synchronous=FULL`), so a crash loses at most the step in flight, and a restarted server
 can resume from the last committed step.
+
+A simulated session's voxel poses (`exploration.recording`) go into `pose_frames`, one blob per
+control step in the step's transaction (step 0: the rest pose after reset); a rig session has
+none. A database made before that table gets it on open.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from exploration.parameters import as_recorded
+from exploration.recording import PoseFrames, decode_frames, encode_frames
 from server.records import SessionRecord, StepArrays, StoredStep
 from server.states import SessionState
 
@@ -61,6 +66,12 @@ CREATE TABLE IF NOT EXISTS steps (
     com_y_m REAL,
     com_z_m REAL,
     body_params TEXT NOT NULL,
+    PRIMARY KEY (session_id, step)
+) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS pose_frames (
+    session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    step INTEGER NOT NULL,
+    blob BLOB NOT NULL,
     PRIMARY KEY (session_id, step)
 ) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS robots (
@@ -259,9 +270,14 @@ class Storage:
     # --- steps ------------------------------------------------------------------------------
 
     def append_step(
-        self, session_id: str, step: StoredStep, controller_state: dict[str, Any]
+        self,
+        session_id: str,
+        step: StoredStep,
+        controller_state: dict[str, Any],
+        poses: PoseFrames | None = None,
     ) -> None:
-        """Commit one step and the controller state after it, atomically and durably."""
+        """Commit one step, the controller state after it and the step's pose frames (if
+        any), atomically and durably."""
         com = [None if not np.isfinite(v) else float(v) for v in step.com_position_m]
         if not getattr(self._local, "durable", False):
             self._connection().execute("PRAGMA synchronous=FULL")
@@ -286,6 +302,51 @@ class Storage:
                 "WHERE id = ?",
                 (step.step, json.dumps(controller_state), now_utc(), session_id),
             )
+            if poses is not None:
+                self._insert_poses(connection, session_id, step.step, poses)
+
+    def put_pose_frames(self, session_id: str, step: int, poses: PoseFrames) -> None:
+        """Store the pose frames of `step` (0: the rest pose), replacing any stored before (a
+        resumed session records its rest pose again, the same)."""
+        with self._transaction() as connection:
+            self._insert_poses(connection, session_id, step, poses)
+
+    @staticmethod
+    def _insert_poses(
+        connection: sqlite3.Connection, session_id: str, step: int, poses: PoseFrames
+    ) -> None:
+        connection.execute(
+            "INSERT OR REPLACE INTO pose_frames VALUES (?, ?, ?)",
+            (session_id, step, encode_frames(poses)),
+        )
+
+    def pose_frames(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> PoseFrames | None:
+        """The stored pose frames of steps `from_step` .. `to_step` (inclusive; None: to the
+        last), in time order; None when the session has none in that range (a rig session, an
+        unknown one, or a range past its end). Positions are within
+        `exploration.recording.position_error_bound_m` of the simulated ones."""
+        last = -1 if to_step is None else to_step
+        rows = self._connection().execute(
+            "SELECT blob FROM pose_frames WHERE session_id = ? AND step >= ? "
+            "AND (? < 0 OR step <= ?) ORDER BY step",
+            (session_id, from_step, last, last),
+        )
+        parts = [decode_frames(bytes(row[0])) for row in rows]
+        return PoseFrames.concatenate(parts) if parts else None
+
+    def pose_steps(self, session_id: str) -> list[int]:
+        """The steps that have stored pose frames, in order."""
+        rows = self._connection().execute(
+            "SELECT step FROM pose_frames WHERE session_id = ? ORDER BY step", (session_id,)
+        )
+        return [row[0] for row in rows]
+
+    def pose_bytes(self, session_id: str) -> int:
+        """Total size of a session's stored pose blobs (bytes)."""
+        query = "SELECT COALESCE(SUM(LENGTH(blob)), 0) FROM pose_frames WHERE session_id = ?"
+        return int(self._connection().execute(query, (session_id,)).fetchone()[0])
 
     def step_count(self, session_id: str) -> int:
         """How many steps a session has recorded."""

@@ -234,6 +234,8 @@ class SessionWorker(threading.Thread):
         if session.start_com_m is None:
             com = exploration.start_info.get("com_position_m", np.full(3, np.nan))
             self._storage.update_session(session.id, start_com_m=np.asarray(com).tolist())
+        if exploration.rest_poses is not None:
+            self._storage.put_pose_frames(session.id, 0, exploration.rest_poses)
         if session.sensor_scale is None:
             scale = exploration.sensor_scale.tolist()
             self._storage.update_session(session.id, sensor_scale=scale)
@@ -277,7 +279,7 @@ class SessionWorker(threading.Thread):
             body_params={name: getattr(exploration.parameters, name) for name in BODY_FIELDS},
         )
         state = plain(exploration.controller.state_dict())
-        self._storage.append_step(self.session.id, stored, state)
+        self._storage.append_step(self.session.id, stored, state, record.poses)
         fell_before = self._fall.fell_over_step
         fell_over_step = self._watch_fall(record.step, record.sensors)
         if fell_over_step != fell_before:

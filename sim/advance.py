@@ -9,6 +9,10 @@ chunk however long the interval is. Chunking changes no result: every chunk cont
 interval's substep count, time origin, sample rows and momentum, so the state and samples are
 bit-identical to one call over the whole interval. After the interval the state is checked; a
 non-finite or exploding state raises `SimulationDiverged`.
+
+`advance_with_poses` also takes read-only snapshots of the voxel poses at a frame rate: it ends
+kernel chunks on the frame times and copies the state between chunks, so the frames are exact
+states of the interval and (chunking changing no result) the physics is the same bit for bit.
 """
 
 from __future__ import annotations
@@ -62,6 +66,20 @@ class Samples(NamedTuple):
     com_position_m: np.ndarray
     acceleration_m_s2: np.ndarray
     cell_strain: np.ndarray
+
+
+class PoseSnapshots(NamedTuple):
+    """Voxel poses taken during one `advance_with_poses` call. f frames, n voxels.
+
+    Attributes:
+        time_s (f,): simulated time of each frame (s); the last is the interval's end.
+        voxel_position_m (f, n, 3): voxel centres (m).
+        voxel_orientation (f, n, 4): unit quaternions (w, x, y, z), voxel frame → world frame.
+    """
+
+    time_s: np.ndarray
+    voxel_position_m: np.ndarray
+    voxel_orientation: np.ndarray
 
 
 class _Buffers(NamedTuple):
@@ -193,6 +211,68 @@ def advance(
         SimulationStopped: `should_stop` answered True; the state is left part-way through the
             interval (reset the body, or drop it).
     """
+    samples, _ = _advance(
+        model, state, control, duration_s, sample_interval_s, None, parallel, should_stop, chunk
+    )
+    return samples
+
+
+def advance_with_poses(
+    model: VoxelModel,
+    state: VoxelState,
+    control: Control,
+    duration_s: float,
+    frame_interval_s: float,
+    sample_interval_s: float | None = None,
+    parallel: bool = False,
+    should_stop: Callable[[], bool] | None = None,
+    chunk: int | None = None,
+) -> tuple[Samples, PoseSnapshots]:
+    """`advance`, with snapshots of every voxel's pose at most `frame_interval_s` apart (rounded
+    to whole time steps, `frame_substeps`), the last at the interval's end.
+
+    The state, the samples and every later result are bit-identical to `advance`'s (the
+    snapshots only read the state between kernel chunks). Raises what `advance` raises, and
+    `SimInputError` for a `frame_interval_s` that is not a positive number.
+    """
+    if not (math.isfinite(frame_interval_s) and frame_interval_s > 0):
+        raise SimInputError(f"frame_interval_s must be > 0, got {frame_interval_s!r}")
+    samples, poses = _advance(
+        model,
+        state,
+        control,
+        duration_s,
+        sample_interval_s,
+        frame_interval_s,
+        parallel,
+        should_stop,
+        chunk,
+    )
+    if poses is None:  # unreachable: a frame interval was given
+        raise RuntimeError("no pose snapshots were taken")
+    return samples, poses
+
+
+def frame_substeps(model: VoxelModel, substeps: int, frame_interval_s: float) -> np.ndarray:
+    """The substep counts (from the interval's start) after which a frame is taken: as few
+    frames as keep them at most `frame_interval_s` apart (rounded to whole time steps), spread
+    evenly to the nearest substep, the last at the interval's end."""
+    every = max(1, round(frame_interval_s / model.dt_s))
+    frames = -(-substeps // every)  # ceil
+    return np.arange(1, frames + 1, dtype=np.int64) * substeps // frames
+
+
+def _advance(
+    model: VoxelModel,
+    state: VoxelState,
+    control: Control,
+    duration_s: float,
+    sample_interval_s: float | None,
+    frame_interval_s: float | None,
+    parallel: bool,
+    should_stop: Callable[[], bool] | None,
+    chunk: int | None,
+) -> tuple[Samples, PoseSnapshots | None]:
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise SimInputError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
     substeps = substep_count(model, duration_s)
@@ -222,10 +302,18 @@ def advance(
     momentum = np.array(total_momentum(model, state), dtype=np.float64)
     status = OK
     done = 0
+    # Without frames, one boundary at the end: the chunks are those of a plain interval.
+    boundaries = (
+        np.array([substeps])
+        if frame_interval_s is None
+        else frame_substeps(model, substeps, frame_interval_s)
+    )
+    snapshots = _snapshot_buffers(model, len(boundaries)) if frame_interval_s is not None else None
+    taken = 0
     while done < substeps and status == OK:
         if should_stop is not None and should_stop():
             raise SimulationStopped(state.time, done, substeps)
-        count = min(per_call, substeps - done)
+        count = min(per_call, substeps - done, int(boundaries[taken]) - done)
         status = kernel(
             model,
             state,
@@ -239,8 +327,24 @@ def advance(
             momentum,
         )
         done += count
+        if done == boundaries[taken]:
+            if snapshots is not None:
+                _snapshot(state, snapshots, taken)
+            taken += 1
     check_state(model, state, status)
-    return samples
+    return samples, snapshots
+
+
+def _snapshot_buffers(model: VoxelModel, frames: int) -> PoseSnapshots:
+    n = model.voxel_count
+    return PoseSnapshots(np.zeros(frames), np.zeros((frames, n, 3)), np.zeros((frames, n, 4)))
+
+
+def _snapshot(state: VoxelState, snapshots: PoseSnapshots, frame: int) -> None:
+    """Copy the state's poses into frame `frame` (reads the state only)."""
+    snapshots.time_s[frame] = state.time_s[0]
+    snapshots.voxel_position_m[frame] = state.voxel_position
+    snapshots.voxel_orientation[frame] = state.voxel_orientation
 
 
 def check_state(model: VoxelModel, state: VoxelState, status: int = OK) -> None:

@@ -10,6 +10,13 @@ strain of each actuated cell. Each step's sensor vector is a reduction of the sa
 the interval at `sample_rate_hz`: by default their mean ("mean"), or the value at the end of the
 interval ("last"); the samples themselves are in `info["sensor_samples"]`.
 
+Pose frames: every step also snapshots every voxel's pose during the interval at
+`frame_rate(params, voxel_count)` (by default `frame_rate_hz` = 20 Hz, lowered for very large
+robots down to `FRAME_RATE_FLOOR_HZ`), the last frame being the step's end state; they are raw
+arrays in `info["frame_time_s"]`, `info["frame_voxel_position_m"]` and
+`info["frame_voxel_orientation"]` (`reset` gives its one rest pose there). Taking them changes
+no result (`sim.advance.advance_with_poses`).
+
 Motors (`motor_channels`): one value m in [-1, 1] per cell, mapped to the cell's rest size
 1 + amplitude·m, reached with a linear ramp of `ramp_duration_s` from the previous target so a
 step change does not hit the structure like an impulse.
@@ -28,7 +35,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from sim.advance import Samples, advance
+from sim.advance import PoseSnapshots, Samples, advance, advance_with_poses
 from sim.control import step_to
 from sim.description import RobotDescription
 from sim.errors import SimInputError
@@ -38,6 +45,14 @@ from sim.state import VoxelState, centre_of_mass, initial_state
 
 ACCELERATION_RANGE_G = 4.0
 STRAIN_RANGE = 0.5
+
+FRAME_RATE_FLOOR_HZ = 10.0
+"""The lowest pose frame rate: very large robots are recorded at no less than this."""
+
+FRAME_VOXEL_BUDGET_PER_S = 72_000
+"""Voxel poses per simulated second above which the frame rate is lowered (to the floor): 1 MB
+of raw recording per simulated second at the recording's 14 bytes per voxel pose: 3,600 voxels
+at 20 Hz. The three packaged robots (62–73 voxels) are far below it."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +68,8 @@ class BodyParams:
         settle_s: time the robot settles under gravity at `reset`, motors at 0 (s).
         initial_jitter_m: s.d. of a seeded random displacement of every voxel at reset (m).
         parallel: run the kernels on all numba threads (worth it from ~1,000 voxels).
+        frame_rate_hz: pose frames per simulated second during a step (Hz), at least
+            `FRAME_RATE_FLOOR_HZ`; None records none. See `frame_rate` for the cap.
     """
 
     control_interval_s: float = 2.0
@@ -63,6 +80,7 @@ class BodyParams:
     settle_s: float = 1.0
     initial_jitter_m: float = 0.0
     parallel: bool = False
+    frame_rate_hz: float | None = 20.0
 
     def __post_init__(self) -> None:
         positive = ("control_interval_s", "sample_rate_hz")
@@ -81,10 +99,26 @@ class BodyParams:
             raise SimInputError(f"reduction must be 'mean' or 'last', got {self.reduction!r}")
         if self.sample_rate_hz * self.control_interval_s < 1:
             raise SimInputError("sample_rate_hz × control_interval_s must give at least one sample")
+        rate = self.frame_rate_hz
+        if rate is not None and not (_is_number(rate) and rate >= FRAME_RATE_FLOOR_HZ):
+            raise SimInputError(
+                f"frame_rate_hz must be None or a number >= {FRAME_RATE_FLOOR_HZ:g}, got {rate!r}"
+            )
 
     def replace(self, **changes: Any) -> BodyParams:
         """A validated copy with some settings changed."""
         return replace(self, **changes)
+
+
+def frame_rate(params: BodyParams, voxel_count: int) -> float | None:
+    """The pose frame rate (Hz) of a robot of `voxel_count` voxels: `params.frame_rate_hz`,
+    lowered so that at most `FRAME_VOXEL_BUDGET_PER_S` voxel poses are taken per simulated
+    second, but never below `FRAME_RATE_FLOOR_HZ` (beyond 7,200 voxels the recording grows
+    with the robot at the floor rate: 14 bytes per voxel per frame before compression)."""
+    if params.frame_rate_hz is None:
+        return None
+    budget_hz = FRAME_VOXEL_BUDGET_PER_S / max(voxel_count, 1)
+    return max(FRAME_RATE_FLOOR_HZ, min(params.frame_rate_hz, budget_hz))
 
 
 def _is_number(value: object) -> bool:
@@ -158,9 +192,16 @@ class SimBody:
         self._state = state
         self._cell_scale = np.ones(self.n_motors)
         self._time_origin_s = 0.0
-        samples = self._run(self._cell_scale, max(self._params.settle_s, self._sample_period()))
+        samples, _ = self._run(
+            self._cell_scale, max(self._params.settle_s, self._sample_period()), framed=False
+        )
         self._time_origin_s = state.time
-        return self._result(samples, np.zeros(self.n_motors))
+        rest = PoseSnapshots(
+            np.array([state.time]),
+            state.voxel_position[None].copy(),
+            state.voxel_orientation[None].copy(),
+        )
+        return self._result(samples, rest, np.zeros(self.n_motors))
 
     def step(self, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """Drive the cells with `motors` for one control interval; return the sensors then.
@@ -170,28 +211,35 @@ class SimBody:
         self._live_state()
         motors = self._validated_motors(motors)
         target = 1.0 + self._params.actuation_amplitude * motors
-        samples = self._run(target, self._params.control_interval_s)
-        return self._result(samples, motors)
+        samples, poses = self._run(target, self._params.control_interval_s)
+        return self._result(samples, poses, motors)
 
     def close(self) -> None:
         """Release the body; further steps raise. Idempotent."""
         self._closed = True
         self._state = None
 
-    def _run(self, target: np.ndarray, duration_s: float) -> Samples:
+    def _run(
+        self, target: np.ndarray, duration_s: float, framed: bool = True
+    ) -> tuple[Samples, PoseSnapshots | None]:
         ramp = min(self._params.ramp_duration_s, duration_s)
         control = step_to(self._cell_scale, target, ramp)
-        samples = advance(
-            self.model,
-            self._live_state(),
-            control,
-            duration_s,
-            sample_interval_s=self._sample_period(),
-            parallel=self._params.parallel,
-            should_stop=self._should_stop,
-        )
+        rate = frame_rate(self._params, self.model.voxel_count) if framed else None
+        settings: dict[str, Any] = {
+            "sample_interval_s": self._sample_period(),
+            "parallel": self._params.parallel,
+            "should_stop": self._should_stop,
+        }
+        state = self._live_state()
+        poses = None
+        if rate is None:
+            samples = advance(self.model, state, control, duration_s, **settings)
+        else:
+            samples, poses = advance_with_poses(
+                self.model, state, control, duration_s, 1.0 / rate, **settings
+            )
         self._cell_scale = np.array(target, dtype=np.float64)
-        return samples
+        return samples, poses
 
     def _sample_period(self) -> float:
         return 1.0 / self._params.sample_rate_hz
@@ -200,11 +248,18 @@ class SimBody:
         acceleration_g = samples.acceleration_m_s2 / STANDARD_GRAVITY_M_S2
         return np.hstack([acceleration_g, samples.cell_strain])
 
-    def _result(self, samples: Samples, motors: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    def _result(
+        self, samples: Samples, poses: PoseSnapshots | None, motors: np.ndarray
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """The step's sensor vector (the reduction of its samples) and its info dict."""
         vectors = self._sample_vectors(samples)
         sensors = vectors[-1].copy() if self._params.reduction == "last" else vectors.mean(axis=0)
-        return sensors, self._info(samples, vectors, motors)
+        info = self._info(samples, vectors, motors)
+        if poses is not None:
+            info["frame_time_s"] = poses.time_s - self._time_origin_s
+            info["frame_voxel_position_m"] = poses.voxel_position_m
+            info["frame_voxel_orientation"] = poses.voxel_orientation
+        return sensors, info
 
     def _info(self, samples: Samples, vectors: np.ndarray, motors: np.ndarray) -> dict[str, Any]:
         state = self._live_state()
