@@ -9,7 +9,9 @@ Quantisation, per frame: positions are int16 offsets from the frame's mean voxel
 units of (largest offset / 32767), so the error is at most half that unit whatever the robot's
 size or how far it travelled; orientations are int16 quaternion components in units of 1/32767
 with w ≥ 0 (q and −q are the same rotation). A frame of n voxels takes 14·n + 40 bytes before
-the zlib compression of the container.
+the zlib compression of the container. Decoded frames carry their bound (`position_error_m`).
+
+Orientation components come back within `ORIENTATION_ERROR` of the encoded unit quaternion's.
 """
 
 from __future__ import annotations
@@ -24,6 +26,11 @@ import numpy as np
 QUANTUM_LEVELS = 32767
 """Largest magnitude of an int16 code."""
 
+ORIENTATION_ERROR = 1.5 / QUANTUM_LEVELS
+"""The most a decoded quaternion component differs from the encoded (normalised, w ≥ 0) one:
+half a code from the rounding, and at most one more from the decoder's renormalisation (the
+four roundings move the norm by at most one code)."""
+
 
 @dataclass(frozen=True, eq=False)
 class PoseFrames:
@@ -34,12 +41,15 @@ class PoseFrames:
         step (f,) int: the control step each frame belongs to (1 = the first step; 0 = at rest).
         voxel_position_m (f, n, 3): voxel centres in the world frame (m).
         voxel_orientation (f, n, 4): unit quaternions (w, x, y, z), voxel frame → world frame.
+        position_error_m (f,) or None: for decoded frames, the most each position may differ
+            from the one encoded (half the frame's quantum); None for frames not quantised.
     """
 
     time_s: np.ndarray
     step: np.ndarray
     voxel_position_m: np.ndarray
     voxel_orientation: np.ndarray
+    position_error_m: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         f = self.time_s.shape[0]
@@ -53,6 +63,8 @@ class PoseFrames:
             raise ValueError(
                 f"voxel_orientation: expected ({f}, {n}, 4), got {self.voxel_orientation.shape}"
             )
+        if self.position_error_m is not None and self.position_error_m.shape != (f,):
+            raise ValueError(f"position_error_m: expected shape ({f},)")
 
     @property
     def frame_count(self) -> int:
@@ -66,11 +78,13 @@ class PoseFrames:
 
     def select(self, index: np.ndarray | slice) -> PoseFrames:
         """The frames at `index` (a slice, an index array or a boolean mask)."""
+        error = None if self.position_error_m is None else self.position_error_m[index]
         return PoseFrames(
             self.time_s[index],
             self.step[index],
             self.voxel_position_m[index],
             self.voxel_orientation[index],
+            error,
         )
 
     @staticmethod
@@ -78,11 +92,13 @@ class PoseFrames:
         """The frames of `parts` one after the other (at least one part)."""
         if not parts:
             raise ValueError("concatenate needs at least one part")
+        errors = [p.position_error_m for p in parts]
         return PoseFrames(
             np.concatenate([p.time_s for p in parts]),
             np.concatenate([p.step for p in parts]),
             np.concatenate([p.voxel_position_m for p in parts]),
             np.concatenate([p.voxel_orientation for p in parts]),
+            None if any(e is None for e in errors) else np.concatenate(errors),  # type: ignore[arg-type]
         )
 
 
@@ -141,7 +157,9 @@ def decode_frames(blob: bytes) -> PoseFrames:
         quaternion = data["orientation_code"].astype(np.float64) / QUANTUM_LEVELS
         norm = np.linalg.norm(quaternion, axis=2, keepdims=True)
         orientation = quaternion / np.where(norm > 0, norm, 1.0)
-        return PoseFrames(data["time_s"], data["step"].astype(np.int64), position, orientation)
+        return PoseFrames(
+            data["time_s"], data["step"].astype(np.int64), position, orientation, 0.5 * unit
+        )
 
 
 ENCODED_ARRAYS = (

@@ -167,6 +167,36 @@ class FramePublic(BaseModel):
     )
 
 
+class RecordingPublic(BaseModel):
+    """The recorded voxel poses of a range of steps of a simulated session
+    (`GET /sessions/{id}/recording`), f frames of n voxels, in time order. Step 0 is the rest
+    pose after reset (one frame); each later step has its frames during the step at the body's
+    frame rate (≥ 10 per simulated second), its last frame being the step's end state."""
+
+    session_id: str
+    from_step: int
+    to_step: int | None = Field(description="the last step asked for (null: to the newest)")
+    frame_count: int
+    voxel_count: int
+    time_s: list[float] = Field(description="(f,) simulated time since the run's start, s")
+    step: list[int] = Field(description="(f,) the control step of each frame (0: at rest)")
+    voxel_position_m: list[list[list[float]]] = Field(description="(f, n, 3) voxel centres, m")
+    voxel_orientation: list[list[list[float]]] = Field(
+        description="(f, n, 4) unit quaternions (w, x, y, z), voxel frame → world frame"
+    )
+    position_error_m: list[float] = Field(
+        description="(f,) the most each frame's positions differ from the simulated ones "
+        "(int16 quantisation of the offsets from the frame's mean), m"
+    )
+    orientation_error: float = Field(
+        description="the most a quaternion component differs from the simulated one"
+    )
+    steps_url: str | None = Field(
+        description="where the same steps' sensors, motors and statistics are (a page of GET "
+        "/sessions/{id}/steps); null for the rest pose alone"
+    )
+
+
 class OccurrencePublic(BaseModel):
     """One stretch of steps that repeats a pattern (steps are 1-based, end exclusive)."""
 

@@ -25,7 +25,8 @@ from pydantic import ValidationError
 
 from exploration.builder import check_parameters, rig_channel_tables
 from exploration.parameters import ExplorationParameters
-from server import session_analysis, states
+from exploration.recording import PoseFrames
+from server import recording, session_analysis, states
 from server.admission import check_session_work, check_steps, known_robot
 from server.catalog import RobotCatalog
 from server.errors import InvalidInput, NotFound, WrongState
@@ -186,6 +187,22 @@ class SessionManager:
         """The last `count` recorded steps of a session, in order."""
         total = self.storage.step_count(session_id)
         return self.storage.steps(session_id, offset=max(0, total - count))
+
+    def recording(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> PoseFrames | None:
+        """The recorded voxel poses of steps `from_step`..`to_step` of a simulated session
+        (`server.recording`; None while none are recorded in the range); `NotFound` for an
+        unknown or a rig session, `InvalidInput` for a bad range."""
+        record = self.get(session_id)
+        return recording.session_pose_frames(self.storage, record, from_step, to_step)
+
+    def recording_blob(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> bytes | None:
+        """`recording` as the stored `exploration.recording` blob (an npz)."""
+        record = self.get(session_id)
+        return recording.session_pose_blob(self.storage, record, from_step, to_step)
 
     def delete(self, session_id: str) -> None:
         """Remove a session that has no live worker, with its steps."""

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from exploration.parameters import as_recorded
-from exploration.recording import PoseFrames, decode_frames, encode_frames
+from exploration.recording import PoseFrames, decode_frames, encode_frames, join_encoded
 from server.records import SessionRecord, StepArrays, StoredStep
 from server.states import SessionState
 
@@ -327,14 +327,25 @@ class Storage:
         last), in time order; None when the session has none in that range (a rig session, an
         unknown one, or a range past its end). Positions are within
         `exploration.recording.position_error_bound_m` of the simulated ones."""
+        parts = [decode_frames(blob) for blob in self._pose_blobs(session_id, from_step, to_step)]
+        return PoseFrames.concatenate(parts) if parts else None
+
+    def pose_blob(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> bytes | None:
+        """The frames of `pose_frames` as one `exploration.recording` blob (the stored codes
+        joined, not quantised again), or None."""
+        blobs = self._pose_blobs(session_id, from_step, to_step)
+        return join_encoded(blobs) if blobs else None
+
+    def _pose_blobs(self, session_id: str, from_step: int, to_step: int | None) -> list[bytes]:
         last = -1 if to_step is None else to_step
         rows = self._connection().execute(
             "SELECT blob FROM pose_frames WHERE session_id = ? AND step >= ? "
             "AND (? < 0 OR step <= ?) ORDER BY step",
             (session_id, from_step, last, last),
         )
-        parts = [decode_frames(bytes(row[0])) for row in rows]
-        return PoseFrames.concatenate(parts) if parts else None
+        return [bytes(row[0]) for row in rows]
 
     def pose_steps(self, session_id: str) -> list[int]:
         """The steps that have stored pose frames, in order."""
