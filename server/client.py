@@ -43,6 +43,7 @@ from server.schemas import (
     FramePublic,
     ParametersUpdate,
     PatternsPublic,
+    RecordingPublic,
     RigConnect,
     RigPublic,
     RobotPublic,
@@ -200,6 +201,17 @@ class _Calls:
     def steps(session_id: str, offset: int, limit: int) -> Call[StepsPublic]:
         params = {"offset": offset, "limit": limit}
         return Call("GET", f"/sessions/{session_id}/steps", StepsPublic, params=params)
+
+    @staticmethod
+    def recording(session_id: str, from_step: int, to_step: int | None) -> Call[RecordingPublic]:
+        params = {"from_step": from_step} | ({} if to_step is None else {"to_step": to_step})
+        path = f"/sessions/{session_id}/recording"
+        return Call("GET", path, RecordingPublic, params=params)
+
+    @staticmethod
+    def recording_npz_path(session_id: str, from_step: int, to_step: int | None) -> str:
+        last = "" if to_step is None else f"&to_step={to_step}"
+        return f"/sessions/{session_id}/recording?format=npz&from_step={from_step}{last}"
 
     @staticmethod
     def rig(action: str = "", request: RigConnect | None = None) -> Call[RigPublic]:
@@ -407,6 +419,18 @@ class VoxploreClient(_Base):
             raise ClientError(f"export kind {kind!r}: give 'parquet' or 'csv'")
         return self._download(f"/sessions/{session_id}/steps.{kind}")
 
+    def recording(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> RecordingPublic:
+        """The voxel poses a simulated session recorded in steps `from_step`..`to_step`."""
+        return self._send(_Calls.recording(session_id, from_step, to_step))
+
+    def recording_npz(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> bytes:
+        """The same poses as the compact npz (`exploration.recording.decode_frames` reads it)."""
+        return self._download(_Calls.recording_npz_path(session_id, from_step, to_step))
+
     def stream(self, session_id: str, *, voxels: bool = False) -> Iterator[FramePublic]:
         """The session's live frames until it ends; reconnects (for `reconnect_timeout_s`) when
         the connection drops, and goes on after the last step given."""
@@ -577,6 +601,18 @@ class AsyncVoxploreClient(_Base):
         if kind not in ("parquet", "csv"):
             raise ClientError(f"export kind {kind!r}: give 'parquet' or 'csv'")
         return await self._download(f"/sessions/{session_id}/steps.{kind}")
+
+    async def recording(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> RecordingPublic:
+        """The voxel poses a simulated session recorded in steps `from_step`..`to_step`."""
+        return await self._send(_Calls.recording(session_id, from_step, to_step))
+
+    async def recording_npz(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> bytes:
+        """The same poses as the compact npz (`exploration.recording.decode_frames` reads it)."""
+        return await self._download(_Calls.recording_npz_path(session_id, from_step, to_step))
 
     async def robots(self) -> RobotsPublic:
         """Built-in and uploaded robots."""

@@ -16,9 +16,11 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from exploration.recording import decode_frames
 from server.client import (
     AsyncVoxploreClient,
     Conflict,
@@ -82,6 +84,10 @@ def test_a_session_from_create_to_exports_through_the_client(client: VoxploreCli
     table = pq.read_table(io.BytesIO(client.export(session_id, "parquet")))
     assert table.num_rows == 4 and b"voxplore.run" in table.schema.metadata
     assert client.export(session_id, "csv").decode().splitlines()[0].startswith("step,")
+    recording = client.recording(session_id, from_step=4)
+    assert recording.frame_count > 0 and set(recording.step) == {4}
+    poses = decode_frames(client.recording_npz(session_id, 4, 4))
+    np.testing.assert_allclose(poses.voxel_position_m, recording.voxel_position_m, atol=1e-15)
 
 
 def test_pause_resume_and_stop(client: VoxploreClient):
