@@ -70,6 +70,7 @@ WEB_MAY_USE = {
     "server.settings",
     "server.origins",  # the one origin rule of both ports
     "exploration.errors",  # to word a refused slider value as the API does
+    "exploration.recording",  # the pose frames `SessionManager.recording` hands the time slider
 }
 
 

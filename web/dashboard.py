@@ -31,6 +31,7 @@ from web.access import ViewerAccess
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
+from web.timeline import Timeline
 
 logger = logging.getLogger(__name__)
 
@@ -174,6 +175,8 @@ class Dashboard:
         with gui.add_folder("view"):
             self.playback = gui.add_dropdown("playback", PLAYBACK_MODES, initial_value="live")
             self.follow = gui.add_checkbox("follow robot", True)
+        with gui.add_folder("timeline"):
+            self.timeline = Timeline(gui, self._manager)
         with gui.add_folder("new session", expand_by_default=False):
             robots = tuple(self._manager.catalog.names())
             self.robot = gui.add_dropdown("robot", robots, initial_value=robots[0])

@@ -274,6 +274,7 @@ class Viewer:
         gui.sync(sessions, record)
         view = self._view
         if view is not None and record is not None:
+            gui.timeline.refresh(record)
             self._refresh_patterns(view, record)
 
     def _wanted(self, sessions: list[SessionRecord]) -> SessionRecord | None:
@@ -296,6 +297,7 @@ class Viewer:
             self._view = None
         self._follow_targets.clear()
         self._without_scene = None
+        self._gui().timeline.show_session(record)
         if record is None:
             self._gui().show_session(None, [])
             return
@@ -327,6 +329,7 @@ class Viewer:
                 return
             view.pattern_search = None
             gui.show_patterns(search.result())
+            gui.timeline.show_patterns(search.result())
         now = time.monotonic()
         new_steps = record.steps_done != view.patterns_at_step
         if gui.patterns_wanted or (new_steps and now - view.patterns_at >= PATTERN_PERIOD_S):
@@ -341,6 +344,9 @@ class Viewer:
         if view is None:
             return
         pose = view.playback.advance(wall_dt_s, self._gui().playback_mode)
+        recorded = self._gui().timeline.pose(wall_dt_s, live_frames=pose is not None)
+        if recorded is not None:  # the time slider shows the recording
+            pose = recorded
         if pose is None:
             pose = _rest_pose(view.look) if view.shown_time_s is None else None
         if pose is None or pose.time_s == view.shown_time_s:
