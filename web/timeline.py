@@ -79,6 +79,7 @@ class Timeline:
         self._cache: OrderedDict[int, PoseFrames | None] = OrderedDict()
         self._jumps: dict[str, int] = {}
         self._shown_text = ""
+        self._shown_step = 0
         self.slider = gui.add_slider(
             "time (s)", 0.0, 1.0, SLIDER_STEP_S, 0.0, hint="drag to re-watch the recording"
         )
@@ -244,6 +245,8 @@ class Timeline:
                     clock.playing = False
             time_s, interpolate = clock.time_s, clock.playing
         pose = self._pose_at(time_s, interpolate)
+        if pose is not None:
+            self._shown_step = pose.step
         if not self._clock.live:
             self._set_slider(time_s)
         self._show_status()
@@ -266,11 +269,11 @@ class Timeline:
         after = int(np.searchsorted(times, time_s))
         if after <= 0 or after >= len(times):
             index = 0 if after <= 0 else len(times) - 1
-            return self._frame_pose(frames, index, step)
+            return self._frame_pose(frames, index)
         before = after - 1
         if not interpolate:
             nearest = before if time_s - times[before] <= times[after] - time_s else after
-            return self._frame_pose(frames, nearest, step)
+            return self._frame_pose(frames, nearest)
         fraction = (time_s - times[before]) / (times[after] - times[before])
         position = (1 - fraction) * frames.voxel_position_m[before]
         position += fraction * frames.voxel_position_m[after]
@@ -278,12 +281,12 @@ class Timeline:
         q1 = np.where(np.sum(q0 * q1, axis=1, keepdims=True) < 0, -q1, q1)
         quaternion = (1 - fraction) * q0 + fraction * q1
         quaternion /= np.linalg.norm(quaternion, axis=1, keepdims=True)
-        return self._make_pose(time_s, step, position, quaternion)
+        return self._make_pose(time_s, int(frames.step[after]), position, quaternion)
 
-    def _frame_pose(self, frames: PoseFrames, index: int, step: int) -> Pose:
+    def _frame_pose(self, frames: PoseFrames, index: int) -> Pose:
         return self._make_pose(
             float(frames.time_s[index]),
-            step,
+            int(frames.step[index]),
             frames.voxel_position_m[index],
             frames.voxel_orientation[index],
         )
@@ -316,9 +319,10 @@ class Timeline:
         return frames
 
     def _step_at(self, time_s: float) -> int:
-        """The control step a time belongs to: the first whose end is at or after it."""
+        """The control step a time belongs to: the first whose end is at or after it, to
+        within half a slider step (a slider value that rounds a step's end is that end)."""
         ends = self._step_end_s
-        return min(bisect.bisect_left(ends, time_s - 1e-9), len(ends) - 1)
+        return min(bisect.bisect_left(ends, time_s - SLIDER_STEP_S / 2), len(ends) - 1)
 
     def _clamped(self, time_s: float) -> float:
         return min(max(float(time_s), 0.0), self._step_end_s[-1])
@@ -335,7 +339,7 @@ class Timeline:
             text = "The lab rig records no voxel poses: its steps are in the plots."
         else:
             clock = self._clock
-            step = self._step_at(clock.time_s)
+            step = self._shown_step
             newest = len(self._step_end_s) - 1
             if clock.live:
                 text = f"● **live** · step {newest}"
