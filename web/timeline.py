@@ -76,7 +76,7 @@ class Timeline:
         self._session: SessionRecord | None = None
         self._step_end_s: list[float] = [0.0]  # step k ends at _step_end_s[k]; step 0: rest
         self._motors: list[np.ndarray] = [np.zeros(0)]
-        self._cache: OrderedDict[int, PoseFrames | None] = OrderedDict()
+        self._cache: OrderedDict[int, PoseFrames] = OrderedDict()
         self._jumps: dict[str, int] = {}
         self._shown_text = ""
         self._shown_step = 0
@@ -204,7 +204,6 @@ class Timeline:
                 if stored.step == len(self._step_end_s):
                     self._step_end_s.append(stored.time_s)
                     self._motors.append(stored.motors)
-            self._cache.pop(len(self._step_end_s) - 1, None)  # the newest may have grown
         end = self._step_end_s[-1]
         top = max(SLIDER_STEP_S, math.ceil(end / SLIDER_STEP_S) * SLIDER_STEP_S)
         if not math.isclose(self.slider.max, top):
@@ -312,6 +311,8 @@ class Timeline:
             frames = self._manager.recording(session.id, step, step)
         except ServiceError:
             frames = None
+        if frames is None:
+            return None  # not cached: the step's poses may yet be stored (the rest pose)
         with self._lock:
             self._cache[step] = frames
             while len(self._cache) > CACHED_STEPS:
