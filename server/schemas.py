@@ -314,3 +314,28 @@ class ErrorMessage(BaseModel):
     """An error: what went wrong and what to do."""
 
     detail: str
+
+
+class ControllerStepPublic(BaseModel):
+    """TiPI's learnt parameters after one recorded step (they choose the next step's motors)."""
+
+    step: int
+    C: list[list[float]] = Field(description="(n_motors, n_sensors) controller matrix")
+    A: list[list[float]] = Field(description="(n_sensors, n_motors) model matrix")
+    h: list[float] = Field(description="(n_motors,) controller bias")
+    b: list[float] = Field(description="(n_sensors,) model bias")
+    c_norm: float = Field(description="Frobenius norm of C")
+    a_norm: float = Field(description="Frobenius norm of A")
+
+
+class ControllerStepsPublic(BaseModel):
+    """`GET /sessions/{id}/controller`: TiPI's matrices over a range of steps, with the channel
+    names of their rows and columns (C: motors × sensors; A: sensors × motors)."""
+
+    session_id: str
+    sensor_names: list[str]
+    motor_names: list[str]
+    first_step: int = Field(description="first step with stored matrices")
+    last_step: int = Field(description="last step with stored matrices")
+    data: list[ControllerStepPublic]
+    count: int

@@ -28,6 +28,7 @@ from exploration.parameters import ExplorationParameters
 from server import session_analysis, states
 from server.admission import check_session_work, check_steps, known_robot
 from server.catalog import RobotCatalog
+from server.controller_matrices import ControllerMatrices
 from server.errors import InvalidInput, NotFound, WrongState
 from server.frames import FrameBus
 from server.records import SessionRecord, StoredStep
@@ -186,6 +187,29 @@ class SessionManager:
         """The last `count` recorded steps of a session, in order."""
         total = self.storage.step_count(session_id)
         return self.storage.steps(session_id, offset=max(0, total - count))
+
+    def controller_steps(
+        self, session_id: str, first: int | None = None, last: int | None = None
+    ) -> list[tuple[int, ControllerMatrices]]:
+        """TiPI's matrices after the steps `first` to `last` (inclusive; both None: the last
+        recorded step), or `NotFound` for a session without them or a range outside them."""
+        record = self.get(session_id)
+        stored = self.storage.controller_step_range(session_id)
+        if stored is None:
+            raise NotFound(
+                f"session {session_id} has no controller matrices: only TiPI sessions store C "
+                f"and A per step (this one runs {record.controller!r}, or has no step yet)"
+            )
+        low, high = stored
+        first = high if first is None and last is None else (low if first is None else first)
+        last = high if last is None else last
+        found = self.storage.controller_steps(session_id, first, last)
+        if not found:
+            raise NotFound(
+                f"no controller matrices for steps {first}–{last} of session {session_id}; "
+                f"it has them for steps {low}–{high}"
+            )
+        return found
 
     def delete(self, session_id: str) -> None:
         """Remove a session that has no live worker, with its steps."""

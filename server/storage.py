@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from exploration.parameters import as_recorded
+from server.controller_matrices import ControllerMatrices
 from server.records import SessionRecord, StepArrays, StoredStep
 from server.states import SessionState
 
@@ -75,6 +76,22 @@ COM_COLUMNS = ("com_x_m", "com_y_m", "com_z_m")
 JSON_COLUMNS = {"parameters", "replay_of", "pattern", "sensor_channels", "motor_channels"}
 JSON_COLUMNS |= {"start_com_m", "controller_state", "sensor_scale"}
 
+CONTROLLER_SCHEMA = """
+CREATE TABLE IF NOT EXISTS controller_steps (
+    session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    step INTEGER NOT NULL,
+    n_sensors INTEGER NOT NULL,
+    n_motors INTEGER NOT NULL,
+    c BLOB NOT NULL,
+    a BLOB NOT NULL,
+    h BLOB NOT NULL,
+    b BLOB NOT NULL,
+    PRIMARY KEY (session_id, step)
+) WITHOUT ROWID;
+"""
+"""TiPI's C, A, h, b after each step (float64 blobs), for the controller views: a table of its
+own, so a database made before it gets it on open (sessions without TiPI have no rows)."""
+
 ADDED_SESSION_COLUMNS = {"sensor_scale": "TEXT", "fell_over_step": "INTEGER"}
 """Session columns added after the first schema: a database made before gets them on open."""
 
@@ -111,6 +128,16 @@ def _array(blob: bytes) -> np.ndarray:
     return np.frombuffer(blob, dtype=np.float64).copy()
 
 
+def _matrices(row: sqlite3.Row) -> ControllerMatrices:
+    n, m = row["n_sensors"], row["n_motors"]
+    return ControllerMatrices.of(
+        _array(row["c"]).reshape(m, n),
+        _array(row["a"]).reshape(n, m),
+        _array(row["h"]),
+        _array(row["b"]),
+    )
+
+
 class Storage:
     """The service's database; safe to use from any thread."""
 
@@ -122,6 +149,7 @@ class Storage:
         self._lock = threading.Lock()
         self._closed = False
         self._connection().executescript(SCHEMA)
+        self._connection().executescript(CONTROLLER_SCHEMA)
         self._add_missing_columns()
 
     def _add_missing_columns(self) -> None:
@@ -259,9 +287,14 @@ class Storage:
     # --- steps ------------------------------------------------------------------------------
 
     def append_step(
-        self, session_id: str, step: StoredStep, controller_state: dict[str, Any]
+        self,
+        session_id: str,
+        step: StoredStep,
+        controller_state: dict[str, Any],
+        matrices: ControllerMatrices | None = None,
     ) -> None:
-        """Commit one step and the controller state after it, atomically and durably."""
+        """Commit one step, the controller state after it and TiPI's matrices after it (if
+        given), atomically and durably."""
         com = [None if not np.isfinite(v) else float(v) for v in step.com_position_m]
         if not getattr(self._local, "durable", False):
             self._connection().execute("PRAGMA synchronous=FULL")
@@ -286,6 +319,17 @@ class Storage:
                 "WHERE id = ?",
                 (step.step, json.dumps(controller_state), now_utc(), session_id),
             )
+            if matrices is not None:
+                connection.execute(
+                    "INSERT INTO controller_steps VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                    (
+                        session_id,
+                        step.step,
+                        matrices.n_sensors,
+                        matrices.n_motors,
+                        *(_blob(m) for m in (matrices.C, matrices.A, matrices.h, matrices.b)),
+                    ),
+                )
 
     def step_count(self, session_id: str) -> int:
         """How many steps a session has recorded."""
@@ -331,6 +375,25 @@ class Storage:
             com_position_m=stacked("com_position_m").reshape(-1, 3),
             stats=[s.stats for s in steps],
         )
+
+    # --- TiPI's matrices per step ---------------------------------------------------------
+
+    def controller_steps(
+        self, session_id: str, first: int = 1, last: int = 2**62
+    ) -> list[tuple[int, ControllerMatrices]]:
+        """(step, matrices) of the recorded steps `first` to `last` (inclusive), in order."""
+        rows = self._connection().execute(
+            "SELECT * FROM controller_steps WHERE session_id = ? AND step BETWEEN ? AND ? "
+            "ORDER BY step",
+            (session_id, first, last),
+        )
+        return [(row["step"], _matrices(row)) for row in rows]
+
+    def controller_step_range(self, session_id: str) -> tuple[int, int] | None:
+        """The first and last step with stored matrices, or None if it has none."""
+        query = "SELECT MIN(step), MAX(step) FROM controller_steps WHERE session_id = ?"
+        first, last = self._connection().execute(query, (session_id,)).fetchone()
+        return None if first is None else (first, last)
 
     # --- uploaded robots --------------------------------------------------------------------
 

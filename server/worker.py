@@ -35,6 +35,7 @@ from exploration.builder import build_exploration, rig_body, simulated_explorati
 from exploration.loop import Exploration, StepRecord
 from exploration.parameters import BODY_FIELDS, ExplorationParameters
 from hardware.errors import RigError
+from server.controller_matrices import matrices_of
 from server.frames import Frame, FrameBus
 from server.records import SessionRecord, StoredStep
 from server.rig import RigLease
@@ -277,7 +278,8 @@ class SessionWorker(threading.Thread):
             body_params={name: getattr(exploration.parameters, name) for name in BODY_FIELDS},
         )
         state = plain(exploration.controller.state_dict())
-        self._storage.append_step(self.session.id, stored, state)
+        matrices = matrices_of(exploration.controller)
+        self._storage.append_step(self.session.id, stored, state, matrices)
         fell_before = self._fall.fell_over_step
         fell_over_step = self._watch_fall(record.step, record.sensors)
         if fell_over_step != fell_before:

@@ -65,6 +65,7 @@ WEB_MAY_USE = {
     "server.frames",  # the live frame stream
     "server.schemas",  # the shapes the manager hands out
     "server.records",
+    "server.controller_matrices",  # TiPI's stored matrices, as the manager hands them out
     "server.states",
     "server.errors",
     "server.settings",

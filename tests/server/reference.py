@@ -27,22 +27,31 @@ def tipi_run(robot: str, seed: int, steps: int, control_interval_s: float) -> li
     """`steps` steps of TiPI with the documented default parameters (docs/api.md): eps_c 5,
     eps_a 0.2, noise 0.1 (τ 0.1), the neutral start C = I (sensor i drives motor i) and each
     channel scaled by its rms over a 10-step calibration of random commands."""
+    exploration, _ = tipi_exploration(robot, seed, control_interval_s)
+    return [exploration.step() for _ in range(steps)]
+
+
+def tipi_exploration(
+    robot: str, seed: int, control_interval_s: float
+) -> tuple[Exploration, TipiController]:
+    """The reset loop of `tipi_run`, and its TiPI controller (to read C, A, h, b)."""
     body = SimBody(robot, BodyParams(control_interval_s=control_interval_s))
     n_sensors, n_motors = len(body.sensor_channels), len(body.motor_channels)
+    tipi = TipiController(
+        n_sensors,
+        n_motors,
+        TipiParams(eps_c=5.0, eps_a=0.2, tau=2),
+        initial_C=np.eye(n_motors, n_sensors),
+    )
     controller = NoisyController(
-        TipiController(
-            n_sensors,
-            n_motors,
-            TipiParams(eps_c=5.0, eps_a=0.2, tau=2),
-            initial_C=np.eye(n_motors, n_sensors),
-        ),
+        tipi,
         ColouredUniformNoise(n_sensors, NoiseParams(strength=0.1, tau=0.1), seed=seed),
     )
     exploration = Exploration(body, controller, parameters=ExplorationParameters())
     exploration.reset(seed)
     np.testing.assert_array_equal(exploration.sensor_scale, calibrated_scales(body, seed))
     exploration.reset(seed)
-    return [exploration.step() for _ in range(steps)]
+    return exploration, tipi
 
 
 def sine_motors(n_motors: int, steps: int, amplitude: float, period: float, lag: float):
