@@ -28,6 +28,7 @@ from server.schemas import PatternPublic, SessionCreate
 from server.sessions import SessionManager
 from server.states import ALLOWED_FROM, TERMINAL, Action, SessionState
 from web.access import ViewerAccess
+from web.controller_view import ControllerPanel
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
@@ -145,6 +146,8 @@ class Dashboard:
         self._plots_tab = tabs.add_tab("Plots")
         with self._plots_tab:
             self._plots_note = gui.add_markdown("Plots appear once a session is on view.")
+        with tabs.add_tab("Controller"):
+            self.controller_panel = ControllerPanel(server, manager)
         with tabs.add_tab("Patterns"):
             self._patterns_text = gui.add_markdown("No patterns yet.")
             find = gui.add_button("find patterns", hint="analyse the recorded motors now")
@@ -347,6 +350,7 @@ class Dashboard:
         """Put a session on view: controls, sliders and plots follow it from now on."""
         self._session_id = record.id if record else None
         self._patterns_wanted = True
+        self.controller_panel.show_session(record)
         if self._plots is not None:
             self._plots.remove()
             self._plots = None
@@ -361,6 +365,7 @@ class Dashboard:
 
     def add_frame(self, frame: Frame) -> None:
         """A new frame of the session on view: extend the plots."""
+        self.controller_panel.add_frame(frame)
         if self._plots is not None and frame.session_id == self._session_id:
             self._plots.add(frame.step, frame.stats, frame.sensors, frame.motors)
             self._plots.draw()
@@ -381,6 +386,7 @@ class Dashboard:
             self.estop_button.visible = rig_in_use
         self._show_state(current)
         self._sync_sliders(current)
+        self.controller_panel.tick()
         robots = tuple(self._manager.catalog.names())
         if tuple(self.robot.options) != robots:
             self.robot.options = robots
