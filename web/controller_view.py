@@ -242,7 +242,8 @@ class ControllerPanel:
     def __init__(self, server: viser.ViserServer, manager: SessionManager) -> None:
         self._server = server
         self._manager = manager
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the heatmaps' state
+        self._plot_lock = threading.Lock()  # the channel plot's history (loaded and read)
         self._record: SessionRecord | None = None
         self._stored: tuple[int, int] | None = None
         self._wanted_step: int | None = None
@@ -347,7 +348,8 @@ class ControllerPanel:
         self._draw_heatmaps()
         history = self._history
         if history is not None:
-            history.load(self._manager)
+            with self._plot_lock:
+                history.load(self._manager)
             self._draw_plot()
 
     # --- heatmaps ---------------------------------------------------------------------------
@@ -477,7 +479,8 @@ class ControllerPanel:
     # --- the channel plot -------------------------------------------------------------------
 
     def _replot(self) -> None:
-        self._plotted = ()
+        with self._plot_lock:
+            self._plotted = ()
         self._draw_plot()
 
     def _chosen_channel(self) -> Channel | None:
@@ -485,6 +488,10 @@ class ControllerPanel:
         return next((c for c in self._channels if c.label == label), None)
 
     def _draw_plot(self) -> None:
+        with self._plot_lock:
+            self._draw_plot_locked()
+
+    def _draw_plot_locked(self) -> None:
         history, channel = self._history, self._chosen_channel()
         if history is None or channel is None:
             return
@@ -508,6 +515,10 @@ class ControllerPanel:
             self.plot.data = (steps, values)
 
     def _clear_plot(self) -> None:
+        with self._plot_lock:
+            self._clear_plot_locked()
+
+    def _clear_plot_locked(self) -> None:
         if self._plotted != ("none",):
             self._plotted = ("none",)
             self.plot.data = (np.zeros(1), np.full(1, np.nan))
