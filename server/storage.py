@@ -87,10 +87,11 @@ CREATE TABLE IF NOT EXISTS controller_steps (
     h BLOB NOT NULL,
     b BLOB NOT NULL,
     PRIMARY KEY (session_id, step)
-) WITHOUT ROWID;
+);
 """
 """TiPI's C, A, h, b after each step (float64 blobs), for the controller views: a table of its
-own, so a database made before it gets it on open (sessions without TiPI have no rows)."""
+own, so a database made before it gets it on open (sessions without TiPI have no rows). A rowid
+table: WITHOUT ROWID spills rows over about 1 kB (a 10 × 7 body's) into overflow pages."""
 
 ADDED_SESSION_COLUMNS = {"sensor_scale": "TEXT", "fell_over_step": "INTEGER"}
 """Session columns added after the first schema: a database made before gets them on open."""

@@ -20,7 +20,7 @@ from tests.web import browser
 from tests.web.screenshot import SETTLE_S, tab
 from tests.web.service import LiveService
 
-WINDOW = (1280, 1500)
+WINDOW = (1280, 1700)
 
 
 def main() -> None:
