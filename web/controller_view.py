@@ -248,6 +248,7 @@ class ControllerPanel:
         self._stored: tuple[int, int] | None = None
         self._wanted_step: int | None = None
         self._shown: tuple[str, int, float, float] | None = None  # (session, step, limits)
+        self._asked: tuple[str, int | None, str] | None = None  # (session, step, colour range)
         self._drawn_at = -math.inf
         self._history: History | None = None
         self._channels: list[Channel] = []
@@ -303,7 +304,7 @@ class ControllerPanel:
         with self._lock:
             self._record = record
             self._stored = None
-            self._shown = None
+            self._shown = self._asked = None
             self._wanted_step = None
             self._history = History(record) if record is not None else None
             self._channels = channels_of(record) if record is not None else []
@@ -380,15 +381,17 @@ class ControllerPanel:
             if record.controller != "tipi" or self._stored is None:
                 self._no_model(record)
                 return
-            if wanted is None:
-                return
+            choice = self.colour_range.value
+            asked = (record.id, wanted, choice)
+            if wanted is None or (asked == self._asked and not force):
+                return  # that step is on view already (a storage read saved)
+            self._asked = asked
             try:
                 found = self._manager.controller_steps(record.id, wanted, wanted)
             except NotFound as error:
                 self._set_status(f"⚠ {error.message}")
                 return
             step, matrices = found[0]
-            choice = self.colour_range.value
             limit_c = colour_limit(matrices.C, choice)
             limit_a = colour_limit(matrices.A, choice)
             if self._shown == (record.id, step, limit_c, limit_a):
@@ -435,12 +438,15 @@ class ControllerPanel:
                 "only TiPI has a controller matrix C and a model A."
             )
         else:
-            text = "No matrices stored yet (they come with each recorded step)."
+            text = (
+                "No matrices stored for this session yet: they come with each recorded step "
+                "(a session recorded before they were kept has none)."
+            )
         self._set_status(text)
         self._clear_maps()
 
     def _clear_maps(self) -> None:
-        self._shown = None
+        self._shown = self._asked = None
         for heatmap in (self.c_map, self.a_map):
             if heatmap.content:
                 heatmap.content = ""

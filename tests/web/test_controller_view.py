@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from server.controller_matrices import ControllerMatrices
-from server.frames import FrameBus
+from server.frames import Frame, FrameBus
 from server.schemas import SessionCreate
 from server.sessions import SessionManager
 from server.settings import Settings
@@ -130,5 +130,38 @@ def test_a_baseline_session_says_it_has_no_model(manager: SessionManager) -> Non
         wait_for(lambda: "No model to show" in panel.status.content, TIMEOUT_S, "the notice")
         assert "sine" in panel.status.content and panel.c_map.content == ""
         assert sine.id == viewer._dashboard._session_id
+    finally:
+        viewer.stop()
+
+
+def test_latest_step_follows_the_frames_of_a_running_session(manager: SessionManager) -> None:
+    session = manager.create(SessionCreate(robot="inchworm", seed=1))
+    steps = record_run(manager, session.id)
+    viewer = Viewer(manager, manager.bus, port=0).start()
+    try:
+        panel = viewer._dashboard.controller_panel
+        wait_for(lambda: f"step **{STEPS}**" in panel.status.content, TIMEOUT_S, "the last step")
+        c = np.full((3, 6), -0.5)  # a new step, as a worker stores and then publishes it
+        stored = StoredStep(
+            STEPS + 1, 99.0, steps[-1].motors, steps[-1].sensors, np.zeros(6), {}, np.zeros(3)
+        )
+        manager.storage.append_step(
+            session.id, stored, {}, ControllerMatrices.of(c, c.T, np.zeros(3), np.zeros(6))
+        )
+        manager.bus.publish(
+            Frame.of(
+                session.id,
+                STEPS + 1,
+                99.0,
+                sensors=stored.sensors,
+                motors=stored.motors,
+                com_position_m=np.zeros(3),
+                voxel_position_m=np.zeros((0, 3)),
+                voxel_orientation=np.zeros((0, 4)),
+            )
+        )
+        wait_for(lambda: f"step **{STEPS + 1}**" in panel.status.content, TIMEOUT_S, "the new step")
+        # −0.5 on the auto range ±0.5 is the blue end of the map.
+        assert cell_colour(panel.c_map.content, 2, 3) == "rgb(33, 102, 172)"
     finally:
         viewer.stop()
