@@ -188,13 +188,21 @@ class SessionManager:
         total = self.storage.step_count(session_id)
         return self.storage.steps(session_id, offset=max(0, total - count))
 
+    def steps(self, session_id: str, offset: int, limit: int) -> list[StoredStep]:
+        """Recorded steps of a session in order, `limit` of them from the `offset`-th."""
+        return self.storage.steps(session_id, offset, limit)
+
+    def controller_step_range(self, session_id: str) -> tuple[int, int] | None:
+        """The first and last step with TiPI's matrices stored, or None if there are none."""
+        return self.storage.controller_step_range(session_id)
+
     def controller_steps(
         self, session_id: str, first: int | None = None, last: int | None = None
     ) -> list[tuple[int, ControllerMatrices]]:
         """TiPI's matrices after the steps `first` to `last` (inclusive; both None: the last
         recorded step), or `NotFound` for a session without them or a range outside them."""
         record = self.get(session_id)
-        stored = self.storage.controller_step_range(session_id)
+        stored = self.controller_step_range(session_id)
         if stored is None:
             raise NotFound(
                 f"session {session_id} has no controller matrices: only TiPI sessions store C "

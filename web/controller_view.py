@@ -179,7 +179,8 @@ def channels_of(record: SessionRecord) -> list[Channel]:
 
 
 class History:
-    """A session's recorded steps as growing columns, read from storage a chunk at a time."""
+    """A session's recorded steps as growing columns, read through the manager a chunk at a
+    time."""
 
     def __init__(self, record: SessionRecord) -> None:
         self.session_id = record.id
@@ -193,16 +194,18 @@ class History:
 
     def load(self, manager: SessionManager) -> None:
         """Read the steps (and matrices) recorded since the last call, up to a chunk."""
-        storage = manager.storage
-        for stored in storage.steps(self.session_id, len(self.step), LOAD_CHUNK_STEPS):
+        for stored in manager.steps(self.session_id, len(self.step), LOAD_CHUNK_STEPS):
             self.step.append(float(stored.step))
             tipi = stored.stats.get("tipi")
             self.tipi.append(math.nan if tipi is None else float(tipi))
             self.sensors.append(stored.sensors)
             self.motors.append(stored.motors)
         after = int(self.matrix_step[-1]) + 1 if self.matrix_step else 1
+        kept = manager.controller_step_range(self.session_id)
+        if kept is None or kept[1] < after:
+            return
         last = after + LOAD_CHUNK_STEPS - 1
-        for step, matrices in storage.controller_steps(self.session_id, after, last):
+        for step, matrices in manager.controller_steps(self.session_id, after, last):
             self.matrix_step.append(float(step))
             self.c_norm.append(matrices.c_norm)
             self.a_norm.append(matrices.a_norm)
@@ -338,7 +341,7 @@ class ControllerPanel:
             self._clear_maps()
             self._clear_plot()
             return
-        stored = self._manager.storage.controller_step_range(record.id)
+        stored = self._manager.controller_step_range(record.id)
         with self._lock:
             if self._record is not record:
                 return

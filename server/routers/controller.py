@@ -51,7 +51,7 @@ def controller_steps(
             )
     record = manager.get(session_id)
     found = manager.controller_steps(session_id, first, last)
-    stored = manager.storage.controller_step_range(session_id) or (0, 0)
+    stored = manager.controller_step_range(session_id) or (0, 0)
     return ControllerStepsPublic(
         session_id=session_id,
         sensor_names=[str(row[0]) for row in record.sensor_channels],
