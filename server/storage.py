@@ -3,10 +3,10 @@
 Each thread gets its own connection (WAL lets readers go on while a worker writes); a thread
 that ends closes its own (`close_thread_connection`: every session worker does), and the
 connections of threads that ended without closing theirs are closed when the next one opens, so
-the open files stay as many as the live threads that use the storage. A step and
-the controller state after it are committed in one transaction before the worker starts the next
-step (`synchronous=FULL`), so a crash loses at most the step in flight, and a restarted server
-can resume from the last committed step.
+the open files stay as many as the live threads that use the storage. A step, the controller
+state after it and TiPI's matrices after it (`controller_steps`) are committed in one
+transaction before the worker starts the next step (`synchronous=FULL`), so a crash loses at
+most the step in flight, and a restarted server can resume from the last committed step.
 """
 
 from __future__ import annotations
