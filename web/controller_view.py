@@ -54,6 +54,8 @@ MAX_PLOT_POINTS = 2000
 LOAD_CHUNK_STEPS = 5000
 """Recorded steps read per tick (a long finished session fills the history over a few ticks)."""
 PLOT_COLOUR = "#1971c2"
+MAX_WRITTEN_COLUMNS = 10
+"""Wider heatmaps leave the values out of their cells (too narrow; the tooltip still has it)."""
 ROW_HEADER_WIDTH = "96px"
 """Width of a heatmap's row names (the cells share the rest of the panel's width)."""
 
@@ -111,8 +113,9 @@ def heatmap_html(
     """A labelled heatmap of `matrix` as an HTML table, with its colour bar and range.
 
     Cell (i, j) has the attributes `data-row="i"` and `data-col="j"`, the background
-    `diverging_rgb(matrix[i, j], limit)`, and the value written in it (its tooltip: the full
-    value). Names are escaped (they come from robot files)."""
+    `diverging_rgb(matrix[i, j], limit)`, and the value written in it (up to
+    `MAX_WRITTEN_COLUMNS` columns; its tooltip: the full value). Names are escaped (they come
+    from robot files)."""
     cell = "padding:3px 2px;text-align:center;font-size:11px;border:1px solid #fff;"
     head = "padding:1px 2px;font-size:10px;font-weight:normal;color:#444;"
     header = "".join(
@@ -120,6 +123,7 @@ def heatmap_html(
         f'text-align:left">{html.escape(name)}</th>'
         for name in column_names
     )
+    written = len(column_names) <= MAX_WRITTEN_COLUMNS
     rows = []
     for i, name in enumerate(row_names):
         cells = []
@@ -127,7 +131,7 @@ def heatmap_html(
             value = float(matrix[i, j])
             rgb = diverging_rgb(value, limit)
             ink = "#fff" if abs(value) > 0.6 * limit else "#111"
-            text = f"{value:.2f}".replace("-0.00", "0.00")
+            text = f"{value:.2f}".replace("-0.00", "0.00") if written else ""
             cells.append(
                 f'<td data-row="{i}" data-col="{j}" title="{value:.6g}" '
                 f'style="{cell}background:{_css(rgb)};color:{ink}">{text}</td>'
