@@ -198,6 +198,11 @@ class History:
 
     def load(self, manager: SessionManager) -> None:
         """Read the steps (and matrices) recorded since the last call, up to a chunk."""
+        try:
+            if manager.get(self.session_id).steps_done <= len(self.step):
+                return  # nothing new (a finished session is read no more)
+        except NotFound:  # deleted while on view: the viewer moves on at its next sync
+            return
         for stored in manager.steps(self.session_id, len(self.step), LOAD_CHUNK_STEPS):
             self.step.append(float(stored.step))
             tipi = stored.stats.get("tipi")
