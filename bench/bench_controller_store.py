@@ -60,7 +60,7 @@ def measure(n_sensors: int, n_motors: int, steps: int) -> tuple[float, float]:
                 rng.normal(size=n_motors),
                 rng.normal(size=n_sensors),
             )
-            storage.append_step("s", stored, {}, matrices)
+            storage.append_step("s", stored, {}, matrices=matrices)
         connection = storage._connection()
         connection.execute("PRAGMA wal_checkpoint(TRUNCATE)")
         used, pages = connection.execute(

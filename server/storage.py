@@ -292,6 +292,7 @@ class Storage:
         session_id: str,
         step: StoredStep,
         controller_state: dict[str, Any],
+        *,
         matrices: ControllerMatrices | None = None,
     ) -> None:
         """Commit one step, the controller state after it and TiPI's matrices after it (if

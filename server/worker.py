@@ -279,7 +279,7 @@ class SessionWorker(threading.Thread):
         )
         state = plain(exploration.controller.state_dict())
         matrices = matrices_of(exploration.controller)
-        self._storage.append_step(self.session.id, stored, state, matrices)
+        self._storage.append_step(self.session.id, stored, state, matrices=matrices)
         fell_before = self._fall.fell_over_step
         fell_over_step = self._watch_fall(record.step, record.sensors)
         if fell_over_step != fell_before:

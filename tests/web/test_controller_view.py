@@ -78,7 +78,7 @@ def record_run(manager: SessionManager, session_id: str) -> list[StoredStep]:
         )
         c = known_matrix(step)
         matrices = ControllerMatrices.of(c, c.T * 2.0, np.zeros(3), np.zeros(6))
-        manager.storage.append_step(session_id, stored, {}, matrices)
+        manager.storage.append_step(session_id, stored, {}, matrices=matrices)
         steps.append(stored)
     return steps
 
@@ -146,7 +146,7 @@ def test_latest_step_follows_the_frames_of_a_running_session(manager: SessionMan
             STEPS + 1, 99.0, steps[-1].motors, steps[-1].sensors, np.zeros(6), {}, np.zeros(3)
         )
         manager.storage.append_step(
-            session.id, stored, {}, ControllerMatrices.of(c, c.T, np.zeros(3), np.zeros(6))
+            session.id, stored, {}, matrices=ControllerMatrices.of(c, c.T, np.zeros(3), np.zeros(6))
         )
         manager.bus.publish(
             Frame.of(
