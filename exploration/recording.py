@@ -9,18 +9,27 @@ Quantisation, per frame: positions are int16 offsets from the frame's mean voxel
 units of (largest offset / 32767), so the error is at most half that unit whatever the robot's
 size or how far it travelled; orientations are int16 quaternion components in units of 1/32767
 with w ≥ 0 (q and −q are the same rotation). A frame of n voxels takes 14·n + 40 bytes before
-the zlib compression of the container.
+the zlib compression of the container. Decoded frames carry their bound (`position_error_m`).
+
+Orientation components come back within `ORIENTATION_ERROR` of the encoded unit quaternion's.
 """
 
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 QUANTUM_LEVELS = 32767
 """Largest magnitude of an int16 code."""
+
+ORIENTATION_ERROR = 1.5 / QUANTUM_LEVELS
+"""The most a decoded quaternion component differs from the encoded (normalised, w ≥ 0) one:
+half a code from the rounding, and at most one more from the decoder's renormalisation (the
+four roundings move the norm by at most one code)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,12 +41,15 @@ class PoseFrames:
         step (f,) int: the control step each frame belongs to (1 = the first step; 0 = at rest).
         voxel_position_m (f, n, 3): voxel centres in the world frame (m).
         voxel_orientation (f, n, 4): unit quaternions (w, x, y, z), voxel frame → world frame.
+        position_error_m (f,) or None: for decoded frames, the most each position may differ
+            from the one encoded (half the frame's quantum); None for frames not quantised.
     """
 
     time_s: np.ndarray
     step: np.ndarray
     voxel_position_m: np.ndarray
     voxel_orientation: np.ndarray
+    position_error_m: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         f = self.time_s.shape[0]
@@ -51,6 +63,8 @@ class PoseFrames:
             raise ValueError(
                 f"voxel_orientation: expected ({f}, {n}, 4), got {self.voxel_orientation.shape}"
             )
+        if self.position_error_m is not None and self.position_error_m.shape != (f,):
+            raise ValueError(f"position_error_m: expected shape ({f},)")
 
     @property
     def frame_count(self) -> int:
@@ -64,11 +78,13 @@ class PoseFrames:
 
     def select(self, index: np.ndarray | slice) -> PoseFrames:
         """The frames at `index` (a slice, an index array or a boolean mask)."""
+        error = None if self.position_error_m is None else self.position_error_m[index]
         return PoseFrames(
             self.time_s[index],
             self.step[index],
             self.voxel_position_m[index],
             self.voxel_orientation[index],
+            error,
         )
 
     @staticmethod
@@ -76,12 +92,32 @@ class PoseFrames:
         """The frames of `parts` one after the other (at least one part)."""
         if not parts:
             raise ValueError("concatenate needs at least one part")
+        errors = [p.position_error_m for p in parts]
         return PoseFrames(
             np.concatenate([p.time_s for p in parts]),
             np.concatenate([p.step for p in parts]),
             np.concatenate([p.voxel_position_m for p in parts]),
             np.concatenate([p.voxel_orientation for p in parts]),
+            None if any(e is None for e in errors) else np.concatenate(errors),  # type: ignore[arg-type]
         )
+
+
+FRAME_KEYS = ("frame_time_s", "frame_voxel_position_m", "frame_voxel_orientation")
+"""The keys of a body's info dict that hold the pose frames of a step (`sim.body.SimBody`)."""
+
+
+def pose_frames_of(info: Mapping[str, Any], step: int) -> PoseFrames | None:
+    """The pose frames a body's info dict of control step `step` holds (0: the rest pose after
+    reset), or None for a body that records none (the rig)."""
+    if any(key not in info for key in FRAME_KEYS):
+        return None
+    time_s = np.asarray(info["frame_time_s"], dtype=np.float64)
+    return PoseFrames(
+        time_s,
+        np.full(time_s.shape, step, dtype=np.int64),
+        np.asarray(info["frame_voxel_position_m"], dtype=np.float64),
+        np.asarray(info["frame_voxel_orientation"], dtype=np.float64),
+    )
 
 
 def position_error_bound_m(frames: PoseFrames) -> np.ndarray:
@@ -121,7 +157,44 @@ def decode_frames(blob: bytes) -> PoseFrames:
         quaternion = data["orientation_code"].astype(np.float64) / QUANTUM_LEVELS
         norm = np.linalg.norm(quaternion, axis=2, keepdims=True)
         orientation = quaternion / np.where(norm > 0, norm, 1.0)
-        return PoseFrames(data["time_s"], data["step"].astype(np.int64), position, orientation)
+        return PoseFrames(
+            data["time_s"], data["step"].astype(np.int64), position, orientation, 0.5 * unit
+        )
+
+
+ENCODED_ARRAYS = (
+    "time_s",
+    "step",
+    "origin_m",
+    "position_unit_m",
+    "position_code",
+    "orientation_code",
+)
+"""The arrays of an `encode_frames` blob, each with one row per frame."""
+
+
+def join_encoded(blobs: list[bytes]) -> bytes:
+    """One blob of the frames of `blobs` one after the other (at least one): their codes joined
+    as they are, so nothing is quantised twice (the same as encoding the joined frames)."""
+    if not blobs:
+        raise ValueError("join_encoded needs at least one blob")
+    parts: dict[str, list[np.ndarray]] = {name: [] for name in ENCODED_ARRAYS}
+    for blob in blobs:
+        with np.load(io.BytesIO(blob), allow_pickle=False) as data:
+            for name in ENCODED_ARRAYS:
+                parts[name].append(data[name])
+    joined = {name: np.concatenate(parts[name]) for name in ENCODED_ARRAYS}
+    buffer = io.BytesIO()
+    np.savez_compressed(
+        buffer,
+        time_s=joined["time_s"],
+        step=joined["step"],
+        origin_m=joined["origin_m"],
+        position_unit_m=joined["position_unit_m"],
+        position_code=joined["position_code"],
+        orientation_code=joined["orientation_code"],
+    )
+    return buffer.getvalue()
 
 
 def _position_unit(offsets: np.ndarray) -> np.ndarray:
