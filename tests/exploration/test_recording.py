@@ -72,3 +72,28 @@ def test_select_and_concatenate_keep_frames_in_order() -> None:
 def test_mismatched_shapes_are_refused() -> None:
     with pytest.raises(ValueError, match="voxel_orientation"):
         PoseFrames(np.zeros(2), np.zeros(2), np.zeros((2, 5, 3)), np.zeros((2, 4, 4)))
+
+
+def test_an_explorations_steps_carry_frames_whose_last_is_the_end_state_within_the_bound() -> None:
+    """Through the loop: each step's `poses`, stored (encoded) and read back, end where the
+    body's own info says the step ended, within the bound the decoded frames carry; the rest
+    pose is step 0 at time 0."""
+    from exploration.builder import simulated_exploration
+    from exploration.parameters import ExplorationParameters
+    from sim.robots import load_robot
+
+    parameters = ExplorationParameters(control_interval_s=0.25, sensor_scaling="fixed")
+    exploration = simulated_exploration(load_robot("inchworm"), "sine", parameters, seed=1)
+    exploration.reset(seed=1)
+    rest = exploration.rest_poses
+    assert rest is not None and rest.step.tolist() == [0] and rest.time_s.tolist() == [0.0]
+    for expected_step in (1, 2, 3):
+        record = exploration.step()
+        assert record.poses is not None
+        assert set(record.poses.step.tolist()) == {expected_step}
+        again = decode_frames(encode_frames(record.poses))
+        assert again.position_error_m is not None
+        error = np.abs(again.voxel_position_m[-1] - record.info["voxel_position_m"]).max()
+        assert error <= again.position_error_m[-1] * (1 + 1e-9)
+        assert again.time_s[-1] == record.time_s
+    exploration.body.close()
