@@ -146,14 +146,22 @@ def test_dragging_the_slider_shows_the_recorded_frame_it_lands_on(
 
     timeline = service.viewer._dashboard.timeline
     timeline.go_live()
+    end_s = recorded(service, finished, STEPS)["time_s"][-1]
+    box = page.find_element("xpath", SLIDER_BOX)
+    browser.wait_for(
+        lambda: abs(float(box.get_attribute("value") or "nan") - end_s) < 0.01,
+        WORK_TIMEOUT_S,
+        "the browser's slider at the live end",
+    )
     thumb = page.find_element(
         "xpath", "//*[text()='time (s)']/ancestor::*[.//input][1]//*[contains(@class,'thumb')]"
     )
     track = thumb.find_element("xpath", "./ancestor::*[contains(@class,'Slider-root')][1]")
     width = track.size["width"]
-    # From the live end (the right) to about a third of the way along.
-    ActionChains(page).click_and_hold(thumb).move_by_offset(
-        -int(0.66 * width), 0
+    # Drag the thumb from the live end (the right) to a third of the track (offsets from the
+    # track's centre).
+    ActionChains(page).click_and_hold(thumb).move_to_element_with_offset(
+        track, -width // 6, 0
     ).release().perform()
     browser.wait_for(lambda: not timeline.live, WORK_TIMEOUT_S, "the drag to leave live mode")
     landed_s = timeline.time_s
