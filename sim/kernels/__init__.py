@@ -13,12 +13,16 @@ self-contained (`SelfContainedLibrary`), so that a run gives the same bits with 
 numba cache.
 """
 
-from typing import Literal, TypedDict
+import hashlib
+from collections.abc import Callable
+from typing import Any, Literal, TypedDict
 
 import llvmlite.binding
 from numba import njit
+from numba.core.caching import FunctionCache
 from numba.core.codegen import JITCodeLibrary
 from numba.core.registry import cpu_target
+from numba.core.serialize import dumps
 
 # The link kernel's vectorised loop reads and writes ~40 table rows whose separation LLVM only
 # knows at run time, so it needs a few hundred overlap checks before the loop (done once per call,
@@ -99,3 +103,36 @@ parallel_kernel = njit(parallel=True, **KERNEL_OPTIONS)
 """Decorator of a kernel whose `prange` loops run on all numba threads. It must be a function
 of its own name: numba's on-disk cache keys a function by its name and source, not by
 `parallel=True`, so one function compiled both ways would load one variant's code for both."""
+
+
+class ClosureCache(FunctionCache):
+    """numba's on-disk cache for a kernel that a factory builds over other kernels (a closure).
+
+    numba keys a closure's cache entries by the pickle of its cells, and a kernel pickles with a
+    uuid drawn anew in every process: every process missed the cache, compiled the interval
+    kernel again (3-7 s, longer under load) and added one more entry to the cache files. Here a
+    cell that holds a kernel is keyed by the kernel's module, name and bytecode instead, which
+    are the same in every process; any other cell by its pickle, as numba does.
+    """
+
+    def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
+        signature, magic, (code_hash, _) = super()._index_key(sig, codegen)
+        cells = b"".join(_cell_identity(cell.cell_contents) for cell in self._py_func.__closure__)
+        return signature, magic, (code_hash, hashlib.sha256(cells).hexdigest())
+
+
+def _cell_identity(value: Any) -> bytes:
+    py_func = getattr(value, "py_func", None)
+    if py_func is None:
+        return dumps(value)
+    name = f"{py_func.__module__}.{py_func.__qualname__}:".encode()
+    return name + py_func.__code__.co_code + repr(py_func.__code__.co_consts).encode()
+
+
+def closure_kernel(function: Callable[..., Any]) -> Any:
+    """`kernel` for a function built by a factory over other kernels: cached across processes
+    (`ClosureCache`)."""
+    dispatcher = kernel(function)
+    # What `Dispatcher.enable_caching` sets for `cache=True`, with the key above.
+    dispatcher._cache = ClosureCache(function)  # type: ignore[attr-defined]
+    return dispatcher
