@@ -70,6 +70,7 @@ WEB_MAY_USE = {
     "server.settings",
     "server.origins",  # the one origin rule of both ports
     "exploration.errors",  # to word a refused slider value as the API does
+    "exploration.look",  # the one robot palette, shared with the headless video renderer
 }
 
 

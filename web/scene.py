@@ -8,22 +8,33 @@ unchanged arrays are not resent.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 import viser
 
+from exploration.look import (
+    ACTUATION_TINT,
+    SHRINK_RGB,
+    SWELL_RGB,
+    VOXEL_GAP,
+    RobotLook,
+    robot_look_of,
+    voxel_colours,
+)
 from server.catalog import CatalogRobot
 from web.playback import Pose
 
-VOXEL_GAP = 0.06
-"""Fraction of the voxel size left between neighbouring boxes, so single voxels stay visible."""
-SWELL_RGB = np.array([1.0, 0.86, 0.25])
-"""Tint of a cell driven to swell (motor +1)."""
-SHRINK_RGB = np.array([0.16, 0.12, 0.42])
-"""Tint of a cell driven to shrink (motor −1)."""
-ACTUATION_TINT = 0.65
-"""How far a fully driven cell's colour moves from its material's colour towards the tint."""
+__all__ = [
+    "ACTUATION_TINT",
+    "SHRINK_RGB",
+    "SWELL_RGB",
+    "RobotLook",
+    "SessionScene",
+    "add_floor",
+    "robot_look",
+    "voxel_colours",
+]
+
 TRAIL_POINTS = 500
 """Centre-of-mass positions kept in the trail (one per control step)."""
 TRAIL_RGB = (230, 120, 20)
@@ -43,55 +54,9 @@ _CUBE_FACES = np.array(
 )  # fmt: skip
 
 
-@dataclass(frozen=True, eq=False)
-class RobotLook:
-    """How a robot's voxels are drawn.
-
-    Attributes:
-        voxel_size_m: lattice pitch a (m).
-        floor_height_m: height of the floor plane, −a/2 (m).
-        voxel_rgb: (n, 3) colour of each voxel's material, components in [0, 1].
-        voxel_cell: (n,) actuated cell of each voxel, −1 for passive.
-        voxel_initial_position_m: (n, 3) voxel centres as built (m).
-    """
-
-    voxel_size_m: float
-    floor_height_m: float
-    voxel_rgb: np.ndarray
-    voxel_cell: np.ndarray
-    voxel_initial_position_m: np.ndarray
-
-    @property
-    def voxel_count(self) -> int:
-        """Number of voxels n."""
-        return int(self.voxel_cell.shape[0])
-
-
 def robot_look(robot: CatalogRobot) -> RobotLook:
     """The look of a robot: its materials' colours, in the voxel order of its frames."""
-    model = robot.model
-    palette = np.array([m.colour_rgba[:3] for m in robot.description.materials], dtype=np.float64)
-    return RobotLook(
-        voxel_size_m=model.voxel_size_m,
-        floor_height_m=-0.5 * model.voxel_size_m,
-        voxel_rgb=palette[model.voxel_material],
-        voxel_cell=model.voxel_cell.copy(),
-        voxel_initial_position_m=model.voxel_initial_position.copy(),
-    )
-
-
-def voxel_colours(look: RobotLook, motors: np.ndarray) -> np.ndarray:
-    """(n, 3) uint8 colours: material colour, tinted by the motor driving each voxel's cell."""
-    drive = np.zeros(look.voxel_count)
-    active = look.voxel_cell >= 0
-    motors = np.asarray(motors, dtype=np.float64)
-    if motors.size:
-        cells = np.clip(look.voxel_cell[active], 0, motors.size - 1)
-        drive[active] = np.clip(motors[cells], -1.0, 1.0)
-    tint = np.where(drive[:, None] >= 0.0, SWELL_RGB, SHRINK_RGB)
-    weight = ACTUATION_TINT * np.abs(drive)[:, None]
-    rgb = (1.0 - weight) * look.voxel_rgb + weight * tint
-    return np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
+    return robot_look_of(robot.description, robot.model)
 
 
 class SessionScene:
