@@ -24,9 +24,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import LineCollection, PolyCollection
-from matplotlib.figure import Figure
 
 from exploration.look import RobotLook, voxel_colours
 from exploration.recording import PoseFrames
@@ -285,6 +282,11 @@ class PoseRenderer:
     """One matplotlib Agg canvas that draws poses of one robot; `draw` returns the RGB image."""
 
     def __init__(self, look: RobotLook, settings: RenderSettings) -> None:
+        # Imported here: the `voxplore` command loads this module for its defaults only.
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.collections import LineCollection, PolyCollection
+        from matplotlib.figure import Figure
+
         self.look = look
         self.settings = settings
         width, height = settings.width_px, settings.height_px

@@ -33,7 +33,7 @@ from server.errors import InvalidInput, ServiceError
 from server.frames import FrameBus
 from server.guard import RequestGuard
 from server.rig import RigManager
-from server.routers import landing, rig, robots, sessions
+from server.routers import landing, media, rig, robots, sessions
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import Storage
@@ -121,6 +121,7 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
     )
     app.include_router(robots.router)
     app.include_router(sessions.router)
+    app.include_router(media.router)
     app.include_router(rig.router)
     app.include_router(landing.router)
     app.get("/health", tags=["service"])(health)

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 from experiment.cli import add_commands as add_analysis_commands
 from server.remote_cli import add_commands as add_remote_commands
+from server.render_cli import add_commands as add_render_commands
 from server.rig_cli import add_commands as add_rig_commands
 
 
@@ -110,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_analysis_commands(commands)
     add_rig_commands(commands)
     add_remote_commands(commands)
+    add_render_commands(commands)
     serve_cmd = commands.add_parser(
         "serve", help="run the exploration service (settings also from VOXPLORE_* variables)"
     )

@@ -71,6 +71,7 @@ WEB_MAY_USE = {
     "server.origins",  # the one origin rule of both ports
     "exploration.errors",  # to word a refused slider value as the API does
     "exploration.look",  # the one robot palette, shared with the headless video renderer
+    "server.media",  # the export buttons render as GET /sessions/{id}/video does, same limits
 }
 
 

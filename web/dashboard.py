@@ -28,6 +28,7 @@ from server.schemas import PatternPublic, SessionCreate
 from server.sessions import SessionManager
 from server.states import ALLOWED_FROM, TERMINAL, Action, SessionState
 from web.access import ViewerAccess
+from web.export import ExportPanel
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
@@ -174,6 +175,8 @@ class Dashboard:
         with gui.add_folder("view"):
             self.playback = gui.add_dropdown("playback", PLAYBACK_MODES, initial_value="live")
             self.follow = gui.add_checkbox("follow robot", True)
+        with gui.add_folder("export", expand_by_default=False):
+            self.export = ExportPanel(gui, self._manager, lambda: self._session_id)
         with gui.add_folder("new session", expand_by_default=False):
             robots = tuple(self._manager.catalog.names())
             self.robot = gui.add_dropdown("robot", robots, initial_value=robots[0])
