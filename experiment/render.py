@@ -103,6 +103,10 @@ def select_steps(frames: PoseFrames, from_step: int = 0, to_step: int | None = N
         raise RenderError("the recording holds no frames")
     first, last = int(frames.step.min()), int(frames.step.max())
     end = last if to_step is None else to_step
+    if from_step > last:
+        raise RenderError(
+            f"the recording holds steps {first}..{last}: from-step {from_step} is past its end"
+        )
     if from_step < 0 or end < from_step:
         raise RenderError(f"bad step range {from_step}..{end}: give 0 ≤ from-step ≤ to-step")
     chosen = (frames.step >= from_step) & (frames.step <= end)
@@ -114,9 +118,13 @@ def select_steps(frames: PoseFrames, from_step: int = 0, to_step: int | None = N
 
 
 def video_times_s(start_s: float, end_s: float, fps: float, speed: float) -> np.ndarray:
-    """Robot times of the video frames: every `speed / fps` s from `start_s`, up to `end_s`."""
+    """Robot times of the video frames: every `speed / fps` s from `start_s`, as many as the
+    nearest whole number of frame periods to `end_s`, both ends included: a recording of T s
+    gives round(T · fps / speed) + 1 frames. (Nearest, not floor: recorded times carry the
+    physics time step's rounding, e.g. 39.9997 s for a 40 s run; a last frame past the end
+    shows the last pose.)"""
     period_s = speed / fps
-    count = math.floor((end_s - start_s) / period_s + 1e-9) + 1
+    count = round((end_s - start_s) / period_s) + 1
     return start_s + period_s * np.arange(count)
 
 

@@ -71,13 +71,18 @@ def session_source(
         raise NotFound(f"no session {session_id!r}; GET /sessions lists them")
     frames = storage.pose_frames(session_id, from_step, to_step)
     if frames is None:
-        everything = storage.pose_frames(session_id)
-        if everything is None:
+        recorded = storage.pose_steps(session_id)
+        if not recorded:
             raise InvalidInput(
                 f"session {session_id!r} has no recorded poses ({_why_none(record.backend)})",
                 ("path", "session_id"),
             )
-        frames = everything
+        last = "the last" if to_step is None else str(to_step)
+        raise InvalidInput(
+            f"session {session_id!r} has recorded poses of steps {recorded[0]}..{recorded[-1]}, "
+            f"none in {from_step}..{last}",
+            ("query", "from_step"),
+        )
     try:
         frames = select_steps(frames, from_step, to_step)
     except RenderError as error:

@@ -199,9 +199,13 @@ class ProgressBar:
 
     def __init__(self) -> None:
         self.started = time.perf_counter()
+        self._filled = -1
 
     def __call__(self, done: int, total: int) -> None:
         filled = round(PROGRESS_WIDTH * done / max(total, 1))
+        if filled == self._filled and done != total:
+            return  # a line per tick of the bar, not per frame
+        self._filled = filled
         wall = time.perf_counter() - self.started
         line = (
             f"\r[{'#' * filled}{'.' * (PROGRESS_WIDTH - filled)}] frame {done}/{total}"

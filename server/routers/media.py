@@ -42,7 +42,7 @@ def _settings(width: int, height: int, fps: float, speed: float) -> RenderSettin
     response_class=Response,
     responses={
         200: {"content": {"video/mp4": {}, "image/gif": {}}},
-        **errors(404, 422),
+        **errors(404),
         429: {"description": "another video is being rendered: ask again when it is done"},
     },
 )
@@ -73,7 +73,7 @@ def session_video(
 @router.get(
     "/{session_id}/snapshot.png",
     response_class=Response,
-    responses={200: {"content": {"image/png": {}}}, **errors(404, 422)},
+    responses={200: {"content": {"image/png": {}}}, **errors(404)},
 )
 def session_snapshot(
     session_id: str,
