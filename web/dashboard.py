@@ -32,6 +32,7 @@ from web.export import ExportPanel
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
+from web.timeline import Timeline
 
 logger = logging.getLogger(__name__)
 
@@ -175,6 +176,8 @@ class Dashboard:
         with gui.add_folder("view"):
             self.playback = gui.add_dropdown("playback", PLAYBACK_MODES, initial_value="live")
             self.follow = gui.add_checkbox("follow robot", True)
+        with gui.add_folder("timeline"):
+            self.timeline = Timeline(gui, self._manager)
         with gui.add_folder("export", expand_by_default=False):
             self.export = ExportPanel(gui, self._manager, lambda: self._session_id)
         with gui.add_folder("new session", expand_by_default=False):
