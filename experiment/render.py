@@ -311,11 +311,15 @@ class PoseRenderer:
         self._sections = LineCollection([], colors=[(0.55, 0.55, 0.55)], linewidths=1.0)
         self._shadows = PolyCollection([], facecolors=[SHADOW_RGBA], edgecolors="none")
         self._faces = PolyCollection([], linewidths=0.8, antialiased=True)
-        for artist in (self._floor, self._cells, self._sections, self._shadows, self._faces):
+        # Drawn in this order, far to near (matplotlib would put line collections above
+        # polygons by default, grid lines over the robot).
+        layers = (self._floor, self._cells, self._sections, self._shadows, self._faces)
+        for depth, artist in enumerate(layers):
+            artist.set_zorder(depth)
             axes.add_collection(artist)
         self._caption = axes.text(
             0.015 * width, 0.03 * height, "", fontsize=max(7.0, height / 40), va="top",
-            family="monospace", color=(0.1, 0.1, 0.1),
+            family="monospace", color=(0.1, 0.1, 0.1), zorder=10,
         )  # fmt: skip
         self._distance_m = camera_distance_m(look)
         self._neighbours = lattice_neighbours(look)
