@@ -498,6 +498,25 @@ def snapshot(
     return clip.frame(0)
 
 
+def snapshot_at(
+    frames: PoseFrames,
+    look: RobotLook,
+    time_s: float,
+    settings: RenderSettings | None = None,
+    step_motors: np.ndarray | None = None,
+    title: str = "",
+) -> np.ndarray:
+    """(H, W, 3) uint8 image of the pose at robot time `time_s` (interpolated between recorded
+    frames; held at the recording's ends), the camera looking at the voxels' centre."""
+    if frames.frame_count == 0:
+        raise RenderError("the recording holds no frames to render")
+    at = float(np.clip(time_s, frames.time_s[0], frames.time_s[-1]))
+    pose = interpolate_poses(frames, np.array([at]))
+    return Clip(
+        pose, look, replace_smoothing(settings or RenderSettings()), step_motors, title
+    ).frame(0)
+
+
 def replace_smoothing(settings: RenderSettings) -> RenderSettings:
     """`settings` with no camera smoothing (one still has nothing to smooth over)."""
     return RenderSettings(settings.width_px, settings.height_px, settings.fps, settings.speed, 0.0)

@@ -16,7 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from experiment.render import Clip, RenderError, RenderSettings, select_steps, snapshot
+from experiment.render import (
+    Clip,
+    RenderError,
+    RenderSettings,
+    select_steps,
+    snapshot,
+    snapshot_at,
+)
 from experiment.runs import read_pose_frames, read_run
 from exploration.errors import ExplorationError
 from exploration.look import RobotLook, robot_look_of
@@ -48,6 +55,10 @@ class VideoSource:
     def snapshot(self, step: int | None, settings: RenderSettings) -> np.ndarray:
         """(H, W, 3) uint8 image of the pose at the end of `step` (None: the last)."""
         return snapshot(self.frames, self.look, step, settings, self.step_motors, self.title)
+
+    def snapshot_at(self, time_s: float, settings: RenderSettings) -> np.ndarray:
+        """(H, W, 3) uint8 image of the pose at robot time `time_s` (s since the run began)."""
+        return snapshot_at(self.frames, self.look, time_s, settings, self.step_motors, self.title)
 
 
 def step_motors(step: np.ndarray, motors: np.ndarray) -> np.ndarray:

@@ -18,6 +18,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from experiment.render import RenderError, RenderSettings, select_steps, video_times_s
 from experiment.run_video import VideoSource, step_motors
 from experiment.video import VideoFormat, encode_png, encode_video
@@ -127,14 +129,32 @@ def session_snapshot(
     session_id: str,
     step: int | None = None,
     settings: RenderSettings | None = None,
+    time_s: float | None = None,
 ) -> bytes:
-    """The PNG of a session's pose at the end of `step` (None: the last recorded)."""
+    """The PNG of a session's pose at the end of `step` (None: the last recorded), or, given
+    `time_s`, at that robot time (s since the run began; the viewer's time slider)."""
     settings = settings or RenderSettings()
     check_size(settings)
-    first = 0 if step is None else step
-    source = session_source(storage, catalog, session_id, first, step)
+    if time_s is not None:
+        step = step_at_time(storage, session_id, time_s)
+    elif step is None:
+        recorded = storage.pose_steps(session_id)
+        step = recorded[-1] if recorded else 0  # none: `session_source` says why
+    source = session_source(storage, catalog, session_id, step, step)
     with _render_slot():
+        if time_s is not None:
+            return encode_png(source.snapshot_at(time_s, settings))
         return encode_png(source.snapshot(step, settings))
+
+
+def step_at_time(storage: Storage, session_id: str, time_s: float) -> int:
+    """The control step robot time `time_s` falls in: the first whose recorded end is at or
+    after it (0 at or before the start; the last step past the end)."""
+    steps = storage.step_arrays(session_id)
+    if time_s <= 0 or steps.time_s.size == 0:
+        return 0
+    index = np.searchsorted(steps.time_s, time_s - 1e-9, side="left")
+    return int(steps.step[min(int(index), steps.step.size - 1)])
 
 
 def check_size(settings: RenderSettings) -> None:
@@ -182,7 +202,9 @@ def manager_video(
     return session_video(manager.storage, manager.catalog, session_id, request)
 
 
-def manager_snapshot(manager: SessionManager, session_id: str, step: int | None) -> bytes:
+def manager_snapshot(
+    manager: SessionManager, session_id: str, step: int | None, time_s: float | None = None
+) -> bytes:
     """`session_snapshot` of a session of `manager`, at the default size (the viewer's
     snapshot button)."""
-    return session_snapshot(manager.storage, manager.catalog, session_id, step)
+    return session_snapshot(manager.storage, manager.catalog, session_id, step, None, time_s)

@@ -179,7 +179,9 @@ class Dashboard:
         with gui.add_folder("timeline"):
             self.timeline = Timeline(gui, self._manager)
         with gui.add_folder("export", expand_by_default=False):
-            self.export = ExportPanel(gui, self._manager, lambda: self._session_id)
+            self.export = ExportPanel(
+                gui, self._manager, lambda: self._session_id, self._time_on_view_s
+            )
         with gui.add_folder("new session", expand_by_default=False):
             robots = tuple(self._manager.catalog.names())
             self.robot = gui.add_dropdown("robot", robots, initial_value=robots[0])
@@ -326,6 +328,10 @@ class Dashboard:
             "🛑 Rig e-stopped: vented and latched; clear it with POST /rig/estop/clear once "
             "the rig is checked."
         )
+
+    def _time_on_view_s(self) -> float | None:
+        """The recorded time the time slider shows, None while it follows the live step."""
+        return None if self.timeline.live else self.timeline.time_s
 
     def _rig_in_use(self) -> bool:
         snapshot = self._manager.rig.snapshot()

@@ -1,4 +1,5 @@
-"""The viewer's export panel: a video (MP4 or GIF) of a range of steps, or a PNG snapshot, of the
+"""The viewer's export panel: a video (MP4 or GIF) of a range of steps, or a PNG snapshot of the
+pose on view (at the time slider's time; the last recorded step while it is live), of the
 session on view, rendered on the server (`server.media`, as `GET /sessions/{id}/video` and
 `/snapshot.png` do, with the same limits) and sent to the browser that asked as a download.
 
@@ -29,10 +30,15 @@ class ExportPanel:
     """The controls of the export folder; `session_id()` says which session is on view."""
 
     def __init__(
-        self, gui: viser.GuiApi, manager: SessionManager, session_id: Callable[[], str | None]
+        self,
+        gui: viser.GuiApi,
+        manager: SessionManager,
+        session_id: Callable[[], str | None],
+        time_on_view_s: Callable[[], float | None] = lambda: None,
     ) -> None:
         self._manager = manager
         self._session_id = session_id
+        self._time_on_view_s = time_on_view_s
         self.from_step = gui.add_number("from step", 0, min=0, step=1, hint="0: the rest pose")
         self.to_step = gui.add_number(
             "to step", LAST_STEP, min=0, step=1, hint="last step shown (0: the last recorded)"
@@ -46,7 +52,9 @@ class ExportPanel:
             "export video", icon=viser.Icon.MOVIE, hint="render the steps on the server"
         )
         self.snapshot_button = gui.add_button(
-            "PNG snapshot", icon=viser.Icon.PHOTO, hint="the pose at the end of 'to step'"
+            "PNG snapshot",
+            icon=viser.Icon.PHOTO,
+            hint="the pose on view: at the time slider's time, or the last step when live",
         )
         self.note = gui.add_markdown("")
         self.video_button.on_click(lambda event: self._export(event, self._video))
@@ -89,6 +97,6 @@ class ExportPanel:
         return f"{session_id}-{first}-{'end' if last is None else last}.{video_format}", data
 
     def _snapshot(self, session_id: str) -> tuple[str, bytes]:
-        _, last = self._range()
-        data = manager_snapshot(self._manager, session_id, last)
-        return f"{session_id}-step{'last' if last is None else last}.png", data
+        time_s = self._time_on_view_s()
+        data = manager_snapshot(self._manager, session_id, None, time_s)
+        return f"{session_id}-{'last' if time_s is None else f'{time_s:.2f}s'}.png", data

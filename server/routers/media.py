@@ -24,6 +24,10 @@ ToStep = Annotated[
 Step = Annotated[
     int | None, Query(ge=0, le=2**31, description="control step (default: the last recorded)")
 ]
+TimeS = Annotated[
+    float | None,
+    Query(ge=0, le=1e9, description="robot time (s since the run began); overrides step"),
+]
 Width = Annotated[int, Query(ge=16, le=3840, description="image width (px, even)")]
 Height = Annotated[int, Query(ge=16, le=3840, description="image height (px, even)")]
 Fps = Annotated[float, Query(gt=0, le=60, description="video frames per second")]
@@ -79,11 +83,14 @@ def session_snapshot(
     session_id: str,
     manager: Manager,
     step: Step = None,
+    time_s: TimeS = None,
     width: Width = DEFAULTS.width_px,
     height: Height = DEFAULTS.height_px,
 ) -> Response:
     """A PNG of the session's pose at the end of control step `step` (default: the last
-    recorded; 0: at rest)."""
+    recorded; 0: at rest), or at robot time `time_s` when given."""
     settings = _settings(width, height, DEFAULTS.fps, DEFAULTS.speed)
-    data = media.session_snapshot(manager.storage, manager.catalog, session_id, step, settings)
+    data = media.session_snapshot(
+        manager.storage, manager.catalog, session_id, step, settings, time_s
+    )
     return Response(data, media_type="image/png")

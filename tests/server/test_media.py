@@ -63,6 +63,17 @@ def test_a_snapshot_is_a_png_of_its_size(client, finished):
     assert image.shape == (SMALL["height"], SMALL["width"], 3)
 
 
+def test_a_snapshot_at_a_steps_recorded_time_is_the_snapshot_of_that_step(client, finished):
+    end_of_step_2 = client.get(f"/sessions/{finished}/steps").json()["data"][1]["time_s"]
+    url = f"/sessions/{finished}/snapshot.png"
+    by_step = decoded_frames(client.get(url, params={"step": 2, **SMALL}).content)[0]
+    by_time = decoded_frames(client.get(url, params={"time_s": end_of_step_2, **SMALL}).content)
+    step_1 = decoded_frames(client.get(url, params={"step": 1, **SMALL}).content)[0]
+    same = np.abs(by_time[0].astype(int) - by_step).mean()
+    assert same < 0.5
+    assert same < np.abs(by_time[0].astype(int) - step_1).mean()  # not just any pose
+
+
 def test_video_errors(client, finished, monkeypatch):
     def detail(answer) -> str:
         body = answer.json()["detail"]

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from server.frames import FrameBus
+from server.media import manager_snapshot
 from server.schemas import SessionCreate
 from server.sessions import SessionManager
 from server.settings import Settings
@@ -73,13 +74,21 @@ def test_export_sends_the_video_and_the_snapshot_of_the_session_on_view(manager)
         frames = decoded(data)  # steps 0..2: 2 · 0.1 s of robot time at 25 fps, speed 0.5
         assert len(frames) == round(2 * INTERVAL_S * 25 / 0.5) + 1
         assert frames[0].shape == (480, 640, 3)
-        panel._export(click, panel._snapshot)
-        name, data = browser.files[-1]
-        assert name == f"{session.id}-step2.png" and decoded(data)[0].shape == (480, 640, 3)
+        panel._export(click, panel._snapshot)  # live: the last recorded step
+        name, live = browser.files[-1]
+        assert name == f"{session.id}-last.png" and decoded(live)[0].shape == (480, 640, 3)
+        timeline = viewer._dashboard.timeline
+        wait_for(lambda: (timeline.scrub(0.15), timeline.time_s)[1] > 0.1, TIMEOUT_S, "steps")
+        panel._export(click, panel._snapshot)  # the time slider's time
+        name, scrubbed = browser.files[-1]
+        assert name == f"{session.id}-{timeline.time_s:.2f}s.png"
+        # What `GET /sessions/{id}/snapshot.png?time_s=` renders (deterministic: same bytes).
+        assert scrubbed == manager_snapshot(manager, session.id, None, timeline.time_s)
+        assert scrubbed != manager_snapshot(manager, session.id, None, None)
         panel.from_step.value = 9
         panel.to_step.value = 0
         panel._export(click, panel._video)
-        assert len(browser.files) == 2 and "none in 9..the last" in panel.note.content
+        assert len(browser.files) == 3 and "none in 9..the last" in panel.note.content
         assert not panel.video_button.disabled
     finally:
         viewer.stop()
