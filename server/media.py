@@ -104,23 +104,46 @@ def session_video(
 ) -> bytes:
     """The encoded video of part of a session (see the module's limits)."""
     check_size(request.settings)
-    source = session_source(storage, catalog, session_id, request.from_step, request.to_step)
-    times = video_times_s(
-        float(source.frames.time_s[0]),
-        float(source.frames.time_s[-1]),
-        request.settings.fps,
-        request.settings.speed,
+    settings = request.settings
+    # First from the steps' recorded times, before any pose is read: a range of thousands of
+    # steps is refused without loading its frames.
+    first, last, duration_s = _range_span(storage, session_id, request.from_step, request.to_step)
+    _check_frames(
+        first, last, len(video_times_s(0.0, duration_s, settings.fps, settings.speed)), settings
     )
-    if times.size > MAX_VIDEO_FRAMES:
+    source = session_source(storage, catalog, session_id, request.from_step, request.to_step)
+    frames = source.frames
+    times = video_times_s(
+        float(frames.time_s[0]), float(frames.time_s[-1]), settings.fps, settings.speed
+    )
+    _check_frames(int(frames.step[0]), int(frames.step[-1]), times.size, settings)
+    with _render_slot():
+        return encode_video(source.clip(settings), request.video_format)
+
+
+def _range_span(
+    storage: Storage, session_id: str, from_step: int, to_step: int | None
+) -> tuple[int, int, float]:
+    """(first, last step, robot time they span) of a range, from the recorded steps' end
+    times (the span starts at the end of the step before the first; 0 for the rest pose)."""
+    steps = storage.step_arrays(session_id)
+    chosen = (steps.step >= from_step) & (True if to_step is None else steps.step <= to_step)
+    if not np.any(chosen):
+        return from_step, from_step, 0.0
+    before = steps.time_s[steps.step < from_step]
+    start_s = float(before[-1]) if before.size else 0.0
+    picked = steps.step[chosen]
+    return int(picked[0]), int(picked[-1]), float(steps.time_s[chosen][-1]) - start_s
+
+
+def _check_frames(first: int, last: int, count: int, settings: RenderSettings) -> None:
+    if count > MAX_VIDEO_FRAMES:
         raise InvalidInput(
-            f"steps {int(source.frames.step[0])}..{int(source.frames.step[-1])} make "
-            f"{times.size} frames at {request.settings.fps:g} fps and speed "
-            f"{request.settings.speed:g}, over the limit of {MAX_VIDEO_FRAMES}: give a shorter "
-            "range (from_step, to_step), a higher speed or a lower fps",
+            f"steps {first}..{last} make {count} frames at {settings.fps:g} fps and speed "
+            f"{settings.speed:g}, over the limit of {MAX_VIDEO_FRAMES}: give a shorter range "
+            "(from_step, to_step), a higher speed or a lower fps",
             ("query", "to_step"),
         )
-    with _render_slot():
-        return encode_video(source.clip(request.settings), request.video_format)
 
 
 def session_snapshot(
