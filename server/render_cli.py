@@ -24,10 +24,11 @@ from typing import TYPE_CHECKING, Any
 from urllib.parse import quote
 
 import httpx
+from pydantic import ValidationError
 
 from experiment.render import RenderError, RenderSettings
 from experiment.runs import RunDirError
-from exploration.errors import ExplorationError
+from exploration.errors import ExplorationError, validation_message
 from server.errors import ServiceError
 from server.settings import Settings
 
@@ -111,7 +112,12 @@ def render_command(args: argparse.Namespace) -> int:
             return 0
         source = _local_source(args)
         clip = source.clip(settings)
-        count = write_video(clip, args.out, video_format, progress=ProgressBar())
+        partial = args.out.with_name(f"{args.out.name}.part")  # no half-written video left
+        try:
+            count = write_video(clip, partial, video_format, progress=ProgressBar())
+            partial.replace(args.out)
+        finally:
+            partial.unlink(missing_ok=True)
         wall = time.perf_counter() - started
         steps = f"{int(source.frames.step[0])}..{int(source.frames.step[-1])}"
         print(
@@ -119,6 +125,9 @@ def render_command(args: argparse.Namespace) -> int:
             f"{count / settings.fps:.1f} s at {settings.fps:g} fps, steps {steps}) in {wall:.1f} s"
         )
         return 0
+    except ValidationError as error:  # the VOXPLORE_* settings of the default data folder
+        print(f"voxplore render: invalid settings: {validation_message(error)}", file=sys.stderr)
+        return 1
     except (RenderError, RunDirError, ServiceError, ExplorationError, OSError) as error:
         message = error.message if isinstance(error, ServiceError) else str(error)
         print(f"voxplore render: {message}", file=sys.stderr)
