@@ -1,17 +1,19 @@
 """Headless rendering of a recorded run: voxel poses → RGB images, no browser, display or GPU.
 
     clip = Clip(frames, look, RenderSettings(width_px=640, height_px=480, fps=25, speed=4))
-    clip.frame_count                  # video frames: fps × robot time / speed, ends included
+    clip.frame_count                  # round(robot time × fps / speed) + 1, both ends included
     image = clip.frame(0)             # (480, 640, 3) uint8
     still = snapshot(frames, look, step=7)   # the pose at the end of step 7
 
-Each voxel is drawn as an oriented cube in the colours of `exploration.look` (the viewer's), with
-a painter's algorithm on matplotlib's 2-D Agg canvas: the faces turned towards the camera are
-projected in perspective, shaded by one light (Lambert plus ambient) and drawn far to near, above
-a floor with the viewer's 1 cm / 10 cm grid and the voxels' shadows. The camera looks from a
-fixed direction at the centre of the voxels, smoothed over `camera_smoothing_s` of robot time,
-so it follows the robot without shaking with every stride. A caption gives the robot time and
-the control step.
+Voxels are drawn in the colours of `exploration.look` (the viewer's) with a painter's algorithm
+on matplotlib's 2-D Agg canvas. Each voxel is a box of its own orientation and size (the mean
+distance to its lattice neighbours, so swollen and shrunk cells show); the corners neighbouring
+voxels share are averaged into one closed surface, so a bent body shows no cracks; its outer
+faces that turn towards the camera are projected in perspective, shaded by one light (Lambert
+plus ambient) and drawn far to near, above a floor with the viewer's 1 cm / 10 cm grid and the
+voxels' shadows. The camera looks from a fixed direction at the centre of the voxels, smoothed
+over `camera_smoothing_s` of robot time, so it follows the robot without shaking with every
+stride. A caption gives the robot, the robot time and the control step.
 
 Video frames sample the recording at `fps / speed` frames per robot second, interpolating
 between recorded frames (positions linearly, orientations by normalised linear interpolation).
@@ -31,6 +33,10 @@ from exploration.recording import PoseFrames
 MIN_SIZE_PX = 16
 MAX_SIZE_PX = 3840
 """Bounds of a rendered image's width and height (px)."""
+MIN_FPS, MAX_FPS = 0.1, 120.0
+"""Bounds of a video's frames per second."""
+MIN_SPEED, MAX_SPEED = 0.01, 10_000.0
+"""Bounds of a video's speed (robot seconds per video second)."""
 VERTICAL_FIELD_OF_VIEW_DEG = 40.0
 CAMERA_AZIMUTH_DEG = -62.0
 """Direction from the robot to the camera in the floor plane, from +x (the crawl's axis)."""
@@ -89,9 +95,12 @@ class RenderSettings:
                     f"image {name} {size} px: give an even number from {MIN_SIZE_PX} to "
                     f"{MAX_SIZE_PX} (H.264 video needs even sizes)"
                 )
-        for name, value in (("fps", self.fps), ("speed", self.speed)):
-            if not (math.isfinite(value) and value > 0):
-                raise RenderError(f"{name} must be a positive number, got {value}")
+        for name, value, low, high in (
+            ("fps", self.fps, MIN_FPS, MAX_FPS),
+            ("speed", self.speed, MIN_SPEED, MAX_SPEED),
+        ):
+            if not (math.isfinite(value) and low <= value <= high):
+                raise RenderError(f"{name} must be a number from {low:g} to {high:g}, got {value}")
         if not (math.isfinite(self.camera_smoothing_s) and self.camera_smoothing_s >= 0):
             raise RenderError(f"camera smoothing must be ≥ 0 s, got {self.camera_smoothing_s}")
 
@@ -244,10 +253,17 @@ def _grid_lines(positions: np.ndarray, start: float, end: float) -> np.ndarray:
     )
 
 
+def lattice_cells(look: RobotLook) -> np.ndarray:
+    """(n, 3) int: each voxel's lattice cell, counted from the robot's lowest corner (the
+    voxels are built a pitch apart, wherever the lattice's origin lies)."""
+    offsets = look.voxel_initial_position_m - look.voxel_initial_position_m.min(axis=0)
+    return np.rint(offsets / look.voxel_size_m).astype(np.int64)
+
+
 def lattice_neighbours(look: RobotLook) -> np.ndarray:
     """(n, 6) int: the voxel beyond each face of each voxel in the lattice (−x, +x, −y, +y, −z,
     +z), −1 where there is none."""
-    grid = np.rint(look.voxel_initial_position_m / look.voxel_size_m).astype(np.int64)
+    grid = lattice_cells(look)
     index = {tuple(cell): i for i, cell in enumerate(grid)}
     directions = _NORMALS.astype(np.int64)
     return np.array(
@@ -259,7 +275,7 @@ def lattice_neighbours(look: RobotLook) -> np.ndarray:
 def lattice_corners(look: RobotLook) -> tuple[np.ndarray, int]:
     """(n, 8) the lattice vertex at each corner of each voxel (shared by the voxels that meet
     there), and the number of lattice vertices."""
-    grid = np.rint(look.voxel_initial_position_m / look.voxel_size_m).astype(np.int64)
+    grid = lattice_cells(look)
     keys = 2 * grid[:, None, :] + np.rint(2 * _CORNERS).astype(np.int64)[None]  # (n, 8, 3)
     _, corner_vertex = np.unique(keys.reshape(-1, 3), axis=0, return_inverse=True)
     vertex_count = int(corner_vertex.max(initial=-1)) + 1

@@ -7,7 +7,14 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response
 
-from experiment.render import RenderError, RenderSettings
+from experiment.render import (
+    MAX_FPS,
+    MAX_SPEED,
+    MIN_FPS,
+    MIN_SPEED,
+    RenderError,
+    RenderSettings,
+)
 from server import media
 from server.dependencies import Manager, errors
 from server.errors import InvalidInput
@@ -30,8 +37,10 @@ TimeS = Annotated[
 ]
 Width = Annotated[int, Query(ge=16, le=3840, description="image width (px, even)")]
 Height = Annotated[int, Query(ge=16, le=3840, description="image height (px, even)")]
-Fps = Annotated[float, Query(gt=0, le=60, description="video frames per second")]
-Speed = Annotated[float, Query(gt=0, le=1000, description="robot seconds per video second")]
+Fps = Annotated[float, Query(ge=MIN_FPS, le=MAX_FPS, description="video frames per second")]
+Speed = Annotated[
+    float, Query(ge=MIN_SPEED, le=MAX_SPEED, description="robot seconds per video second")
+]
 
 
 def _settings(width: int, height: int, fps: float, speed: float) -> RenderSettings:

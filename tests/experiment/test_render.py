@@ -166,8 +166,9 @@ def test_step_ranges(look):
     [
         ({"width_px": 161}, "even number"),
         ({"height_px": 8}, "even number"),
-        ({"fps": 0.0}, "fps must be a positive number"),
-        ({"speed": math.nan}, "speed must be a positive number"),
+        ({"fps": 0.0}, "fps must be a number from 0.1 to 120"),
+        ({"speed": math.nan}, "speed must be a number from 0.01 to 10000"),
+        ({"speed": 5e-324}, "speed must be a number"),
     ],
 )
 def test_bad_settings_are_refused(settings, message):
@@ -179,3 +180,19 @@ def test_a_recording_of_another_robot_is_refused(look):
     other = PoseFrames(np.zeros(1), np.zeros(1, int), np.zeros((1, 5, 3)), np.ones((1, 5, 4)))
     with pytest.raises(RenderError, match="5 voxels, its robot 72"):
         Clip(other, look, SMALL)
+
+
+def test_the_drawn_surface_of_a_block_is_its_outer_faces(look):
+    # The inchworm is a 12 × 3 × 2 block: 2·(12·3 + 12·2 + 3·2) = 132 outer faces on
+    # 13 · 4 · 3 = 156 lattice vertices, wherever the lattice's origin lies.
+    assert (render.lattice_cells(look).max(axis=0) + 1).tolist() == [12, 3, 2]
+    assert int((render.lattice_neighbours(look) < 0).sum()) == 132
+    assert render.lattice_corners(look)[1] == 156
+    moved = RobotLook(
+        look.voxel_size_m,
+        look.floor_height_m,
+        look.voxel_rgb,
+        look.voxel_cell,
+        look.voxel_initial_position_m + 0.5 * look.voxel_size_m,  # half a pitch off the origin
+    )
+    assert render.lattice_corners(moved)[1] == 156
