@@ -3,9 +3,10 @@ pose on view (at the time slider's time; the last recorded step while it is live
 session on view, rendered on the server (`server.media`, as `GET /sessions/{id}/video` and
 `/snapshot.png` do, with the same limits) and sent to the browser that asked as a download.
 
-Rendering takes seconds (≈ 25–50 frames a second at 640×480), so it runs on viser's thread pool,
-with the buttons disabled and a note saying what it is doing; it reads the session's recording
-and changes nothing, so a view-only browser may export too (the REST calls are open alike).
+Rendering takes seconds (≈ 20–70 frames a second at 640×480 on the 2-core VM), so it runs on
+viser's thread pool, with the buttons disabled and a note saying what it is doing; it reads the
+session's recording and changes nothing, so a view-only browser may export too (the REST calls
+are open alike).
 """
 
 from __future__ import annotations
