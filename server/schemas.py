@@ -271,6 +271,22 @@ class RobotPublic(BaseModel):
     cell_count: int | None = Field(description="null when broken")
     sensor_channels: list[ChannelPublic] = Field(description="empty when broken")
     motor_channels: list[ChannelPublic] = Field(description="empty when broken")
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="what the robot's file holds that voxplore changes, ignores or does not "
+        "simulate (e.g. self-collision, Poisson's ratio without volume effects), one line each; "
+        "empty for built-in robots",
+    )
+
+
+class RobotUploaded(RobotPublic):
+    """An uploaded robot as stored: its final `name`, and how it came from the one asked for."""
+
+    requested_name: str = Field(description="the name given, or else the file's name stem")
+    naming: str = Field(
+        description="one sentence: the stored name is the requested one (sanitised) plus the "
+        "first 8 hex digits of the file's SHA-256, so a name always means the same file"
+    )
 
 
 class RobotsPublic(BaseModel):
@@ -344,3 +360,28 @@ class ErrorMessage(BaseModel):
     """An error: what went wrong and what to do."""
 
     detail: str
+
+
+class ControllerStepPublic(BaseModel):
+    """TiPI's learnt parameters after one recorded step (they choose the next step's motors)."""
+
+    step: int
+    C: list[list[float]] = Field(description="(n_motors, n_sensors) controller matrix")
+    A: list[list[float]] = Field(description="(n_sensors, n_motors) model matrix")
+    h: list[float] = Field(description="(n_motors,) controller bias")
+    b: list[float] = Field(description="(n_sensors,) model bias")
+    c_norm: float = Field(description="Frobenius norm of C")
+    a_norm: float = Field(description="Frobenius norm of A")
+
+
+class ControllerStepsPublic(BaseModel):
+    """`GET /sessions/{id}/controller`: TiPI's matrices over a range of steps, with the channel
+    names of their rows and columns (C: motors × sensors; A: sensors × motors)."""
+
+    session_id: str
+    sensor_names: list[str]
+    motor_names: list[str]
+    first_step: int = Field(description="first step with stored matrices")
+    last_step: int = Field(description="last step with stored matrices")
+    data: list[ControllerStepPublic]
+    count: int

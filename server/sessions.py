@@ -29,6 +29,7 @@ from exploration.recording import PoseFrames
 from server import recording, session_analysis, states
 from server.admission import check_session_work, check_steps, known_robot
 from server.catalog import RobotCatalog
+from server.controller_matrices import ControllerMatrices
 from server.errors import InvalidInput, NotFound, WrongState
 from server.frames import FrameBus
 from server.records import SessionRecord, StoredStep
@@ -203,6 +204,37 @@ class SessionManager:
         """`recording` as the stored `exploration.recording` blob (an npz)."""
         record = self.get(session_id)
         return recording.session_pose_blob(self.storage, record, from_step, to_step)
+
+    def steps(self, session_id: str, offset: int, limit: int) -> list[StoredStep]:
+        """Recorded steps of a session in order, `limit` of them from the `offset`-th."""
+        return self.storage.steps(session_id, offset, limit)
+
+    def controller_step_range(self, session_id: str) -> tuple[int, int] | None:
+        """The first and last step with TiPI's matrices stored, or None if there are none."""
+        return self.storage.controller_step_range(session_id)
+
+    def controller_steps(
+        self, session_id: str, first: int | None = None, last: int | None = None
+    ) -> list[tuple[int, ControllerMatrices]]:
+        """TiPI's matrices after the steps `first` to `last` (inclusive; both None: the last
+        recorded step), or `NotFound` for a session without them or a range outside them."""
+        record = self.get(session_id)
+        stored = self.controller_step_range(session_id)
+        if stored is None:
+            raise NotFound(
+                f"session {session_id} has no controller matrices: only TiPI sessions store C "
+                f"and A per step (this one runs {record.controller!r}, or has no step yet)"
+            )
+        low, high = stored
+        first = high if first is None and last is None else (low if first is None else first)
+        last = high if last is None else last
+        found = self.storage.controller_steps(session_id, first, last)
+        if not found:
+            raise NotFound(
+                f"no controller matrices for steps {first}–{last} of session {session_id}; "
+                f"it has them for steps {low}–{high}"
+            )
+        return found
 
     def delete(self, session_id: str) -> None:
         """Remove a session that has no live worker, with its steps."""

@@ -21,6 +21,7 @@ import viser
 from pydantic import ValidationError
 
 from exploration.errors import validation_message
+from server.catalog import StoredUpload
 from server.errors import ServiceError
 from server.frames import Frame
 from server.records import SessionRecord, StoredStep
@@ -28,10 +29,12 @@ from server.schemas import PatternPublic, SessionCreate
 from server.sessions import SessionManager
 from server.states import ALLOWED_FROM, TERMINAL, Action, SessionState
 from web.access import ViewerAccess
+from web.controller_view import ControllerPanel
 from web.export import ExportPanel
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
+from web.robot_upload import RobotUploadPanel
 from web.timeline import Timeline
 
 logger = logging.getLogger(__name__)
@@ -84,26 +87,6 @@ ADVANCED_SLIDERS: tuple[SliderSpec, ...] = (
 )
 
 
-def start_text(record: SessionRecord) -> str:
-    """Which start a TiPI session uses, in words ("" for the other controllers): the initial C,
-    the sensor scaling, and whether learning is off."""
-    if record.controller != "tipi":
-        return ""
-    parameters = record.parameters
-    if parameters.get("start") == "seeded_wave":
-        start = "start: seeded wave (control)"
-    else:
-        start = "start: neutral (C₀ = I)"
-    if parameters.get("sensor_scaling") == "fixed":
-        scaling = "fixed sensor scales"
-    else:
-        scaling = "sensors calibrated"
-    text = f"{start}, {scaling}"
-    if parameters.get("eps_c") == 0 and parameters.get("eps_a") == 0:
-        text += ", learning off (control)"
-    return text
-
-
 def session_label(record: SessionRecord) -> str:
     """How a session is named in the picker (stable while its state changes)."""
     return f"{record.robot} · {record.controller} · {record.id}"
@@ -147,6 +130,8 @@ class Dashboard:
         self._plots_tab = tabs.add_tab("Plots")
         with self._plots_tab:
             self._plots_note = gui.add_markdown("Plots appear once a session is on view.")
+        with tabs.add_tab("Controller"):
+            self.controller_panel = ControllerPanel(server, manager)
         with tabs.add_tab("Patterns"):
             self._patterns_text = gui.add_markdown("No patterns yet.")
             find = gui.add_button("find patterns", hint="analyse the recorded motors now")
@@ -195,6 +180,13 @@ class Dashboard:
             )
             create = gui.add_button("create session", icon=viser.Icon.PLUS)
             create.on_click(self._control(self._create))
+            self.upload = RobotUploadPanel(
+                self._server,
+                self._manager.catalog,
+                self._access,
+                self._manager.settings.max_upload_bytes,
+                self._uploaded,
+            )
 
     def _add_slider(self, gui: viser.GuiApi, spec: SliderSpec) -> None:
         slider = gui.add_slider(
@@ -297,11 +289,18 @@ class Dashboard:
         value = self.run.value
         return value if value in RUNS else RUN_CHOICES[0]
 
-    def _create(self) -> None:
+    def _uploaded(self, stored: StoredUpload) -> None:
+        """A robot uploaded in the panel: pick it, and create a session on it."""
+        name = stored.robot.name
+        self.robot.options = tuple(self._manager.catalog.names())
+        self.robot.value = name  # type: ignore[misc]  # viser types it read-only; its setter syncs
+        self._run(lambda: self._create(name))
+
+    def _create(self, robot: str | None = None) -> None:
         # The body a POST /sessions would send: the chosen run's parameters over the defaults.
         request = SessionCreate.model_validate(
             {
-                "robot": self.robot.value,
+                "robot": robot or self.robot.value,
                 "controller": self.controller.value,
                 "parameters": RUNS[self.run_choice],
             }
@@ -359,6 +358,7 @@ class Dashboard:
         """Put a session on view: controls, sliders and plots follow it from now on."""
         self._session_id = record.id if record else None
         self._patterns_wanted = True
+        self.controller_panel.show_session(record)
         if self._plots is not None:
             self._plots.remove()
             self._plots = None
@@ -373,6 +373,7 @@ class Dashboard:
 
     def add_frame(self, frame: Frame) -> None:
         """A new frame of the session on view: extend the plots."""
+        self.controller_panel.add_frame(frame)
         if self._plots is not None and frame.session_id == self._session_id:
             self._plots.add(frame.step, frame.stats, frame.sensors, frame.motors)
             self._plots.draw()
@@ -393,6 +394,7 @@ class Dashboard:
             self.estop_button.visible = rig_in_use
         self._show_state(current)
         self._sync_sliders(current)
+        self.controller_panel.tick()
         robots = tuple(self._manager.catalog.names())
         if tuple(self.robot.options) != robots:
             self.robot.options = robots
@@ -406,7 +408,7 @@ class Dashboard:
             steps = record.parameters.get("steps", "?")
             lines = [
                 f"**{record.state}** · step {record.steps_done} of {steps} · `{record.id}`",
-                start_text(record),
+                record.start_text,
                 record.status_message,
             ]
             text = "  \n".join(line for line in lines if line)
