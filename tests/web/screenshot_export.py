@@ -15,8 +15,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from selenium.webdriver.common.keys import Keys
-
 from tests.web import browser
 from tests.web.service import LiveService
 
@@ -70,7 +68,14 @@ def main() -> None:
             time.sleep(SETTLE_S)  # the values above reach the browser
             button.click()
             browser.wait_for(lambda: list(downloads.glob("*.gif")), 120, "the GIF", poll_s=0.5)
-            button.send_keys(Keys.NULL)
+            note = browser.wait_for(
+                lambda: driver.find_elements(
+                    "xpath", "//*[starts-with(normalize-space(), 'sent ')]"
+                ),
+                30,
+                "the note",
+            )[-1]
+            driver.execute_script("arguments[0].scrollIntoView({block: 'center'});", note)
             time.sleep(SETTLE_S)
             args.out.mkdir(parents=True, exist_ok=True)
             driver.save_screenshot(str(args.out / "viewer-export.png"))
