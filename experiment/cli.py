@@ -3,6 +3,7 @@
     voxplore explore --robot inchworm --steps 200 --seed 1 [--eps-c 5 --noise 0.05 ...]
     voxplore analyse SOURCE [--service URL --robot PATH --out DIR --replays 3 --workers 2]
     voxplore reproduce [--robot inchworm --seeds 5 --steps 200 --out DIR --workers 2]
+    voxplore sweep SPEC.toml [--out DIR --backend ray|pool --cpus N --address HEAD:6379]
 
 `analyse` reads a recorded run (`exploration.records`): SOURCE is a run directory written by
 `explore`, a `steps.parquet` exported by the service, or, with `--service URL`, the id of a
@@ -68,7 +69,7 @@ ROBOT_HELP = "a built-in robot (inchworm, legged, non-bio-inspired) or a VoxCAD 
 
 
 def add_commands(commands: Any) -> None:
-    """Register `explore`, `analyse` and `reproduce` on an argparse sub-parsers object."""
+    """Register `explore`, `analyse`, `reproduce` and `sweep` on an argparse sub-parsers object."""
     explore_cmd = commands.add_parser(
         "explore", help="run one TiPI exploration on the simulator into a run directory"
     )
@@ -127,6 +128,9 @@ def add_commands(commands: Any) -> None:
     _add_explore_options(reproduce_cmd)
     _add_replay_options(reproduce_cmd)
     reproduce_cmd.set_defaults(run=reproduce_command)
+    from experiment.sweep_cli import add_command as add_sweep_command
+
+    add_sweep_command(commands)
 
 
 def _add_explore_options(parser: argparse.ArgumentParser) -> None:
