@@ -136,7 +136,8 @@ def _axis_figure(axis: str, groups: dict[Any, list[dict[str, Any]]], path: Path)
         panel.set_ylabel(label)
         if not numeric:
             panel.set_xticks(positions, [str(v) for v in groups], rotation=20, fontsize=7)
-        panel.legend(fontsize=7)
+        if panel.get_legend_handles_labels()[0]:
+            panel.legend(fontsize=7)
     figure.tight_layout()
     figure.savefig(path, dpi=90)
     plt.close(figure)
