@@ -55,10 +55,8 @@ def mismatches(row: dict[str, Any], run: dict[str, Any]) -> list[str]:
     for name, expected in run.items():
         if name in TIMINGS:
             continue
-        if name + "_json" in row:
-            value = json.loads(row[name + "_json"])
-        else:
-            value = row[name]
+        nested = name + "_json"
+        value = json.loads(row[nested]) if nested in row else row[name]
         if not same(value, expected):
             wrong.append(f"{name}: table {value!r}, report {expected!r}")
     return wrong
