@@ -33,11 +33,12 @@ from server.errors import InvalidInput, ServiceError
 from server.frames import FrameBus
 from server.guard import RequestGuard
 from server.rig import RigManager
-from server.routers import landing, rig, robots, sessions
+from server.routers import landing, rig, robots, sessions, sweeps
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import Storage
 from server.streams import StreamHub
+from server.sweeps import SweepManager
 from sim.errors import DescriptionError, RobotFileError
 
 VERSION = "0.1.0"
@@ -76,6 +77,7 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
         catalog = RobotCatalog(storage, settings.max_robot_voxels, settings.max_robot_cells)
         manager = SessionManager(storage, FrameBus(), settings, rig_manager, catalog)
         app.state.rig = rig_manager
+        app.state.sweeps = SweepManager(settings)
         streams: StreamHub | None = None
         try:
             manager.start()
@@ -90,6 +92,7 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
                 streams.close()  # every stream ends: its clients are told at once
             if getattr(app.state, "viewer", None) is not None:
                 app.state.viewer.stop()  # first: it reads the bus the workers publish to
+            await run_in_threadpool(app.state.sweeps.close)
             try:
                 await run_in_threadpool(manager.close)
             finally:
@@ -122,6 +125,7 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
     app.include_router(robots.router)
     app.include_router(sessions.router)
     app.include_router(rig.router)
+    app.include_router(sweeps.router)
     app.include_router(landing.router)
     app.get("/health", tags=["service"])(health)
     for error_type in DOMAIN_ERRORS:

@@ -79,6 +79,9 @@ class Settings(BaseSettings):
         rig_command_margin_s: how long a valve command outlives its control interval (s), so
             that a late next step cannot prolong an inflation by more.
         rig_reconnect_timeout_s: how long the driver tries to win a lost link back (s).
+        sweep_cpus: CPUs a sweep (`POST /sweeps`) runs on; default all cores but one, left to
+            the service and its sessions.
+        sweep_backend: "ray" (a local Ray per sweep) or "pool" (a local process pool).
     """
 
     model_config = SettingsConfigDict(env_prefix="VOXPLORE_", frozen=True)
@@ -113,6 +116,8 @@ class Settings(BaseSettings):
     rig_settle_s: float = Field(2.0, gt=0)
     rig_command_margin_s: float = Field(0.5, gt=0)
     rig_reconnect_timeout_s: float = Field(30.0, gt=0)
+    sweep_cpus: int = Field(default_factory=lambda: max(1, (os.cpu_count() or 1) - 1), ge=1)
+    sweep_backend: Literal["ray", "pool"] = "ray"
 
     @field_validator("rig_chamber_max_pressure_kpa")
     @classmethod
