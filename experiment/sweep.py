@@ -274,6 +274,7 @@ Ran = tuple[Cell, CellOutcome, float]
 def _ray_cells(
     cells: list[Cell], cpus: int | None, address: str | None, stop: threading.Event, reporter: Any
 ) -> Iterator[Ran]:
+    os.environ.setdefault(UV_RUNTIME_ENV, "0")  # before Ray's first import, which reads it
     import ray
 
     started_here = not ray.is_initialized()

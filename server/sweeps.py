@@ -38,6 +38,8 @@ from sim.robots import ROBOT_NAMES
 
 SWEEPS_DIR = "sweeps"
 LOG_FILE = "sweep.log"
+PID_FILE = "sweep.pid"
+"""The child's process id, so that any reader (the viewer too) tells a running sweep."""
 STOP_WAIT_S = 5.0
 """How long `close` waits for a child after each signal before the next (TERM, TERM, KILL)."""
 
@@ -105,9 +107,11 @@ class SweepManager:
             "--quiet",
         ]
         with (folder / LOG_FILE).open("ab") as log, self._lock:
-            self._children[sweep_id] = subprocess.Popen(
+            child = subprocess.Popen(
                 command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
             )
+            self._children[sweep_id] = child
+        (folder / PID_FILE).write_text(f"{child.pid}\n")
 
     def list_ids(self) -> list[str]:
         """Ids of every sweep in the data folder, newest first."""
@@ -121,10 +125,7 @@ class SweepManager:
         folder = self._folder(sweep_id)
         progress = _read_json(folder / PROGRESS_FILE) or {}
         state = progress.get("state", "starting")
-        child = self._children.get(sweep_id)
-        if child is not None and child.poll() is None:
-            state = "running" if state in ("starting", "running", "finished") else state
-        elif state in ("starting", "running"):
+        if state in ("starting", "running") and not self._alive(sweep_id, folder):
             state = "interrupted"  # its process ended (or a previous service's did) mid-sweep
         try:
             name = str(tomllib.loads((folder / SPEC_FILE).read_text()).get("name", sweep_id))
@@ -155,6 +156,16 @@ class SweepManager:
         if not key.isalnum() or not folder.is_dir():
             raise NotFound(f"sweep {sweep_id} has no cell {key!r}")
         return folder
+
+    def _alive(self, sweep_id: str, folder: Path) -> bool:
+        child = self._children.get(sweep_id)
+        if child is not None:
+            return child.poll() is None  # (and reaps it once it ended)
+        try:
+            os.kill(int((folder / PID_FILE).read_text()), 0)  # another manager's child
+        except (OSError, ValueError):
+            return False
+        return True
 
     def close(self) -> None:
         """End every child: a stop, then an abort, then a kill."""

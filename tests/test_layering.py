@@ -69,6 +69,7 @@ WEB_MAY_USE = {
     "server.errors",
     "server.settings",
     "server.origins",  # the one origin rule of both ports
+    "server.sweeps",  # the sweep table reads the sweeps' folders as GET /sweeps/{id} does
     "exploration.errors",  # to word a refused slider value as the API does
 }
 

@@ -27,10 +27,12 @@ from server.records import SessionRecord, StoredStep
 from server.schemas import PatternPublic, SessionCreate
 from server.sessions import SessionManager
 from server.states import ALLOWED_FROM, TERMINAL, Action, SessionState
+from server.sweeps import SweepManager
 from web.access import ViewerAccess
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
+from web.sweeps import SweepPanel
 
 logger = logging.getLogger(__name__)
 
@@ -150,6 +152,9 @@ class Dashboard:
             find = gui.add_button("find patterns", hint="analyse the recorded motors now")
             find.on_click(lambda _: self._want_patterns())
             self._patterns_folder = gui.add_folder("replay")
+        with tabs.add_tab("Sweeps"):
+            sweeps = SweepManager(manager.settings)  # reads the sweeps' folders, starts none
+            self.sweeps = SweepPanel(gui, sweeps, self._open_cell, self._allowed)
 
     # --- building ---------------------------------------------------------------------------
 
@@ -300,6 +305,9 @@ class Dashboard:
         )
         record = self._manager.create(request)
         self._select(record.id)
+
+    def _open_cell(self, request: SessionCreate) -> None:
+        self._run(lambda: self._select(self._manager.create(request).id))
 
     def _replay(self, key: str, prototype: list[list[float]]) -> None:
         session_id = self._session_id
