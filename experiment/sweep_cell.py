@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from experiment.reproduce import reproduce
-from experiment.sweep_spec import Cell
+from experiment.sweep_spec import Cell, code_version
 from sim.errors import SimulationDiverged
 
 CELL_LOG = "log.txt"
@@ -65,6 +65,12 @@ def execute_cell(cell: Cell) -> CellOutcome:
         log = out / CELL_LOG
         status, reason, report = "done", None, None
         try:
+            here = code_version()
+            if here != cell.code_version:  # a cluster machine on another commit
+                raise RuntimeError(
+                    f"this worker ({socket.gethostname()}) runs code {here}, the sweep "
+                    f"{cell.code_version}: check out the driver's commit on every machine"
+                )
             with log.open("w") as stream, contextlib.redirect_stderr(stream):
                 report = reproduce(
                     cell.settings,
