@@ -334,8 +334,11 @@ def _pool_cells(
     workers = cpus or os.cpu_count() or 1
     pending = list(reversed(cells))
     tries = dict.fromkeys((cell.key for cell in cells), 0)
+    # Fork: the children inherit the loaded kernels. A process that has run Ray keeps its
+    # gRPC threads and state, which forked children die of: those start from a fresh server.
+    method = "forkserver" if "ray" in sys.modules else "fork"
     while pending:
-        context = multiprocessing.get_context("fork")
+        context = multiprocessing.get_context(method)
         with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             in_flight: dict[Future[CellOutcome], tuple[Cell, float]] = {}
             broken = False

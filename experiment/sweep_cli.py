@@ -97,6 +97,9 @@ def sweep_command(args: argparse.Namespace) -> int:
     except (SweepSpecError, ValueError, OSError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"aborted; the cells that ended are in {out} (run again to go on)", file=sys.stderr)
+        return 130
     finally:
         bar.close()
         for sig, handler in previous.items():
