@@ -30,7 +30,7 @@ def test_a_diverged_run_is_recorded_as_diverged(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     def diverges(*args: object, **kwargs: object) -> dict:
-        raise SimulationDiverged("voxel 3 left the world at step 17")
+        raise SimulationDiverged("voxel 3 left the world", 17.0, "try a shorter control interval")
 
     monkeypatch.setattr(sweep_cell, "reproduce", diverges)
     (cell,) = expand(quick_spec({"seed": [1]}), tmp_path)
