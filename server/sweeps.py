@@ -84,6 +84,14 @@ class SweepManager:
             cells = expand(spec, folder / "robots")
         except SweepSpecError as error:
             raise InvalidInput(str(error), ("body", "spec")) from None
+        limit = self.settings.max_steps
+        for index, cell in enumerate(cells, start=1):
+            if cell.settings.steps > limit:  # the limit of a session holds for a sweep's cells
+                raise InvalidInput(
+                    f"cell {index} asks for {cell.settings.steps} steps; this server allows at "
+                    f"most {limit} (VOXPLORE_MAX_STEPS)",
+                    ("body", "spec"),
+                )
         folder.mkdir(parents=True)
         (folder / SPEC_FILE).write_text(spec_toml)
         self._start(sweep_id, folder)

@@ -66,6 +66,7 @@ def test_a_bad_spec_is_a_422_that_says_what_to_fix(client) -> None:
         "[grid]\nepz = [1.0]": "unknown setting(s) epz",
         "[settings]\nrobot = '/etc/robot.vxa'": "sweep a VoxCAD file with `voxplore sweep`",
         "[grid]\nnoise = [-1.0]": "noise",
+        "[settings]\nsteps = 100001": "allows at most 100000 (VOXPLORE_MAX_STEPS)",
     }
     for spec, message in cases.items():
         answer = client.post("/sweeps", json={"spec": spec})
