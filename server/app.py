@@ -33,7 +33,7 @@ from server.errors import InvalidInput, ServiceError
 from server.frames import FrameBus
 from server.guard import RequestGuard
 from server.rig import RigManager
-from server.routers import landing, rig, robots, sessions
+from server.routers import api_docs, landing, rig, robots, sessions
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import Storage
@@ -101,6 +101,8 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
         version=VERSION,
         summary="Exploration sessions of soft voxel robots driven by TiPI.",
         lifespan=lifespan,
+        docs_url=None,  # ours, served offline: server.routers.api_docs
+        redoc_url=None,  # ReDoc's script ships in no installed package (docs/api.md)
     )
     app.state.settings = settings
     if settings.cors_origins:
@@ -123,6 +125,7 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
     app.include_router(sessions.router)
     app.include_router(rig.router)
     app.include_router(landing.router)
+    app.include_router(api_docs.router)
     app.get("/health", tags=["service"])(health)
     for error_type in DOMAIN_ERRORS:
         app.add_exception_handler(error_type, domain_error)

@@ -31,6 +31,9 @@ CHROMIUM_FLAGS = (
     "--disable-sync",
     "--disable-dev-shm-usage",
 )
+OFFLINE_FLAGS = ("--proxy-server=http://127.0.0.1:9", "--proxy-bypass-list=127.0.0.1;localhost")
+"""Network off but for loopback: every other address goes through a proxy that is not there
+(port 9, discard, has no listener), so the request fails as it would on a machine offline."""
 SATURATION = 60
 """A pixel is "coloured" when its largest and smallest channels differ by more than this."""
 
@@ -49,8 +52,9 @@ def chromium_missing() -> str | None:
     return None
 
 
-def open_chromium(window: tuple[int, int] = WINDOW) -> WebDriver:
-    """A headless Chromium with a profile folder of its own (removed by `close_chromium`)."""
+def open_chromium(window: tuple[int, int] = WINDOW, flags: tuple[str, ...] = ()) -> WebDriver:
+    """A headless Chromium with a profile folder of its own (removed by `close_chromium`), with
+    `flags` besides `CHROMIUM_FLAGS` (e.g. `OFFLINE_FLAGS`)."""
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
@@ -59,6 +63,7 @@ def open_chromium(window: tuple[int, int] = WINDOW) -> WebDriver:
     profile = tempfile.mkdtemp(prefix="voxplore-chromium-")
     for flag in (
         *CHROMIUM_FLAGS,
+        *flags,
         f"--user-data-dir={profile}",
         f"--window-size={window[0]},{window[1]}",
     ):
