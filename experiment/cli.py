@@ -27,6 +27,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from experiment.explore import ExploreSettings
+from experiment.kernels import announce_compilation, prepare_kernels
 from experiment.replay import ReplaySettings
 from exploration.errors import ExplorationError
 from exploration.loop import StepRecord
@@ -268,7 +269,9 @@ def explore(args: argparse.Namespace) -> int:
 
     settings = _explore_settings(args, args.seed)
     out = args.out or Path("runs") / f"{settings.robot}-seed{settings.seed}"
-    record = run_exploration(settings, progress=ProgressBar())
+    prepare_kernels()
+    with announce_compilation():  # a kernel the warm-up did not cover
+        record = run_exploration(settings, progress=ProgressBar())
     write_run(out, record)
     moved = 1e3 * record.displacement_m()[-1]
     print(f"wrote {out} ({record.n_steps} steps, moved x {moved[0]:+.2f} mm, y {moved[1]:+.2f} mm)")
@@ -284,6 +287,7 @@ def analyse(args: argparse.Namespace) -> int:
     run = _with_loadable_robot(run, args.robot)
     settings = ExploreSettings.from_dict(run.params)
     out = args.out or default_out
+    prepare_kernels()  # before the workers fork: they inherit the kernels
     report = analyse_run(run, _replay_settings(args, settings), out, args.workers)
     _print_summary(report, out)
     return 0
@@ -330,6 +334,7 @@ def reproduce_command(args: argparse.Namespace) -> int:
     settings = _explore_settings(args, seed=args.seeds[0])
     replay = _replay_settings(args, settings)
     out = args.out or Path(f"reproduce-{Path(settings.robot).stem}")
+    prepare_kernels()  # before the workers fork: they inherit the kernels
     report = reproduce(settings, args.seeds, replay, out, args.workers, args.controls)
     _print_summary(report, out)
     return 0

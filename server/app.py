@@ -32,6 +32,7 @@ from server.catalog import RobotCatalog
 from server.errors import InvalidInput, ServiceError
 from server.frames import FrameBus
 from server.guard import RequestGuard
+from server.kernels import KernelWarmup
 from server.rig import RigManager
 from server.routers import api_docs, landing, rig, robots, sessions
 from server.sessions import SessionManager
@@ -64,9 +65,14 @@ ViewerStarter = Callable[[SessionManager, Settings], RunningViewer]
 """Starts a viewer on a started session manager (e.g. `web.wiring.start_viewer`)."""
 
 
-def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = None) -> FastAPI:
+def create_app(
+    settings: Settings | None = None,
+    viewer: ViewerStarter | None = None,
+    kernels: KernelWarmup | None = None,
+) -> FastAPI:
     """A new application with its own storage and session manager (nothing global); with
-    `viewer`, its lifespan also starts (and stops) the browser viewer."""
+    `viewer`, its lifespan also starts (and stops) the browser viewer; `kernels`, the kernel
+    warm-up its sessions wait for (a new `KernelWarmup` by default)."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -74,7 +80,7 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
         storage = Storage(settings.database_path)
         rig_manager = RigManager(settings)
         catalog = RobotCatalog(storage, settings.max_robot_voxels, settings.max_robot_cells)
-        manager = SessionManager(storage, FrameBus(), settings, rig_manager, catalog)
+        manager = SessionManager(storage, FrameBus(), settings, rig_manager, catalog, kernels)
         app.state.rig = rig_manager
         streams: StreamHub | None = None
         try:

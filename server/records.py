@@ -23,6 +23,9 @@ class SessionRecord:
         message: why the session is in its state (set at each transition).
         fell_over_step: the step at which its robot fell over (`analysis.posture`, marked by
             the worker as it runs), or None while it has not.
+        kernel_note: what the session waits for before its first step, e.g. "compiling
+            physics kernels (first run only)…" (`server.kernels`; not stored: the session
+            manager adds it as it hands the record out), or None.
     """
 
     id: str
@@ -43,13 +46,16 @@ class SessionRecord:
     start_com_m: list[float] | None = None
     sensor_scale: list[float] | None = None
     fell_over_step: int | None = None
+    kernel_note: str | None = field(default=None, metadata={"stored": False})
 
     @property
     def status_message(self) -> str:
-        """What the API and the viewer show: the message, with the calibration while it runs
-        and the fall if the robot fell."""
+        """What the API and the viewer show: the message, with what it waits for (the kernels)
+        or the calibration while it runs, and the fall if the robot fell."""
         parts = [self.message]
-        if self.calibrating:
+        if self.kernel_note is not None:
+            parts.append(f"({self.kernel_note})")
+        elif self.calibrating:
             steps = self.parameters.get("calibration_steps")
             parts.append(
                 f"(calibrating the sensors: {steps} steps of random commands before step 1)"

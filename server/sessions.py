@@ -14,6 +14,7 @@ back when its worker ends: starting a second one, or one while the rig is not co
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import secrets
 import threading
@@ -30,6 +31,7 @@ from server.admission import check_session_work, check_steps, known_robot
 from server.catalog import RobotCatalog
 from server.errors import InvalidInput, NotFound, WrongState
 from server.frames import FrameBus
+from server.kernels import KernelWarmup
 from server.records import SessionRecord, StoredStep
 from server.rig import RigLease, RigManager
 from server.schemas import Backend, ParametersUpdate, PatternPublic, SessionCreate
@@ -37,6 +39,7 @@ from server.settings import Settings
 from server.states import ALLOWED_FROM, LIVE, TERMINAL, Action, SessionState, hint
 from server.storage import Storage, now_utc
 from server.worker import Hold, Run, SessionWorker, SetParameters, Shutdown, Stop
+from sim.compilation import COMPILING_NOTE
 
 logger = logging.getLogger(__name__)
 
@@ -51,12 +54,14 @@ class SessionManager:
         settings: Settings,
         rig: RigManager | None = None,
         catalog: RobotCatalog | None = None,
+        kernels: KernelWarmup | None = None,
     ) -> None:
         self.storage = storage
         self.bus = bus
         self.settings = settings
         self.rig = rig or RigManager(settings)
         self.catalog = catalog or RobotCatalog(storage)
+        self.kernels = kernels or KernelWarmup()
         self._lock = threading.RLock()
         self._workers: dict[str, SessionWorker] = {}  # sessions whose thread has started
         self._running: set[str] = set()
@@ -68,8 +73,11 @@ class SessionManager:
     # --- lifecycle of the manager -----------------------------------------------------------
 
     def start(self) -> None:
-        """Mark the sessions a previous server left live as `interrupted`."""
+        """Mark the sessions a previous server left live as `interrupted`; with
+        `warm_up_kernels`, begin the kernel warm-up in the background."""
         self._interrupt_live()
+        if self.settings.warm_up_kernels:
+            self.kernels.start()
 
     def close(self) -> None:
         """Tell every worker to end, wait for the steps in flight, mark them interrupted."""
@@ -170,11 +178,22 @@ class SessionManager:
         record = self.storage.session(session_id)
         if record is None:
             raise NotFound(f"no session {session_id!r}; GET /sessions lists the sessions")
-        return record
+        return self._with_kernel_note(record)
 
     def list_sessions(self, offset: int, limit: int) -> tuple[list[SessionRecord], int]:
         """A page of sessions, newest first, and the total count."""
-        return self.storage.sessions(offset, limit)
+        records, count = self.storage.sessions(offset, limit)
+        return [self._with_kernel_note(record) for record in records], count
+
+    def _with_kernel_note(self, record: SessionRecord) -> SessionRecord:
+        """A running session as it is shown: with what it waits for before its first step (the
+        kernel warm-up; or numba compiling a kernel the warm-up did not cover)."""
+        if record.state is not SessionState.RUNNING:
+            return record
+        note = self.kernels.note
+        if note is None and record.steps_done == 0 and self.kernels.compiling:
+            note = COMPILING_NOTE
+        return record if note is None else dataclasses.replace(record, kernel_note=note)
 
     def patterns(self, session_id: str) -> list[PatternPublic]:
         """The periodic motor patterns of a session's recorded steps (the one row builder)."""
@@ -305,6 +324,7 @@ class SessionManager:
             # the rig paces itself in real time: simulations must not delay its steps
             nice=0 if rig else self.settings.worker_nice,
             rig=rig,
+            kernels=self.kernels,
         )
         worker.start()
         self._leases.pop(session_id, None)  # the worker gives it back as it ends

@@ -27,6 +27,9 @@ class Settings(BaseSettings):
         port: TCP port.
         viewer_enabled: start the browser viewer (viser) with the service.
         viewer_port: the viewer's TCP port (0 = any free port; a busy one is skipped upwards).
+        warm_up_kernels: compile (or load from numba's cache) the physics kernels in a
+            background thread as the service starts, so that the first session does not wait
+            for them (`server.kernels`); off, the first session to run starts it.
         data_dir: folder of the SQLite database (sessions, steps, uploaded robots).
         api_token: when set, every call that changes or moves anything needs
             `Authorization: Bearer <token>`; read-only calls stay open.
@@ -87,6 +90,7 @@ class Settings(BaseSettings):
     port: int = Field(8000, ge=0, le=65535)
     viewer_enabled: bool = True
     viewer_port: int = Field(8080, ge=0, le=65535)
+    warm_up_kernels: bool = True
     data_dir: Path = Path("data")
     api_token: SecretStr | None = None
     max_running_sessions: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)

@@ -84,7 +84,9 @@ def now_utc() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
-SESSION_COLUMNS = tuple(item.name for item in fields(SessionRecord))
+SESSION_COLUMNS = tuple(
+    item.name for item in fields(SessionRecord) if item.metadata.get("stored", True)
+)
 
 
 def _encode(column: str, value: Any) -> Any:

@@ -1,27 +1,19 @@
 """Compile and cache every numba kernel of voxplore once: `python -m server.warmup`.
 
-CI runs it before the tests, so no test pays for compilation. A user never needs it: the first
-session (or `voxplore explore`) compiles the kernels and caches them by itself.
+CI runs it before the tests, so no test pays for compilation. A user never needs it: the
+service warms the kernels a session needs by itself (`server.kernels`), and so does
+`voxplore explore`.
 """
 
 from __future__ import annotations
 
-import time
-
-import numpy as np
+from exploration.warmup import warm_up as warm_up_exploration
 
 
 def warm_up() -> float:
-    """Compile the physics and controller kernels; return the wall time it took (s)."""
-    from controller.tipi import TipiController
-    from sim.warmup import main as warm_physics
-
-    started = time.perf_counter()
-    warm_physics()
-    controller = TipiController(2, 1)
-    for _ in range(25):  # past the warm-up calls, so the learning path compiles too
-        controller.step(np.array([0.1, -0.1]))
-    return time.perf_counter() - started
+    """Compile the physics (serial and parallel) and controller kernels; return the wall time it
+    took (s)."""
+    return warm_up_exploration(parallel=True)
 
 
 if __name__ == "__main__":

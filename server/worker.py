@@ -36,6 +36,7 @@ from exploration.loop import Exploration, StepRecord
 from exploration.parameters import BODY_FIELDS, ExplorationParameters
 from hardware.errors import RigError
 from server.frames import Frame, FrameBus
+from server.kernels import KernelWarmup
 from server.records import SessionRecord, StoredStep
 from server.rig import RigLease
 from server.session_analysis import accelerometer_columns
@@ -45,6 +46,9 @@ from sim.description import RobotDescription
 from sim.errors import SimulationDiverged, SimulationStopped
 
 logger = logging.getLogger(__name__)
+
+KERNEL_POLL_S = 0.2
+"""How long a worker waiting for the kernel warm-up waits between looks at its commands (s)."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +122,7 @@ class SessionWorker(threading.Thread):
         robot: RobotDescription | None = None,
         nice: int = 0,
         rig: RigLease | None = None,
+        kernels: KernelWarmup | None = None,
     ) -> None:
         super().__init__(name=f"session-{session.id}", daemon=True)
         self.session = session
@@ -127,6 +132,7 @@ class SessionWorker(threading.Thread):
         self._robot = robot
         self._nice = nice
         self._rig = rig
+        self._kernels = kernels
         self._commands: queue.SimpleQueue[Command] = queue.SimpleQueue()
         self._abandon = threading.Event()  # set once a Stop or Shutdown is queued
         self._parameters = ExplorationParameters.model_validate(session.parameters)
@@ -200,6 +206,8 @@ class SessionWorker(threading.Thread):
                             self._exploration.apply(parameters)
             if not running:
                 continue
+            if self._kernels is not None and not self._kernels.wait(KERNEL_POLL_S):
+                continue  # the kernels are warming up: meanwhile, take pause and stop
             try:
                 if self._exploration is None:
                     self._exploration = self._prepare()

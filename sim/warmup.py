@@ -14,15 +14,21 @@ from sim.scenes import benchmark_block, benchmark_wave
 from sim.state import initial_state
 
 
-def main() -> None:
-    """Run a tiny interval through the serial and the parallel kernels."""
+def warm_up_physics(parallel: tuple[bool, ...] = (False, True)) -> float:
+    """Run a tiny interval through the serial and (in `parallel`) the parallel kernels, so that
+    numba compiles them or loads them from its cache; return the wall time it took (s)."""
     started = time.perf_counter()
     model = build_model(benchmark_block((3, 2, 2)))
-    for parallel in (False, True):
+    for variant in parallel:
         advance(
-            model, initial_state(model), benchmark_wave(), 10 * model.dt_s, 2 * model.dt_s, parallel
+            model, initial_state(model), benchmark_wave(), 10 * model.dt_s, 2 * model.dt_s, variant
         )
-    print(f"numba kernels compiled and cached in {time.perf_counter() - started:.1f} s")
+    return time.perf_counter() - started
+
+
+def main() -> None:
+    """Warm both variants and say how long it took."""
+    print(f"numba kernels compiled and cached in {warm_up_physics():.1f} s")
 
 
 if __name__ == "__main__":
