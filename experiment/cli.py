@@ -28,6 +28,7 @@ from pydantic import ValidationError
 
 from experiment.explore import ExploreSettings
 from experiment.kernels import announce_compilation, prepare_kernels
+from experiment.progress import progress_bar
 from experiment.replay import ReplaySettings
 from exploration.errors import ExplorationError
 from exploration.loop import StepRecord
@@ -156,6 +157,12 @@ def _add_replay_options(parser: argparse.ArgumentParser) -> None:
         help=f"control interval of the replays (s, default {REPLAY_INTERVAL_S})",
     )
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bars and no compile note on stderr (bars are off anyway when stderr "
+        "is not a terminal)",
+    )
 
 
 def seed_list(text: str) -> list[int]:
@@ -287,8 +294,9 @@ def analyse(args: argparse.Namespace) -> int:
     run = _with_loadable_robot(run, args.robot)
     settings = ExploreSettings.from_dict(run.params)
     out = args.out or default_out
-    prepare_kernels()  # before the workers fork: they inherit the kernels
-    report = analyse_run(run, _replay_settings(args, settings), out, args.workers)
+    prepare_kernels(quiet=args.quiet)  # before the workers fork: they inherit the kernels
+    replay = _replay_settings(args, settings)
+    report = analyse_run(run, replay, out, args.workers, progress_bar(args.quiet))
     _print_summary(report, out)
     return 0
 
@@ -334,8 +342,9 @@ def reproduce_command(args: argparse.Namespace) -> int:
     settings = _explore_settings(args, seed=args.seeds[0])
     replay = _replay_settings(args, settings)
     out = args.out or Path(f"reproduce-{Path(settings.robot).stem}")
-    prepare_kernels()  # before the workers fork: they inherit the kernels
-    report = reproduce(settings, args.seeds, replay, out, args.workers, args.controls)
+    prepare_kernels(quiet=args.quiet)  # before the workers fork: they inherit the kernels
+    progress = progress_bar(args.quiet)
+    report = reproduce(settings, args.seeds, replay, out, args.workers, args.controls, progress)
     _print_summary(report, out)
     return 0
 

@@ -1,4 +1,4 @@
-"""The report of analysed runs: report.json, report.md and the PNG figures.
+"""The report of analysed runs: report.json, report.md and the figures (PNG and vector PDF).
 
     report = write_report(analyses, settings, replay, out_dir, extra={"wall_time_s": 12.0})
 
@@ -39,7 +39,7 @@ def write_report(
     controls: list[dict[str, Any]] | None = None,
     control_runs: list[RunRecord] | None = None,
 ) -> dict[str, Any]:
-    """Write report.json, report.md and the PNG figures into `out_dir`; return the report.
+    """Write report.json, report.md and the figures (PNG and PDF) into `out_dir`; return the report.
 
     `controls` are the learning-off controls' summaries (`control_summary`), one per seed; each
     run's entry gets them as `control_*` keys (None without a control); `control_runs`, their
@@ -174,10 +174,18 @@ def markdown_report(report: dict[str, Any]) -> str:
         "",
         "## Figures",
         "",
-        *[f"![{name}]({name})" for name in report["figures"]],
+        "Each figure as a PNG (200 dpi) and, linked under it, as a vector PDF for print.",
+        "",
+        *[line for name in report["figures"] for line in _figure_lines(name)],
         "",
     ]
     return "\n".join(lines)
+
+
+def _figure_lines(png_name: str) -> list[str]:
+    """A figure in report.md: the PNG, and a link to its vector version."""
+    vector = figures.vector_path(Path(png_name)).name
+    return [f"![{png_name}]({png_name})", f"[{vector}]({vector}) (vector)", ""]
 
 
 def start_description(exploration: dict[str, Any]) -> str:

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from experiment.explore import ExploreSettings, run_exploration
+from experiment.progress import Progress, no_progress
 from experiment.replay import ReplaySettings, replay_pattern
 from experiment.report import write_report
 from experiment.run_analysis import Mapper, RunAnalysis, analyse_runs, control_summary
@@ -52,6 +53,7 @@ def reproduce(
     out_dir: Path,
     workers: int = 2,
     controls: bool = True,
+    progress: Progress = no_progress,
 ) -> dict[str, Any]:
     """Run one exploration per seed, and with `controls` its learning-off control (eps_c =
     eps_a = 0, the same seed, noise and start); analyse them; write runs, figures and report."""
@@ -59,7 +61,10 @@ def reproduce(
     learning = [settings.replace(seed=seed) for seed in seeds]
     control = [run.replace(eps_c=0.0, eps_a=0.0) for run in learning] if controls else []
     with worker_pool(workers) as mapper:
-        runs = list(mapper(run_exploration, learning + control))
+        explorations = learning + control
+        runs = list(
+            progress(mapper(run_exploration, explorations), len(explorations), "explorations")
+        )
         explored = time.perf_counter()
         _log(f"explored {len(runs)} runs in {explored - started:.0f} s; replaying patterns")
         learned_runs, control_runs = runs[: len(learning)], runs[len(learning) :]
@@ -68,7 +73,7 @@ def reproduce(
         for run in control_runs:
             write_run(out_dir / f"run-seed{run.params['seed']}-control", run)
         # The controls' patterns are replayed too, so that "travelling" compares like with like.
-        analysed = analyse_runs(learned_runs + control_runs, replay, mapper)
+        analysed = analyse_runs(learned_runs + control_runs, replay, mapper, progress=progress)
         analyses, control_analyses = analysed[: len(learned_runs)], analysed[len(learned_runs) :]
     check = replay_interval_check(analyses, settings, replay)
     extra = {
@@ -85,21 +90,30 @@ def reproduce(
 
 
 def analyse_run_dir(
-    run_dir: Path, replay: ReplaySettings, out_dir: Path, workers: int = 2
+    run_dir: Path,
+    replay: ReplaySettings,
+    out_dir: Path,
+    workers: int = 2,
+    progress: Progress = no_progress,
 ) -> dict[str, Any]:
     """Analyse one run directory (or exported `.parquet` file) and write its figures and report
     into `out_dir`."""
-    return analyse_run(read_run(run_dir), replay, out_dir, workers)
+    return analyse_run(read_run(run_dir), replay, out_dir, workers, progress)
 
 
 def analyse_run(
-    run: RunRecord, replay: ReplaySettings, out_dir: Path, workers: int = 2
+    run: RunRecord,
+    replay: ReplaySettings,
+    out_dir: Path,
+    workers: int = 2,
+    progress: Progress = no_progress,
 ) -> dict[str, Any]:
-    """Analyse one recorded run and write its figures and report into `out_dir`."""
+    """Analyse one recorded run and write its figures and report into `out_dir` (`progress`
+    shows its replays as they come back)."""
     started = time.perf_counter()
     settings = ExploreSettings.from_dict(run.params)
     with worker_pool(workers) as mapper:
-        analyses = analyse_runs([run], replay, mapper)
+        analyses = analyse_runs([run], replay, mapper, progress=progress)
     check = replay_interval_check(analyses, settings, replay)
     timing = {"wall_time_s": time.perf_counter() - started, "workers": workers}
     return write_report(analyses, settings, replay, out_dir, timing | {"check": check})

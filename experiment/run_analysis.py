@@ -23,6 +23,7 @@ from analysis.patterns import Pattern, find_patterns, pattern_surrogates
 from analysis.posture import fell_over_step
 from analysis.summary import IN_RUN_MI_ESTIMATOR, PatternSummary, summarise
 from analysis.travel import PlanarTravel, net_travel_m, path_length_m, planar_travel
+from experiment.progress import Progress, no_progress
 from experiment.replay import (
     REPLAY_MI_ESTIMATOR,
     Replay,
@@ -251,8 +252,10 @@ def analyse_runs(
     settings: ReplaySettings,
     mapper: Mapper = map,
     seed: int = 0,
+    progress: Progress = no_progress,
 ) -> list[RunAnalysis]:
-    """Analyse several runs; all their replays go through one `mapper` call."""
+    """Analyse several runs; all their replays go through one `mapper` call (shown by
+    `progress` as they come back)."""
     found = [find_patterns(run.motors) if run.n_steps else [] for run in runs]
     jobs = [
         job
@@ -260,7 +263,7 @@ def analyse_runs(
         for pattern in patterns
         for job in _replay_jobs(run, pattern, settings)
     ]
-    replays = iter(list(mapper(_replay_job, jobs)))
+    replays = iter(list(progress(mapper(_replay_job, jobs), len(jobs), "replays")))
     rng = np.random.default_rng(seed)
     analyses = []
     for run, patterns in zip(runs, found, strict=True):
