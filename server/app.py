@@ -6,7 +6,8 @@
 The lifespan opens the storage, creates the rig manager (it connects on `POST /rig/connect`),
 starts the session manager (marking sessions a previous server left live as `interrupted`) and
 the browser viewer (when `create_app` is given one: `voxplore serve` passes
-`web.wiring.start_viewer`; the service itself never imports `web`), and on shutdown stops the
+`web.wiring.start_viewer`; the service itself never imports `web`), then the kernel warm-up in
+the background (`server.kernels`, with `warm_up_kernels`), and on shutdown stops the
 workers after their step in flight, then vents and disconnects the rig whatever happened before.
 The domain errors of the service and of the layers below are answered in one handler.
 """
@@ -90,6 +91,8 @@ def create_app(
             app.state.streams = streams
             if viewer is not None and settings.viewer_enabled:
                 app.state.viewer = viewer(manager, settings)
+            if settings.warm_up_kernels:  # after the viewer: its start does not wait for it
+                manager.kernels.start()
             yield
         finally:
             if streams is not None:

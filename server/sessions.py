@@ -73,11 +73,8 @@ class SessionManager:
     # --- lifecycle of the manager -----------------------------------------------------------
 
     def start(self) -> None:
-        """Mark the sessions a previous server left live as `interrupted`; with
-        `warm_up_kernels`, begin the kernel warm-up in the background."""
+        """Mark the sessions a previous server left live as `interrupted`."""
         self._interrupt_live()
-        if self.settings.warm_up_kernels:
-            self.kernels.start()
 
     def close(self) -> None:
         """Tell every worker to end, wait for the steps in flight, mark them interrupted."""

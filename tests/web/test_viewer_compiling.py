@@ -30,6 +30,7 @@ def test_the_status_says_compiling_until_the_first_step(tmp_path: Path) -> None:
     manager = SessionManager(storage, FrameBus(), settings, kernels=kernels)
     manager.start()
     viewer = Viewer(manager, manager.bus, port=0).start()
+    kernels.start()  # as the service's lifespan does after the viewer
     try:
         assert inside.wait(TIMEOUT_S)
         parameters = {"control_interval_s": 0.1, "steps": 5}
