@@ -184,10 +184,11 @@ class SessionManager:
 
     def _with_kernel_note(self, record: SessionRecord) -> SessionRecord:
         """A running session as it is shown: with what it waits for before its first step (the
-        kernel warm-up; or numba compiling a kernel the warm-up did not cover)."""
+        kernel warm-up, which rig sessions do not wait for; or numba compiling a kernel the
+        warm-up did not cover)."""
         if record.state is not SessionState.RUNNING:
             return record
-        note = self.kernels.note
+        note = self.kernels.note if record.backend != "rig" else None
         if note is None and record.steps_done == 0 and self.kernels.compiling:
             note = COMPILING_NOTE
         return record if note is None else dataclasses.replace(record, kernel_note=note)
@@ -321,7 +322,7 @@ class SessionManager:
             # the rig paces itself in real time: simulations must not delay its steps
             nice=0 if rig else self.settings.worker_nice,
             rig=rig,
-            kernels=self.kernels,
+            kernels=None if rig else self.kernels,  # the rig needs no physics kernels
         )
         worker.start()
         self._leases.pop(session_id, None)  # the worker gives it back as it ends
