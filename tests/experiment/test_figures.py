@@ -1,8 +1,8 @@
 """The report's figures are print-ready: drawn from a stored report's runs (docs/reproduce-
-inchworm: ten seeds, 0 to 8 patterns each), no two texts of a figure overlap (tick labels,
-titles, axis labels, legends, colour bars) and none leaves the page; every numeric axis says its
-unit; every colour that encodes a value has a colour bar; each figure is a 200 dpi PNG and a
-vector PDF."""
+inchworm: ten seeds, 0 to 8 patterns each; the patterns figure of the extremes), no two texts
+of a figure overlap (tick labels, titles, axis labels, legends, colour bars) and none leaves
+the page; every numeric axis says its unit; every colour that encodes a value has a colour bar;
+each figure is a 200 dpi PNG and a vector PDF."""
 
 from __future__ import annotations
 
@@ -34,7 +34,10 @@ def all_figures() -> Iterator[tuple[str, plt.Figure]]:
     yield "tipi_controls", figures.tipi_controls_figure(analyses, stored_controls(REPORT))
     yield "mi_vs_distance", figures.mi_vs_distance_figure(analyses)
     yield "pattern_counts", figures.pattern_counts_figure(analyses)
-    for analysis in analyses:
+    # the patterns figure of the run with the most patterns (two rows of cycles), of one with
+    # none, and of one with a single row
+    by_count = sorted(analyses, key=lambda analysis: len(analysis.patterns))
+    for analysis in (by_count[-1], by_count[0], by_count[len(by_count) // 2]):
         yield f"patterns_seed{analysis.run.params['seed']}", figures.patterns_figure(analysis)
 
 
