@@ -101,9 +101,11 @@ def guard_handshakes(server: viser.ViserServer, admits: Callable[[Headers, bool]
 
 def _websockets_server_on(port: int) -> Server:
     for candidate in gc.get_objects():
-        if isinstance(candidate, Server) and any(
-            sock.getsockname()[1] == port for sock in _sockets(candidate)
-        ):
+        try:
+            is_server = isinstance(candidate, Server)
+        except ReferenceError:  # a weak proxy whose object died (numba's compiler makes them)
+            continue
+        if is_server and any(sock.getsockname()[1] == port for sock in _sockets(candidate)):
             return candidate
     raise RuntimeError(f"no websockets server listens on the viewer's port {port}")
 
