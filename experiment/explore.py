@@ -13,17 +13,20 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from experiment.robot_files import read_run_robot, run_robot_params
 from exploration.builder import check_parameters, simulated_exploration
 from exploration.loop import Exploration, StepRecord
 from exploration.parameters import ExplorationParameters, as_recorded
+from exploration.recording import encode_frames, join_encoded
 from exploration.records import RunRecord
-from exploration.robots import VOXCAD_SUFFIXES, load_robot
+from exploration.robots import VOXCAD_SUFFIXES
 from sim.robots import ROBOT_NAMES
 
 Progress = Callable[[StepRecord, int, np.ndarray], None]
@@ -81,31 +84,46 @@ class ExploreSettings(ExplorationParameters):
 
 def build_exploration(settings: ExploreSettings) -> Exploration:
     """A simulated body and a noisy TiPI controller wired together (not yet reset)."""
-    return simulated_exploration(
-        load_robot(settings.robot), "tipi", settings.parameters, settings.seed
-    )
+    return _built(settings)[0]
+
+
+def _built(settings: ExploreSettings) -> tuple[Exploration, str | None]:
+    """The exploration, and the SHA-256 of the robot file it read (None: a built-in robot)."""
+    description, digest = read_run_robot(settings.robot)
+    exploration = simulated_exploration(description, "tipi", settings.parameters, settings.seed)
+    return exploration, digest
 
 
 def run_exploration(settings: ExploreSettings, progress: Progress | None = None) -> RunRecord:
-    """Run one exploration from rest and return everything it recorded."""
-    exploration = build_exploration(settings)
+    """Run one exploration from rest and return everything it recorded; a robot given as a file
+    is recorded with the SHA-256 of the bytes that were read (`robot_sha256`)."""
+    exploration, digest = _built(settings)
     started = time.perf_counter()
     exploration.reset(seed=settings.seed)
     start_com = np.asarray(exploration.start_info["com_position_m"], dtype=np.float64)
     records = []
+    # Each step's poses are kept encoded (a few kB) and its raw info dropped, so that a long
+    # run's memory grows by its recording's size only.
+    poses = [] if exploration.rest_poses is None else [encode_frames(exploration.rest_poses)]
     try:
         for _ in range(settings.steps):
             record = exploration.step()
-            records.append(record)
             if progress is not None:
                 progress(record, settings.steps, start_com)
+            if record.poses is not None:
+                poses.append(encode_frames(record.poses))
+            records.append(replace(record, info={}, poses=None))
     finally:
         exploration.body.close()
-    params = settings.as_dict() | {
-        "controller": "tipi",
-        "sensor_scale": exploration.sensor_scale.tolist(),
-        "wall_time_s": time.perf_counter() - started,
-    }
+    params = (
+        settings.as_dict()
+        | run_robot_params(settings.robot, digest)
+        | {
+            "controller": "tipi",
+            "sensor_scale": exploration.sensor_scale.tolist(),
+            "wall_time_s": time.perf_counter() - started,
+        }
+    )
     stat_names = sorted(records[0].stats)
     return RunRecord(
         params=params,
@@ -119,4 +137,5 @@ def run_exploration(settings: ExploreSettings, progress: Progress | None = None)
         start_com_position_m=start_com,
         sensor_channels=exploration.body.sensor_channels,
         motor_channels=exploration.body.motor_channels,
+        poses=join_encoded(poses) if poses else None,
     )

@@ -35,7 +35,7 @@ from server.frames import FrameBus
 from server.guard import RequestGuard
 from server.kernels import KernelWarmup
 from server.rig import RigManager
-from server.routers import api_docs, landing, rig, robots, sessions
+from server.routers import api_docs, controller, landing, recording, rig, robots, sessions
 from server.sessions import SessionManager
 from server.settings import Settings
 from server.storage import Storage
@@ -132,6 +132,8 @@ def create_app(
     )
     app.include_router(robots.router)
     app.include_router(sessions.router)
+    app.include_router(recording.router)
+    app.include_router(controller.router)
     app.include_router(rig.router)
     app.include_router(landing.router)
     app.include_router(api_docs.router)

@@ -43,10 +43,12 @@ from server.schemas import (
     FramePublic,
     ParametersUpdate,
     PatternsPublic,
+    RecordingPublic,
     RigConnect,
     RigPublic,
     RobotPublic,
     RobotsPublic,
+    RobotUploaded,
     SessionCreate,
     SessionPublic,
     SessionsPublic,
@@ -202,15 +204,26 @@ class _Calls:
         return Call("GET", f"/sessions/{session_id}/steps", StepsPublic, params=params)
 
     @staticmethod
+    def recording(session_id: str, from_step: int, to_step: int | None) -> Call[RecordingPublic]:
+        params = {"from_step": from_step} | ({} if to_step is None else {"to_step": to_step})
+        path = f"/sessions/{session_id}/recording"
+        return Call("GET", path, RecordingPublic, params=params)
+
+    @staticmethod
+    def recording_npz_path(session_id: str, from_step: int, to_step: int | None) -> str:
+        last = "" if to_step is None else f"&to_step={to_step}"
+        return f"/sessions/{session_id}/recording?format=npz&from_step={from_step}{last}"
+
+    @staticmethod
     def rig(action: str = "", request: RigConnect | None = None) -> Call[RigPublic]:
         method = "POST" if action else "GET"
         return Call(method, f"/rig{action}", RigPublic, json=_body(request))
 
     @staticmethod
-    def upload(path: Path, name: str | None) -> Call[RobotPublic]:
+    def upload(path: Path, name: str | None) -> Call[RobotUploaded]:
         files = {"file": (path.name, path.read_bytes(), "application/octet-stream")}
         data = {"name": name} if name else None
-        return Call("POST", "/robots", RobotPublic, files=files, data=data)
+        return Call("POST", "/robots", RobotUploaded, files=files, data=data)
 
 
 @dataclass
@@ -407,6 +420,18 @@ class VoxploreClient(_Base):
             raise ClientError(f"export kind {kind!r}: give 'parquet' or 'csv'")
         return self._download(f"/sessions/{session_id}/steps.{kind}")
 
+    def recording(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> RecordingPublic:
+        """The voxel poses a simulated session recorded in steps `from_step`..`to_step`."""
+        return self._send(_Calls.recording(session_id, from_step, to_step))
+
+    def recording_npz(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> bytes:
+        """The same poses as the compact npz (`exploration.recording.decode_frames` reads it)."""
+        return self._download(_Calls.recording_npz_path(session_id, from_step, to_step))
+
     def stream(self, session_id: str, *, voxels: bool = False) -> Iterator[FramePublic]:
         """The session's live frames until it ends; reconnects (for `reconnect_timeout_s`) when
         the connection drops, and goes on after the last step given."""
@@ -447,12 +472,12 @@ class VoxploreClient(_Base):
         """One robot."""
         return self._send(Call("GET", f"/robots/{name}", RobotPublic))
 
-    def upload_robot(self, path: str | Path, name: str | None = None) -> RobotPublic:
+    def upload_robot(self, path: str | Path, name: str | None = None) -> RobotUploaded:
         """Upload a VoxCAD .vxa/.vxc file; sessions then use the returned `name`."""
         return self._send(_Calls.upload(Path(path), name))
 
     def download_robot(self, name: str) -> bytes:
-        """An uploaded robot's file, as uploaded."""
+        """A robot's VoxCAD file: an uploaded one as uploaded, a built-in one's packaged .vxa."""
         return self._download(f"/robots/{name}/file")
 
     # --- the rig ----------------------------------------------------------------------------
@@ -578,6 +603,18 @@ class AsyncVoxploreClient(_Base):
             raise ClientError(f"export kind {kind!r}: give 'parquet' or 'csv'")
         return await self._download(f"/sessions/{session_id}/steps.{kind}")
 
+    async def recording(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> RecordingPublic:
+        """The voxel poses a simulated session recorded in steps `from_step`..`to_step`."""
+        return await self._send(_Calls.recording(session_id, from_step, to_step))
+
+    async def recording_npz(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> bytes:
+        """The same poses as the compact npz (`exploration.recording.decode_frames` reads it)."""
+        return await self._download(_Calls.recording_npz_path(session_id, from_step, to_step))
+
     async def robots(self) -> RobotsPublic:
         """Built-in and uploaded robots."""
         return await self._send(Call("GET", "/robots", RobotsPublic))
@@ -586,12 +623,12 @@ class AsyncVoxploreClient(_Base):
         """One robot."""
         return await self._send(Call("GET", f"/robots/{name}", RobotPublic))
 
-    async def upload_robot(self, path: str | Path, name: str | None = None) -> RobotPublic:
+    async def upload_robot(self, path: str | Path, name: str | None = None) -> RobotUploaded:
         """Upload a VoxCAD .vxa/.vxc file."""
         return await self._send(_Calls.upload(Path(path), name))
 
     async def download_robot(self, name: str) -> bytes:
-        """An uploaded robot's file, as uploaded."""
+        """A robot's VoxCAD file: an uploaded one as uploaded, a built-in one's packaged .vxa."""
         return await self._download(f"/robots/{name}/file")
 
     async def rig_connect(self, port: str | None = None) -> RigPublic:

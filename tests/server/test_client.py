@@ -16,9 +16,11 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from exploration.recording import decode_frames
 from server.client import (
     AsyncVoxploreClient,
     Conflict,
@@ -29,7 +31,7 @@ from server.client import (
     VoxploreClient,
 )
 from server.schemas import ParametersUpdate, SessionCreate
-from sim.robots import load_robot
+from sim.robots import load_robot, robot_file
 from sim.voxcad import dump_vxa
 from tests.server.live import LiveService, free_port
 
@@ -82,6 +84,10 @@ def test_a_session_from_create_to_exports_through_the_client(client: VoxploreCli
     table = pq.read_table(io.BytesIO(client.export(session_id, "parquet")))
     assert table.num_rows == 4 and b"voxplore.run" in table.schema.metadata
     assert client.export(session_id, "csv").decode().splitlines()[0].startswith("step,")
+    recording = client.recording(session_id, from_step=4)
+    assert recording.frame_count > 0 and set(recording.step) == {4}
+    poses = decode_frames(client.recording_npz(session_id, 4, 4))
+    np.testing.assert_allclose(poses.voxel_position_m, recording.voxel_position_m, atol=1e-15)
 
 
 def test_pause_resume_and_stop(client: VoxploreClient):
@@ -133,8 +139,10 @@ def test_robots_upload_list_download(client: VoxploreClient, tmp_path: Path):
     assert robot.name in [entry.name for entry in client.robots().data]
     assert client.robot(robot.name).cell_count == 3
     assert client.download_robot(robot.name) == data
-    with pytest.raises(NotFound, match="built-in robots have no file"):
-        client.download_robot("inchworm")
+    assert robot.requested_name == "worm" and robot.warnings == []
+    assert client.download_robot("inchworm") == robot_file("inchworm").encode("iso-8859-1")
+    with pytest.raises(NotFound, match="unknown robot 'octopus'"):
+        client.download_robot("octopus")
 
 
 def test_the_async_client_runs_a_session_and_streams_it(service: LiveService):
