@@ -28,6 +28,8 @@ import numpy as np
 from pydantic import ValidationError
 
 from experiment.explore import ExploreSettings
+from experiment.kernels import announce_compilation, prepare_kernels
+from experiment.progress import progress_bar
 from experiment.replay import ReplaySettings
 from experiment.robot_files import SHA256_PARAM, SOURCE_PARAM, keep_robot_file, replay_robot
 from exploration.errors import ExplorationError
@@ -160,6 +162,12 @@ def _add_replay_options(parser: argparse.ArgumentParser) -> None:
         help=f"control interval of the replays (s, default {REPLAY_INTERVAL_S})",
     )
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bars and no compile note on stderr (bars are off anyway when stderr "
+        "is not a terminal)",
+    )
 
 
 def seed_list(text: str) -> list[int]:
@@ -276,7 +284,9 @@ def explore(args: argparse.Namespace) -> int:
     # A robot file is copied into the run directory first and the run reads the copy, so that
     # `analyse` replays on the very robot explored (checked by the recorded SHA-256).
     kept = keep_robot_file(settings, out)
-    record = run_exploration(kept, progress=ProgressBar())
+    prepare_kernels()
+    with announce_compilation():  # a kernel the warm-up did not cover
+        record = run_exploration(kept, progress=ProgressBar())
     if kept.robot != settings.robot:
         record = replace(record, params=record.params | {SOURCE_PARAM: settings.robot})
     write_run(out, record)
@@ -299,7 +309,9 @@ def analyse(args: argparse.Namespace) -> int:
     run_path = None if args.service is not None else Path(args.source)
     run = _with_loadable_robot(run, args.robot, run_path)
     settings = ExploreSettings.from_dict(run.params)
-    report = analyse_run(run, _replay_settings(args, settings), out, args.workers)
+    prepare_kernels(quiet=args.quiet)  # before the workers fork: they inherit the kernels
+    replay = _replay_settings(args, settings)
+    report = analyse_run(run, replay, out, args.workers, progress_bar(args.quiet))
     _print_summary(report, out)
     return 0
 
@@ -345,7 +357,9 @@ def reproduce_command(args: argparse.Namespace) -> int:
     settings = _explore_settings(args, seed=args.seeds[0])
     replay = _replay_settings(args, settings)
     out = args.out or Path(f"reproduce-{Path(settings.robot).stem}")
-    report = reproduce(settings, args.seeds, replay, out, args.workers, args.controls)
+    prepare_kernels(quiet=args.quiet)  # before the workers fork: they inherit the kernels
+    progress = progress_bar(args.quiet)
+    report = reproduce(settings, args.seeds, replay, out, args.workers, args.controls, progress)
     _print_summary(report, out)
     return 0
 

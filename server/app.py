@@ -6,7 +6,8 @@
 The lifespan opens the storage, creates the rig manager (it connects on `POST /rig/connect`),
 starts the session manager (marking sessions a previous server left live as `interrupted`) and
 the browser viewer (when `create_app` is given one: `voxplore serve` passes
-`web.wiring.start_viewer`; the service itself never imports `web`), and on shutdown stops the
+`web.wiring.start_viewer`; the service itself never imports `web`), then the kernel warm-up in
+the background (`server.kernels`, with `warm_up_kernels`), and on shutdown stops the
 workers after their step in flight, then vents and disconnects the rig whatever happened before.
 The domain errors of the service and of the layers below are answered in one handler.
 """
@@ -32,8 +33,10 @@ from server.catalog import RobotCatalog
 from server.errors import InvalidInput, ServiceError
 from server.frames import FrameBus
 from server.guard import RequestGuard
+from server.kernels import KernelWarmup
 from server.rig import RigManager
 from server.routers import (
+    api_docs,
     controller,
     landing,
     media,
@@ -74,9 +77,14 @@ ViewerStarter = Callable[[SessionManager, Settings], RunningViewer]
 """Starts a viewer on a started session manager (e.g. `web.wiring.start_viewer`)."""
 
 
-def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = None) -> FastAPI:
+def create_app(
+    settings: Settings | None = None,
+    viewer: ViewerStarter | None = None,
+    kernels: KernelWarmup | None = None,
+) -> FastAPI:
     """A new application with its own storage and session manager (nothing global); with
-    `viewer`, its lifespan also starts (and stops) the browser viewer."""
+    `viewer`, its lifespan also starts (and stops) the browser viewer; `kernels`, the kernel
+    warm-up its sessions wait for (a new `KernelWarmup` by default)."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -84,7 +92,7 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
         storage = Storage(settings.database_path)
         rig_manager = RigManager(settings)
         catalog = RobotCatalog(storage, settings.max_robot_voxels, settings.max_robot_cells)
-        manager = SessionManager(storage, FrameBus(), settings, rig_manager, catalog)
+        manager = SessionManager(storage, FrameBus(), settings, rig_manager, catalog, kernels)
         app.state.rig = rig_manager
         app.state.sweeps = SweepManager(settings)
         streams: StreamHub | None = None
@@ -95,6 +103,8 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
             app.state.streams = streams
             if viewer is not None and settings.viewer_enabled:
                 app.state.viewer = viewer(manager, settings)
+            if settings.warm_up_kernels:  # after the viewer: its start does not wait for it
+                manager.kernels.start()
             yield
         finally:
             if streams is not None:
@@ -113,6 +123,8 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
         version=VERSION,
         summary="Exploration sessions of soft voxel robots driven by TiPI.",
         lifespan=lifespan,
+        docs_url=None,  # ours, served offline: server.routers.api_docs
+        redoc_url=None,  # ReDoc's script ships in no installed package (docs/api.md)
     )
     app.state.settings = settings
     if settings.cors_origins:
@@ -139,6 +151,7 @@ def create_app(settings: Settings | None = None, viewer: ViewerStarter | None = 
     app.include_router(rig.router)
     app.include_router(sweeps.router)
     app.include_router(landing.router)
+    app.include_router(api_docs.router)
     app.get("/health", tags=["service"])(health)
     for error_type in DOMAIN_ERRORS:
         app.add_exception_handler(error_type, domain_error)
