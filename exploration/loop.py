@@ -109,6 +109,11 @@ def calibrate_scales(body: Body, seed: int | None, steps: int) -> np.ndarray:
     return np.maximum(np.sqrt(squares / steps), MIN_SENSOR_SCALE)
 
 
+def scaled_sensors(sensors: np.ndarray, rest: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """What a controller sees of a physical sensor vector: (sensors − reading at rest) / scale."""
+    return (sensors - rest) / scale
+
+
 @dataclass(frozen=True)
 class StepRecord:
     """What one control step did (physical units).
@@ -205,7 +210,7 @@ class Exploration:
 
     def scaled(self, sensors: np.ndarray) -> np.ndarray:
         """What the controller sees for a physical sensor vector."""
-        return (sensors - self.rest_sensors) / self.sensor_scale
+        return scaled_sensors(sensors, self.rest_sensors, self.sensor_scale)
 
     def replay_step(self, motors: np.ndarray) -> np.ndarray:
         """Move the body with a recorded motor vector, the controller left out.

@@ -18,7 +18,7 @@ cells and cell names included. A parameter out of its range raises `SimInputErro
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -79,7 +79,7 @@ def _number(name: str, value: object, allowed: tuple[float, float]) -> float:
     return number
 
 
-def _name(family: str, given: dict[str, object], defaults: dict[str, object]) -> str:
+def _name(family: str, given: Mapping[str, object], defaults: Mapping[str, object]) -> str:
     """The family's name, followed by each parameter that differs from its default."""
     changed = [f"{key}={value}" for key, value in given.items() if value != defaults[key]]
     return family if not changed else f"{family}-" + "-".join(changed)
@@ -222,7 +222,7 @@ def legged_body(
     cells = np.full(grid.shape, PASSIVE, dtype=np.int64)
     grid[0:body_length, 1 : width - 1, height - 1 : height + 1] = PASSIVE_ID
     grid[body_length, 1 : width - 1, height] = PASSIVE_ID
-    names = []
+    names: list[str] = []
     for pair in range(pairs):
         x0 = LEG_PAIR_SPACING_VOXELS * pair
         for side, y in (("right", 0), ("left", width - 1)):
