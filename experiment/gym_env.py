@@ -1,7 +1,7 @@
 """The simulated robots as Gymnasium environments, on the same body code as the service.
 
     import gymnasium
-    env = gymnasium.make("exploration.gym_env:voxplore/Inchworm-v0")   # imports this module
+    env = gymnasium.make("experiment.gym_env:voxplore/Inchworm-v0")   # imports this module
     obs, info = env.reset(seed=1)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
@@ -9,7 +9,7 @@ Ids: `voxplore/Inchworm-v0`, `voxplore/Legged-v0`, `voxplore/NonBioInspired-v0` 
 robots) and `voxplore/VoxelRobot-v0` (any VoxCAD file: `robot_file="my.vxa"`, or a morphology
 generator: `robot={"generator": "inchworm", "length_voxels": 16}`, see `sim.morphology`).
 Gymnasium 1.x has no plugin entry points (removed in 1.0), so an id is found once this module
-is imported: name it before the id as above, or `import exploration.gym_env` first.
+is imported: name it before the id as above, or `import experiment.gym_env` first.
 
 - Observation: the body's sensor vector (`sim.body.SimBody`'s channel table: accelerometer
   x, y, z in g within ±4 g, then one strain per cell within ±0.5), float64; a reading beyond
@@ -30,9 +30,11 @@ is imported: name it before the id as above, or `import exploration.gym_env` fir
   generator, so one seed fixes every episode after it.
 
 The body is `exploration.builder.sim_body`, the one the service's sessions and `voxplore
-explore` run: there is no second physics path. This module lives on the exploration floor
-because it needs only the body contract, the builder and the fall rule (analysis).
-No `render_mode` yet: the renderer this would use is not part of the product.
+explore` run: there is no second physics path. This module is on the experiment floor: it needs
+the body contract and the builder (exploration), the fall rule (analysis) and the morphology
+generators (sim), and an environment is a way to run experiments on a body, beside `explore`;
+the floor also lets it use the pipeline's headless renderer for a `render_mode`.
+No `render_mode` yet: that renderer is not part of the product at this commit.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """TiPI as a policy of a Gymnasium environment, seeing what it sees in an exploration.
 
-    env = gymnasium.make("exploration.gym_env:voxplore/Inchworm-v0")
+    env = gymnasium.make("experiment.gym_env:voxplore/Inchworm-v0")
     tipi = TipiPolicy(env, seed=1)          # builds TiPI, runs the sensor calibration phase
     obs, info = env.reset(seed=1)
     tipi.start(obs)                         # the rest reference of the scaled sensors
@@ -12,7 +12,7 @@ observations exactly as the exploration loop scales the body's sensors
 (`exploration.loop.scaled_sensors`): shifted by the reading at rest and divided by the
 calibrated scales (`calibrate_scales`, run through the environment with the same seeded random
 commands) or the fixed ones (`SensorScaling`). So a policy and an exploration of the same seed
-and parameters send the same motor commands, bit for bit (`tests/exploration/test_gym_env.py`).
+and parameters send the same motor commands, bit for bit (`tests/experiment/test_gym_env.py`).
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from experiment.gym_env import VoxelRobotEnv
 from exploration.body import Channel
 from exploration.builder import make_controller
-from exploration.gym_env import VoxelRobotEnv
 from exploration.loop import SensorScaling, calibrate_scales, scaled_sensors
 from exploration.parameters import ExplorationParameters
 

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import exploration.gym_env  # noqa: F401 (registers the ids)
+import experiment.gym_env  # noqa: F401 (registers the ids)
+from experiment.gym_env import VoxelRobotEnv
+from experiment.gym_policy import TipiPolicy
 from exploration.builder import simulated_exploration
 from exploration.errors import BadParameters, BadRobotFile, UnknownRobot
-from exploration.gym_env import VoxelRobotEnv
-from exploration.gym_policy import TipiPolicy
 from exploration.parameters import ExplorationParameters
 from sim.errors import SimInputError
 from sim.morphology import inchworm_body
@@ -44,7 +44,7 @@ def test_each_environment_passes_gymnasiums_checker(env_id: str) -> None:
 def test_an_id_resolves_in_a_fresh_process_by_its_module() -> None:
     code = (
         "import gymnasium\n"
-        "env = gymnasium.make('exploration.gym_env:voxplore/Legged-v0', control_interval_s=0.2)\n"
+        "env = gymnasium.make('experiment.gym_env:voxplore/Legged-v0', control_interval_s=0.2)\n"
         "obs, info = env.reset(seed=1)\n"
         "print(env.unwrapped.description.name, obs.shape, env.spec.max_episode_steps)\n"
     )
@@ -79,7 +79,7 @@ def test_the_same_seed_gives_a_bit_identical_episode_and_another_seed_another() 
 
 def test_a_vector_env_over_processes_steps_as_the_single_envs_do() -> None:
     def make() -> gymnasium.Env:
-        import exploration.gym_env as registers  # (in the worker process)
+        import experiment.gym_env as registers  # (in the worker process)
 
         del registers
         return gymnasium.make("voxplore/Inchworm-v0", max_episode_steps=2, **FAST)
