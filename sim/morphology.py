@@ -145,7 +145,8 @@ def inchworm_body(
     Counts: L·W·(p + a) voxels, n cells, cell c has W·a·(⌊(c+1)L/n⌋ − ⌊cL/n⌋) voxels.
     Symmetry: mirror-symmetric about the bar's y mid-plane; when n divides L, mirroring x maps
     cell c onto cell n − 1 − c.
-    Defaults: the packaged "inchworm" (12×3×2, cells "rear", "middle", "front").
+    Defaults: the packaged "inchworm" (12×3×2, cells "rear", "middle", "front"; with another
+    cell count the cells are named "cell 0" (rear) .. "cell n−1").
     Sensors: accelerometer x, y, z (g) at the centre voxel; strain of each cell.
     Motors: one per cell, rear to front.
     """
@@ -178,7 +179,7 @@ def inchworm_body(
 def _inchworm_cell_names(cell_count: int) -> tuple[str, ...]:
     if cell_count == 3:
         return ("rear", "middle", "front")
-    return tuple(f"cell {cell} from rear" for cell in range(cell_count))
+    return tuple(f"cell {cell}" for cell in range(cell_count))  # numbered from the rear
 
 
 def legged_body(

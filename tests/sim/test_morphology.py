@@ -13,6 +13,7 @@ from sim.errors import SimInputError
 from sim.morphology import GENERATORS, generate, inchworm_body, legged_body
 from sim.robots import load_robot, robot_file
 from sim.state import kinetic_energy
+from sim.voxcad import load_robot_file, save_robot_file
 
 
 @pytest.mark.parametrize("name", ["inchworm", "legged"])
@@ -142,6 +143,22 @@ def test_the_voxcad_generator_reads_any_robot_file(tmp_path) -> None:
     packaged = load_robot("non-bio-inspired")
     np.testing.assert_array_equal(robot.material_grid, packaged.material_grid)
     np.testing.assert_array_equal(robot.cells, packaged.cells)
+
+
+@pytest.mark.parametrize(
+    "robot",
+    [inchworm_body(**INCHWORMS[2], stiffness_ratio=4.0), legged_body(**LEGGED[1])],
+    ids=lambda robot: robot.name,
+)
+def test_a_generated_robot_survives_its_voxcad_file_exactly(robot, tmp_path) -> None:
+    """A sweep hands generated robots to its workers as VoxCAD files."""
+    path = tmp_path / "robot.vxa"
+    save_robot_file(robot, path)
+    loaded = load_robot_file(path)
+    np.testing.assert_array_equal(loaded.material_grid, robot.material_grid)
+    np.testing.assert_array_equal(loaded.cells, robot.cells)
+    assert loaded.materials == robot.materials
+    assert loaded.cell_names == robot.cell_names
 
 
 STANDING = [
