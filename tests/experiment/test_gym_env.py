@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import gymnasium
 import numpy as np
@@ -33,7 +34,9 @@ FAST = {"control_interval_s": 0.2}
 )
 def test_each_environment_passes_gymnasiums_checker(env_id: str) -> None:
     env = gymnasium.make(env_id, **FAST)
-    check_env(env.unwrapped, skip_render_check=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the checker's warnings too
+        check_env(env.unwrapped)
     body = env.unwrapped.body  # type: ignore[attr-defined]
     assert env.observation_space.shape == (3 + body.n_motors,)
     assert env.action_space.shape == (body.n_motors,)
