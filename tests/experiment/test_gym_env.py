@@ -20,13 +20,33 @@ from experiment.gym_policy import TipiPolicy
 from exploration.builder import simulated_exploration
 from exploration.errors import BadParameters, BadRobotFile, UnknownRobot
 from exploration.parameters import ExplorationParameters
+from sim.description import PASSIVE, RobotDescription
 from sim.errors import SimInputError
 from sim.morphology import inchworm_body
 from sim.robots import load_robot, robot_file
-from tests.server.test_fall import toppling_robot
+from sim.robots.designs import ACTIVE_ID, MATERIALS, PASSIVE_ID, VOXEL_SIZE_M
 
 FAST = {"control_interval_s": 0.2}
 """A short control interval: the tests need steps, not long ones."""
+
+
+def toppling_robot() -> RobotDescription:
+    """A 7-voxel post carrying a 2×2 active block on its top, beside it along +x: the centre of
+    mass is 6/11 voxel along +x from the post's axis, beyond its base's half width (1/2 voxel),
+    so it topples as soon as gravity acts (in the reset's settling) and lies with its up axis
+    about 74° from vertical (the post at atan(2/7) ≈ 16° from the floor) from step 1 on."""
+    grid = np.zeros((3, 1, 7), dtype=np.int64)
+    grid[0, 0, :] = PASSIVE_ID
+    grid[1:3, 0, 5:7] = ACTIVE_ID
+    cells = np.where(grid == ACTIVE_ID, 0, PASSIVE)
+    return RobotDescription(
+        name="topple",
+        voxel_size_m=VOXEL_SIZE_M,
+        materials=MATERIALS,
+        material_grid=grid,
+        cell_grid=cells,
+        cell_names=("block",),
+    )
 
 
 @pytest.mark.parametrize(
