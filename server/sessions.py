@@ -25,9 +25,11 @@ from pydantic import ValidationError
 
 from exploration.builder import check_parameters, rig_channel_tables
 from exploration.parameters import ExplorationParameters
-from server import session_analysis, states
+from exploration.recording import PoseFrames
+from server import recording, session_analysis, states
 from server.admission import check_session_work, check_steps, known_robot
 from server.catalog import RobotCatalog
+from server.controller_matrices import ControllerMatrices
 from server.errors import InvalidInput, NotFound, WrongState
 from server.frames import FrameBus
 from server.records import SessionRecord, StoredStep
@@ -186,6 +188,53 @@ class SessionManager:
         """The last `count` recorded steps of a session, in order."""
         total = self.storage.step_count(session_id)
         return self.storage.steps(session_id, offset=max(0, total - count))
+
+    def recording(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> PoseFrames | None:
+        """The recorded voxel poses of steps `from_step`..`to_step` of a simulated session
+        (`server.recording`; None while none are recorded in the range); `NotFound` for an
+        unknown or a rig session, `InvalidInput` for a bad range."""
+        record = self.get(session_id)
+        return recording.session_pose_frames(self.storage, record, from_step, to_step)
+
+    def recording_blob(
+        self, session_id: str, from_step: int = 0, to_step: int | None = None
+    ) -> bytes | None:
+        """`recording` as the stored `exploration.recording` blob (an npz)."""
+        record = self.get(session_id)
+        return recording.session_pose_blob(self.storage, record, from_step, to_step)
+
+    def steps(self, session_id: str, offset: int, limit: int) -> list[StoredStep]:
+        """Recorded steps of a session in order, `limit` of them from the `offset`-th."""
+        return self.storage.steps(session_id, offset, limit)
+
+    def controller_step_range(self, session_id: str) -> tuple[int, int] | None:
+        """The first and last step with TiPI's matrices stored, or None if there are none."""
+        return self.storage.controller_step_range(session_id)
+
+    def controller_steps(
+        self, session_id: str, first: int | None = None, last: int | None = None
+    ) -> list[tuple[int, ControllerMatrices]]:
+        """TiPI's matrices after the steps `first` to `last` (inclusive; both None: the last
+        recorded step), or `NotFound` for a session without them or a range outside them."""
+        record = self.get(session_id)
+        stored = self.controller_step_range(session_id)
+        if stored is None:
+            raise NotFound(
+                f"session {session_id} has no controller matrices: only TiPI sessions store C "
+                f"and A per step (this one runs {record.controller!r}, or has no step yet)"
+            )
+        low, high = stored
+        first = high if first is None and last is None else (low if first is None else first)
+        last = high if last is None else last
+        found = self.storage.controller_steps(session_id, first, last)
+        if not found:
+            raise NotFound(
+                f"no controller matrices for steps {first}–{last} of session {session_id}; "
+                f"it has them for steps {low}–{high}"
+            )
+        return found
 
     def delete(self, session_id: str) -> None:
         """Remove a session that has no live worker, with its steps."""

@@ -35,6 +35,7 @@ from exploration.builder import build_exploration, rig_body, simulated_explorati
 from exploration.loop import Exploration, StepRecord
 from exploration.parameters import BODY_FIELDS, ExplorationParameters
 from hardware.errors import RigError
+from server.controller_matrices import matrices_of
 from server.frames import Frame, FrameBus
 from server.records import SessionRecord, StoredStep
 from server.rig import RigLease
@@ -234,6 +235,8 @@ class SessionWorker(threading.Thread):
         if session.start_com_m is None:
             com = exploration.start_info.get("com_position_m", np.full(3, np.nan))
             self._storage.update_session(session.id, start_com_m=np.asarray(com).tolist())
+        if exploration.rest_poses is not None:
+            self._storage.put_pose_frames(session.id, 0, exploration.rest_poses)
         if session.sensor_scale is None:
             scale = exploration.sensor_scale.tolist()
             self._storage.update_session(session.id, sensor_scale=scale)
@@ -277,7 +280,8 @@ class SessionWorker(threading.Thread):
             body_params={name: getattr(exploration.parameters, name) for name in BODY_FIELDS},
         )
         state = plain(exploration.controller.state_dict())
-        self._storage.append_step(self.session.id, stored, state)
+        matrices = matrices_of(exploration.controller)
+        self._storage.append_step(self.session.id, stored, state, record.poses, matrices=matrices)
         fell_before = self._fall.fell_over_step
         fell_over_step = self._watch_fall(record.step, record.sensors)
         if fell_over_step != fell_before:

@@ -65,11 +65,13 @@ WEB_MAY_USE = {
     "server.frames",  # the live frame stream
     "server.schemas",  # the shapes the manager hands out
     "server.records",
+    "server.controller_matrices",  # TiPI's stored matrices, as the manager hands them out
     "server.states",
     "server.errors",
     "server.settings",
     "server.origins",  # the one origin rule of both ports
     "exploration.errors",  # to word a refused slider value as the API does
+    "exploration.recording",  # the pose frames `SessionManager.recording` hands the time slider
 }
 
 

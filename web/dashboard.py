@@ -28,9 +28,11 @@ from server.schemas import PatternPublic, SessionCreate
 from server.sessions import SessionManager
 from server.states import ALLOWED_FROM, TERMINAL, Action, SessionState
 from web.access import ViewerAccess
+from web.controller_view import ControllerPanel
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
+from web.timeline import Timeline
 
 logger = logging.getLogger(__name__)
 
@@ -82,26 +84,6 @@ ADVANCED_SLIDERS: tuple[SliderSpec, ...] = (
 )
 
 
-def start_text(record: SessionRecord) -> str:
-    """Which start a TiPI session uses, in words ("" for the other controllers): the initial C,
-    the sensor scaling, and whether learning is off."""
-    if record.controller != "tipi":
-        return ""
-    parameters = record.parameters
-    if parameters.get("start") == "seeded_wave":
-        start = "start: seeded wave (control)"
-    else:
-        start = "start: neutral (C₀ = I)"
-    if parameters.get("sensor_scaling") == "fixed":
-        scaling = "fixed sensor scales"
-    else:
-        scaling = "sensors calibrated"
-    text = f"{start}, {scaling}"
-    if parameters.get("eps_c") == 0 and parameters.get("eps_a") == 0:
-        text += ", learning off (control)"
-    return text
-
-
 def session_label(record: SessionRecord) -> str:
     """How a session is named in the picker (stable while its state changes)."""
     return f"{record.robot} · {record.controller} · {record.id}"
@@ -145,6 +127,8 @@ class Dashboard:
         self._plots_tab = tabs.add_tab("Plots")
         with self._plots_tab:
             self._plots_note = gui.add_markdown("Plots appear once a session is on view.")
+        with tabs.add_tab("Controller"):
+            self.controller_panel = ControllerPanel(server, manager)
         with tabs.add_tab("Patterns"):
             self._patterns_text = gui.add_markdown("No patterns yet.")
             find = gui.add_button("find patterns", hint="analyse the recorded motors now")
@@ -174,6 +158,8 @@ class Dashboard:
         with gui.add_folder("view"):
             self.playback = gui.add_dropdown("playback", PLAYBACK_MODES, initial_value="live")
             self.follow = gui.add_checkbox("follow robot", True)
+        with gui.add_folder("timeline"):
+            self.timeline = Timeline(gui, self._manager)
         with gui.add_folder("new session", expand_by_default=False):
             robots = tuple(self._manager.catalog.names())
             self.robot = gui.add_dropdown("robot", robots, initial_value=robots[0])
@@ -347,6 +333,7 @@ class Dashboard:
         """Put a session on view: controls, sliders and plots follow it from now on."""
         self._session_id = record.id if record else None
         self._patterns_wanted = True
+        self.controller_panel.show_session(record)
         if self._plots is not None:
             self._plots.remove()
             self._plots = None
@@ -361,6 +348,7 @@ class Dashboard:
 
     def add_frame(self, frame: Frame) -> None:
         """A new frame of the session on view: extend the plots."""
+        self.controller_panel.add_frame(frame)
         if self._plots is not None and frame.session_id == self._session_id:
             self._plots.add(frame.step, frame.stats, frame.sensors, frame.motors)
             self._plots.draw()
@@ -381,6 +369,7 @@ class Dashboard:
             self.estop_button.visible = rig_in_use
         self._show_state(current)
         self._sync_sliders(current)
+        self.controller_panel.tick()
         robots = tuple(self._manager.catalog.names())
         if tuple(self.robot.options) != robots:
             self.robot.options = robots
@@ -394,7 +383,7 @@ class Dashboard:
             steps = record.parameters.get("steps", "?")
             lines = [
                 f"**{record.state}** · step {record.steps_done} of {steps} · `{record.id}`",
-                start_text(record),
+                record.start_text,
                 record.status_message,
             ]
             text = "  \n".join(line for line in lines if line)
