@@ -8,7 +8,7 @@ An env step is one 2 s control interval (the registered default) of the body beh
 the observation. `check_env` (Gymnasium's checker, on the unwrapped env) resets the robot
 several times (each reset settles it 1 s under gravity) and steps it a few times. Compilation is
 excluded (one reset and step first). The last column is a bare `SimBody` of the same robot
-stepped in the same run, the baseline of what the env layer adds.
+stepped in the same run (alternating with the env's steps), the baseline of what the env adds.
 """
 
 from __future__ import annotations
@@ -26,37 +26,33 @@ from sim.body import SimBody
 ROBOT_IDS = [env_id for env_id, kwargs in ENV_IDS.items() if "robot" in kwargs]
 
 
-def bare_body_rate(env: gymnasium.Env, steps: int) -> float:
-    """Steps per wall s of a bare `SimBody` of the env's robot and settings (the baseline)."""
-    robot = env.unwrapped
-    body = SimBody(robot.description, robot.body.params)  # type: ignore[attr-defined]
-    body.reset(seed=0)
-    rng = np.random.default_rng(0)
-    started = time.perf_counter()
-    for _ in range(steps):
-        body.step(rng.uniform(-1, 1, body.n_motors))
-    return steps / (time.perf_counter() - started)
-
-
 def measure(env_id: str, steps: int) -> tuple[float, float, float, float]:
     """(check_env s, env steps per wall s, simulated s per wall s, bare body steps per wall s)
-    of one environment."""
+    of one environment. Env steps and bare-body steps alternate, so a change of the machine's
+    load during the run hits both alike."""
     env = gymnasium.make(env_id)
     env.reset(seed=0)
     env.step(env.action_space.sample())  # warm-up (compiles on a cold cache)
     started = time.perf_counter()
     check_env(env.unwrapped, skip_render_check=True)
     checked = time.perf_counter() - started
+    robot = env.unwrapped
+    body = SimBody(robot.description, robot.body.params)  # type: ignore[attr-defined]
+    body.reset(seed=0)
     env.reset(seed=0)
     env.action_space.seed(0)
-    started = time.perf_counter()
+    rng = np.random.default_rng(0)
+    env_s = bare_s = 0.0
     for _ in range(steps):
+        started = time.perf_counter()
         env.step(env.action_space.sample())
-    wall = time.perf_counter() - started
-    interval_s = env.unwrapped.parameters.control_interval_s  # type: ignore[attr-defined]
-    bare = bare_body_rate(env, steps)
+        env_s += time.perf_counter() - started
+        started = time.perf_counter()
+        body.step(rng.uniform(-1, 1, body.n_motors))
+        bare_s += time.perf_counter() - started
+    interval_s = robot.parameters.control_interval_s  # type: ignore[attr-defined]
     env.close()
-    return checked, steps / wall, steps * interval_s / wall, bare
+    return checked, steps / env_s, steps * interval_s / env_s, steps / bare_s
 
 
 def main() -> None:
