@@ -3,6 +3,7 @@
     voxplore explore --robot inchworm --steps 200 --seed 1 [--eps-c 5 --noise 0.05 ...]
     voxplore analyse SOURCE [--service URL --robot PATH --out DIR --replays 3 --workers 2]
     voxplore reproduce [--robot inchworm --seeds 5 --steps 200 --out DIR --workers 2]
+    voxplore sweep SPEC.toml [--out DIR --backend ray|pool --cpus N --address HEAD:6379]
 
 `analyse` reads a recorded run (`exploration.records`): SOURCE is a run directory written by
 `explore`, a `steps.parquet` exported by the service, or, with `--service URL`, the id of a
@@ -28,6 +29,7 @@ from pydantic import ValidationError
 
 from experiment.explore import ExploreSettings
 from experiment.replay import ReplaySettings
+from experiment.robot_files import SHA256_PARAM, SOURCE_PARAM, keep_robot_file, replay_robot
 from exploration.errors import ExplorationError
 from exploration.loop import StepRecord
 from exploration.records import RunRecord
@@ -68,7 +70,7 @@ ROBOT_HELP = "a built-in robot (inchworm, legged, non-bio-inspired) or a VoxCAD 
 
 
 def add_commands(commands: Any) -> None:
-    """Register `explore`, `analyse` and `reproduce` on an argparse sub-parsers object."""
+    """Register `explore`, `analyse`, `reproduce` and `sweep` on an argparse sub-parsers object."""
     explore_cmd = commands.add_parser(
         "explore", help="run one TiPI exploration on the simulator into a run directory"
     )
@@ -127,6 +129,9 @@ def add_commands(commands: Any) -> None:
     _add_explore_options(reproduce_cmd)
     _add_replay_options(reproduce_cmd)
     reproduce_cmd.set_defaults(run=reproduce_command)
+    from experiment.sweep_cli import add_command as add_sweep_command
+
+    add_sweep_command(commands)
 
 
 def _add_explore_options(parser: argparse.ArgumentParser) -> None:
@@ -267,8 +272,13 @@ def explore(args: argparse.Namespace) -> int:
     from experiment.runs import write_run
 
     settings = _explore_settings(args, args.seed)
-    out = args.out or Path("runs") / f"{settings.robot}-seed{settings.seed}"
-    record = run_exploration(settings, progress=ProgressBar())
+    out = args.out or Path("runs") / f"{Path(settings.robot).stem}-seed{settings.seed}"
+    # A robot file is copied into the run directory first and the run reads the copy, so that
+    # `analyse` replays on the very robot explored (checked by the recorded SHA-256).
+    kept = keep_robot_file(settings, out)
+    record = run_exploration(kept, progress=ProgressBar())
+    if kept.robot != settings.robot:
+        record = replace(record, params=record.params | {SOURCE_PARAM: settings.robot})
     write_run(out, record)
     moved = 1e3 * record.displacement_m()[-1]
     print(f"wrote {out} ({record.n_steps} steps, moved x {moved[0]:+.2f} mm, y {moved[1]:+.2f} mm)")
@@ -281,9 +291,14 @@ def analyse(args: argparse.Namespace) -> int:
     from experiment.reproduce import analyse_run
 
     run, default_out = _recorded_run(args.source, args.service)
-    run = _with_loadable_robot(run, args.robot)
-    settings = ExploreSettings.from_dict(run.params)
     out = args.out or default_out
+    if args.service is not None and args.robot is None:
+        from experiment.remote import fetch_session_robot
+
+        run = fetch_session_robot(run, args.service, out)  # an uploaded robot's file
+    run_path = None if args.service is not None else Path(args.source)
+    run = _with_loadable_robot(run, args.robot, run_path)
+    settings = ExploreSettings.from_dict(run.params)
     report = analyse_run(run, _replay_settings(args, settings), out, args.workers)
     _print_summary(report, out)
     return 0
@@ -303,23 +318,23 @@ def _recorded_run(source: str, service_url: str | None) -> tuple[RunRecord, Path
     return run, path / "analysis" if path.is_dir() else path.with_name(f"{path.stem}-analysis")
 
 
-def _with_loadable_robot(run: RunRecord, robot_file: Path | None) -> RunRecord:
-    """The run with a robot the replays can load: `--robot PATH` when given, else its own."""
-    if robot_file is not None:
-        load_robot(str(robot_file))  # refused here, with its reason, rather than in a replay
-        return replace(run, params=run.params | {"robot": str(robot_file)})
-    robot = str(run.params.get("robot", _default("robot")))
-    if robot in ROBOT_NAMES:
-        return run
-    try:
-        load_robot(robot)
-    except ExplorationError as error:
-        raise ValueError(
-            f"the run's robot {robot!r} is not a built-in robot ({', '.join(ROBOT_NAMES)}) and "
-            f"cannot be loaded ({error}); give its VoxCAD file with --robot PATH (for a robot "
-            "uploaded to the service, the file that was uploaded)"
-        ) from None
-    return run
+def _with_loadable_robot(
+    run: RunRecord, robot_file: Path | None, run_path: Path | None
+) -> RunRecord:
+    """The run with a robot the replays can load, the same the run explored (`replay_robot`):
+    `--robot PATH` when given, else the run directory's copy or the path it recorded."""
+    recorded = str(run.params.get("robot", _default("robot")))
+    if robot_file is None and recorded not in ROBOT_NAMES and SHA256_PARAM not in run.params:
+        try:
+            load_robot(recorded)
+        except ExplorationError as error:
+            raise ValueError(
+                f"the run's robot {recorded!r} is not a built-in robot ({', '.join(ROBOT_NAMES)}) "
+                f"and cannot be loaded ({error}); give its VoxCAD file with --robot PATH (for a "
+                "robot uploaded to the service, GET /robots/{name}.vxa downloads it)"
+            ) from None
+    robot = replay_robot(run, run_path, robot_file)
+    return run if robot == recorded else replace(run, params=run.params | {"robot": robot})
 
 
 @_guarded

@@ -70,7 +70,10 @@ WEB_MAY_USE = {
     "server.errors",
     "server.settings",
     "server.origins",  # the one origin rule of both ports
+    "server.sweeps",  # the sweep table reads the sweeps' folders as GET /sweeps/{id} does
     "exploration.errors",  # to word a refused slider value as the API does
+    "exploration.look",  # the one robot palette, shared with the headless video renderer
+    "server.media",  # the export buttons render as GET /sessions/{id}/video does, same limits
     "exploration.recording",  # the pose frames `SessionManager.recording` hands the time slider
 }
 

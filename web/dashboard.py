@@ -21,17 +21,22 @@ import viser
 from pydantic import ValidationError
 
 from exploration.errors import validation_message
+from server.catalog import StoredUpload
 from server.errors import ServiceError
 from server.frames import Frame
 from server.records import SessionRecord, StoredStep
 from server.schemas import PatternPublic, SessionCreate
 from server.sessions import SessionManager
 from server.states import ALLOWED_FROM, TERMINAL, Action, SessionState
+from server.sweeps import SweepManager
 from web.access import ViewerAccess
 from web.controller_view import ControllerPanel
+from web.export import ExportPanel
 from web.patterns import MAX_PATTERN_ROWS, patterns_markdown
 from web.playback import PLAYBACK_MODES, PlaybackMode
 from web.plots import PlotSet
+from web.robot_upload import RobotUploadPanel
+from web.sweeps import SweepPanel
 from web.timeline import Timeline
 
 logger = logging.getLogger(__name__)
@@ -134,6 +139,9 @@ class Dashboard:
             find = gui.add_button("find patterns", hint="analyse the recorded motors now")
             find.on_click(lambda _: self._want_patterns())
             self._patterns_folder = gui.add_folder("replay")
+        with tabs.add_tab("Sweeps"):
+            sweeps = SweepManager(manager.settings)  # reads the sweeps' folders, starts none
+            self.sweeps = SweepPanel(gui, sweeps, self._open_cell, self._allowed)
 
     # --- building ---------------------------------------------------------------------------
 
@@ -160,6 +168,10 @@ class Dashboard:
             self.follow = gui.add_checkbox("follow robot", True)
         with gui.add_folder("timeline"):
             self.timeline = Timeline(gui, self._manager)
+        with gui.add_folder("export", expand_by_default=False):
+            self.export = ExportPanel(
+                gui, self._manager, lambda: self._session_id, self._time_on_view_s
+            )
         with gui.add_folder("new session", expand_by_default=False):
             robots = tuple(self._manager.catalog.names())
             self.robot = gui.add_dropdown("robot", robots, initial_value=robots[0])
@@ -173,6 +185,13 @@ class Dashboard:
             )
             create = gui.add_button("create session", icon=viser.Icon.PLUS)
             create.on_click(self._control(self._create))
+            self.upload = RobotUploadPanel(
+                self._server,
+                self._manager.catalog,
+                self._access,
+                self._manager.settings.max_upload_bytes,
+                self._uploaded,
+            )
 
     def _add_slider(self, gui: viser.GuiApi, spec: SliderSpec) -> None:
         slider = gui.add_slider(
@@ -275,17 +294,27 @@ class Dashboard:
         value = self.run.value
         return value if value in RUNS else RUN_CHOICES[0]
 
-    def _create(self) -> None:
+    def _uploaded(self, stored: StoredUpload) -> None:
+        """A robot uploaded in the panel: pick it, and create a session on it."""
+        name = stored.robot.name
+        self.robot.options = tuple(self._manager.catalog.names())
+        self.robot.value = name  # type: ignore[misc]  # viser types it read-only; its setter syncs
+        self._run(lambda: self._create(name))
+
+    def _create(self, robot: str | None = None) -> None:
         # The body a POST /sessions would send: the chosen run's parameters over the defaults.
         request = SessionCreate.model_validate(
             {
-                "robot": self.robot.value,
+                "robot": robot or self.robot.value,
                 "controller": self.controller.value,
                 "parameters": RUNS[self.run_choice],
             }
         )
         record = self._manager.create(request)
         self._select(record.id)
+
+    def _open_cell(self, request: SessionCreate) -> None:
+        self._run(lambda: self._select(self._manager.create(request).id))
 
     def _replay(self, key: str, prototype: list[list[float]]) -> None:
         session_id = self._session_id
@@ -306,6 +335,10 @@ class Dashboard:
             "🛑 Rig e-stopped: vented and latched; clear it with POST /rig/estop/clear once "
             "the rig is checked."
         )
+
+    def _time_on_view_s(self) -> float | None:
+        """The recorded time the time slider shows, None while it follows the live step."""
+        return None if self.timeline.live else self.timeline.time_s
 
     def _rig_in_use(self) -> bool:
         snapshot = self._manager.rig.snapshot()
