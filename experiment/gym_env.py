@@ -33,8 +33,12 @@ The body is `exploration.builder.sim_body`, the one the service's sessions and `
 explore` run: there is no second physics path. This module is on the experiment floor: it needs
 the body contract and the builder (exploration), the fall rule (analysis) and the morphology
 generators (sim), and an environment is a way to run experiments on a body, beside `explore`;
-the floor also lets it use the pipeline's headless renderer for a `render_mode`.
-No `render_mode` yet: that renderer is not part of the product at this commit.
+the floor also lets it use the pipeline's headless renderer.
+- Rendering: `render_mode="rgb_array"` makes `render()` return the pose at the end of the last
+  step (or reset) as an (H, W, 3) uint8 image (`render_size_px`, default 640×480), drawn by
+  `experiment.render.PoseRenderer` as `voxplore render` draws a run: the viewer's colours, cells
+  tinted by their command, the camera looking at the voxels' centre, a caption with the time
+  and step. No display or GPU is needed.
 """
 
 from __future__ import annotations
@@ -49,8 +53,10 @@ from gymnasium import spaces
 from pydantic import ValidationError
 
 from analysis.posture import FallWatch, tilt_deg
+from experiment.render import PoseRenderer, RenderSettings
 from exploration.builder import sim_body
 from exploration.errors import BadParameters, UnknownRobot, validation_message
+from exploration.look import robot_look_of, voxel_colours
 from exploration.parameters import ExplorationParameters
 from exploration.robots import load_robot
 from sim.description import RobotDescription
@@ -115,10 +121,13 @@ class VoxelRobotEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         sensor_reduction: a step's sensor vector: the "mean" or the "last" of its samples.
         initial_jitter_m: s.d. of the seeded voxel displacement at reset (m), 0–0.01.
         direction: the horizontal direction the reward measures travel along.
-        render_mode: must be None (no renderer yet).
+        render_mode: None, or "rgb_array" for `render()` images.
+        render_size_px: (width, height) of a rendered image, even numbers, 16–3840 px.
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (Gymnasium's own attribute)
+    # Gymnasium's own class attribute; render_fps: one image per 2 s control step, shown at
+    # 4× robot time (as `voxplore render` plays a run).
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
 
     def __init__(
         self,
@@ -131,11 +140,11 @@ class VoxelRobotEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         initial_jitter_m: float = 0.0,
         direction: tuple[float, float] = (1.0, 0.0),
         render_mode: str | None = None,
+        render_size_px: tuple[int, int] = (640, 480),
     ) -> None:
-        if render_mode is not None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
             raise BadParameters(
-                f"render_mode {render_mode!r} is not available: these environments do not "
-                "render yet (use render_mode=None)",
+                f"render_mode {render_mode!r} is not available: use None or 'rgb_array'",
                 "render_mode",
             )
         try:
@@ -154,7 +163,10 @@ class VoxelRobotEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._low, self._high = (np.array(bounds) for bounds in zip(*self._ranges(), strict=True))
         self.observation_space = spaces.Box(self._low, self._high, dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (self.body.n_motors,), dtype=np.float64)
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._render_settings = render_settings(render_size_px)
+        self._renderer: PoseRenderer | None = None
+        self._body_info: dict[str, Any] = {}
         self._fall_watch = FallWatch()
         self._steps = 0
         self._start_com_m = np.zeros(3)
@@ -173,6 +185,7 @@ class VoxelRobotEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._fall_watch = FallWatch()
         self._steps = 0
         self._start_com_m = self._com_m = np.array(info["com_position_m"], dtype=np.float64)
+        self._body_info = info
         return self._observation(sensors), self._info(sensors, info)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -183,8 +196,33 @@ class VoxelRobotEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         com_m = np.array(info["com_position_m"], dtype=np.float64)
         reward = float(np.dot(com_m[:2] - self._com_m[:2], self.direction))
         self._com_m = com_m
+        self._body_info = info
         fallen = self._fall_watch.add(self._steps, sensors[:3]) is not None
         return self._observation(sensors), reward, fallen, False, self._info(sensors, info)
+
+    def render(self) -> np.ndarray | None:
+        """The pose at the end of the last step or reset, as an (H, W, 3) uint8 image, with
+        `render_mode="rgb_array"`; None otherwise."""
+        if self.render_mode != "rgb_array":
+            return None
+        if not self._body_info:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            look = robot_look_of(self.description, self.body.model)
+            self._renderer = PoseRenderer(look, self._render_settings)
+        look = self._renderer.look
+        position_m = self._body_info["voxel_position_m"]
+        colours = voxel_colours(look, self._body_info["motors"])
+        caption = (
+            f"{self.description.name}  t = {self._body_info['time_s']:.2f} s  step {self._steps}"
+        )
+        return self._renderer.draw(
+            position_m,
+            self._body_info["voxel_orientation"],
+            colours,
+            position_m.mean(axis=0),
+            caption,
+        )
 
     def close(self) -> None:
         """Release the body."""
@@ -204,6 +242,15 @@ class VoxelRobotEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if self._fall_watch.fell_over_step is not None:
             info["fell_over_step"] = self._fall_watch.fell_over_step
         return info
+
+
+def render_settings(size_px: tuple[int, int]) -> RenderSettings:
+    """The renderer's settings for an image of `size_px` (width, height), or `BadParameters`."""
+    try:
+        width, height = (int(side) for side in size_px)
+        return RenderSettings(width_px=width, height_px=height)
+    except (TypeError, ValueError) as error:
+        raise BadParameters(f"render_size_px: {error}", "render_size_px") from None
 
 
 def register_envs() -> None:

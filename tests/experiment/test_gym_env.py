@@ -190,7 +190,8 @@ def test_a_voxcad_file_or_a_generator_gives_the_robot(tmp_path) -> None:
         ({"robot": "inchworm", "control_interval_s": 0.0}, BadParameters, "control_interval_s"),
         ({"robot": "inchworm", "actuation_amplitude": 1.5}, BadParameters, "actuation_amp"),
         ({"robot": "inchworm", "direction": (0.0, 0.0)}, BadParameters, "direction"),
-        ({"robot": "inchworm", "render_mode": "rgb_array"}, BadParameters, "render_mode"),
+        ({"robot": "inchworm", "render_mode": "human"}, BadParameters, "render_mode"),
+        ({"robot": "inchworm", "render_size_px": (63, 48)}, BadParameters, "even number"),
     ],
 )
 def test_bad_settings_are_refused_with_a_message(kwargs: dict, error: type, message: str) -> None:
@@ -232,3 +233,27 @@ def test_tipi_through_the_env_sends_the_explorations_commands_bit_for_bit() -> N
         observation, *_ = env.step(sent[-1])
     np.testing.assert_array_equal(np.array(sent), np.array(expected))
     assert np.ptp(np.array(sent), axis=0).min() > 0  # the commands changed from step to step
+
+
+def test_rgb_array_renders_the_pose_without_touching_the_physics() -> None:
+    drawn = gymnasium.make(
+        "voxplore/Inchworm-v0", render_mode="rgb_array", render_size_px=(96, 64), **FAST
+    )
+    plain = gymnasium.make("voxplore/Inchworm-v0", **FAST)
+    drawn_observation, _ = drawn.reset(seed=2)
+    plain_observation, _ = plain.reset(seed=2)
+    assert plain.render() is None
+    images = [drawn.render()]
+    for motors in ([1.0, -1.0, 0.0], [-1.0, 1.0, 1.0]):
+        drawn_observation, *_ = drawn.step(np.array(motors))
+        plain_observation, *_ = plain.step(np.array(motors))
+        images.append(drawn.render())
+    np.testing.assert_array_equal(drawn_observation, plain_observation)
+    for image in images:
+        assert image.shape == (64, 96, 3) and image.dtype == np.uint8
+    # The robot is drawn: pixels of its materials' blue (passive) appear in every image.
+    passive_rgb = np.array(load_robot("inchworm").materials[0].colour_rgba[:3]) * 255
+    for image in images:
+        blueish = (image[..., 2] > image[..., 0] + 40) & (image[..., 2] > 0.5 * passive_rgb[2])
+        assert blueish.sum() > 20
+    assert not np.array_equal(images[1], images[2])  # the cells' tints follow the commands
