@@ -25,8 +25,9 @@ The file::
 
 An axis is `robot`, `seed`, `steps` or any `ExplorationParameters` field. A robot is a built-in
 name, the path of a VoxCAD .vxa/.vxc file (relative to the spec file), or a table naming a
-morphology generator and its parameters, e.g. ``robot = {generator = "inchworm", length = 8}``:
-generators are looked up in `ROBOT_GENERATORS` (`register_generator` adds one) and their robot
+morphology generator and its parameters, e.g.
+``robot = {generator = "inchworm", length_voxels = 8}``: generators are looked up in
+`ROBOT_GENERATORS` (`sim.morphology`'s, and any `register_generator` adds) and their robot
 is written as a .vxa file into the sweep's `robots/` folder, named by its hash.
 
 Each cell has a key: a hash of everything that decides its results (its settings, its robot's
@@ -54,6 +55,7 @@ from experiment.explore import ExploreSettings
 from experiment.replay import ReplaySettings
 from exploration.robots import VOXCAD_SUFFIXES, load_robot
 from sim.description import RobotDescription
+from sim.morphology import GENERATORS
 from sim.robots import ROBOT_NAMES
 from sim.voxcad import save_robot_file
 
@@ -72,8 +74,9 @@ AXES: tuple[str, ...] = tuple(ExploreSettings.model_fields)
 RobotGenerator = Callable[..., RobotDescription]
 """A morphology generator: its parameters (keywords) in, a robot description out."""
 
-ROBOT_GENERATORS: dict[str, RobotGenerator] = {}
-"""Morphology generators by name, for ``robot = {generator = NAME, ...}`` in a sweep."""
+ROBOT_GENERATORS: dict[str, RobotGenerator] = dict(GENERATORS)
+"""Morphology generators by name, for ``robot = {generator = NAME, ...}`` in a sweep: the
+product's (`sim.morphology.GENERATORS`: inchworm, legged, voxcad) and any registered."""
 
 
 class SweepSpecError(ValueError):

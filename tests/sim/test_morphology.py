@@ -23,6 +23,7 @@ def test_the_defaults_are_the_packaged_robots_voxel_for_voxel(name: str) -> None
     assert generated.name == packaged.name
     np.testing.assert_array_equal(generated.material_grid, packaged.material_grid)
     np.testing.assert_array_equal(generated.cells, packaged.cells)
+    np.testing.assert_array_equal(generated.phase_offset_grid, packaged.phase_offset_grid)
     assert generated.materials == packaged.materials
     assert generated.voxel_size_m == packaged.voxel_size_m
     assert generated.environment == packaged.environment
@@ -157,7 +158,9 @@ def test_a_generated_robot_survives_its_voxcad_file_exactly(robot, tmp_path) -> 
     loaded = load_robot_file(path)
     np.testing.assert_array_equal(loaded.material_grid, robot.material_grid)
     np.testing.assert_array_equal(loaded.cells, robot.cells)
+    np.testing.assert_array_equal(loaded.phase_offset_grid, robot.phase_offset_grid)
     assert loaded.materials == robot.materials
+    assert loaded.environment == robot.environment
     assert loaded.cell_names == robot.cell_names
 
 
