@@ -10,6 +10,7 @@ def main() -> None:
     tipi = TipiPolicy(env, seed=1)  # the exploration's TiPI, sensor calibration included
     for name in ("random", "tipi"):
         observation, info = env.reset(seed=1)
+        env.action_space.seed(1)  # the random policy's draws
         tipi.start(observation)  # TiPI sees the sensors relative to this reading at rest
         travel_m, done = 0.0, False
         while not done:
