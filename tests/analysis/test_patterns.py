@@ -356,3 +356,30 @@ def test_bad_input_raises_a_clear_error(call, message):
         call()
     assert isinstance(caught.value, AnalysisError)
     assert isinstance(caught.value, ValueError)
+
+
+@pytest.mark.parametrize("cycle", [[1, 4, 6], [0, 3, 3, 5], [2, 7, 1, 1, 4], [6, 0, 5, 2, 3, 1, 4]])
+def test_motor_prototype_starts_at_the_canonical_phase_whatever_phase_the_run_enters(cycle):
+    """Every entry phase of periods 3, 4, 5 and 7: the prototype is the cycle read from its
+    lexicographically smallest rotation (found here by brute force), value for value."""
+    period = len(cycle)
+    smallest = min(tuple(cycle[i:] + cycle[:i]) for i in range(period))
+    canonical = next(i for i in range(period) if tuple(cycle[i:] + cycle[:i]) == smallest)
+    # Distinct commands per step of the cycle, with the valve signs of its symbols: the
+    # prototype must put each step's own value in its row.
+    values = valve_motors(cycle) * (1.0 + 0.1 * np.arange(period))[:, None]
+    for entry in range(period):
+        order = [(entry + i) % period for i in range(3 * period + 1)]
+        absent = min(set(range(8)) - set(cycle))
+        lead_in = valve_motors([absent] * 2)  # a symbol the cycle lacks: the repeat starts after
+        motors = np.vstack([lead_in, values[order]])
+        (pattern,) = [p for p in find_patterns(motors) if p.period == period]
+        (occurrence,) = pattern.occurrences
+        assert pattern.key == smallest
+        expected = values[[(canonical + i) % period for i in range(period)]]
+        np.testing.assert_allclose(
+            pattern.motor_prototype, expected, rtol=1e-12, err_msg=f"entry {entry}"
+        )
+        # The documented meaning of phase: the canonical cycle begins at this step.
+        first = occurrence.start_step + (period - occurrence.phase) % period
+        assert tuple(symbolise(motors)[first : first + period]) == smallest

@@ -280,3 +280,48 @@ def test_energy_decays_with_damping():
         energies.append(total_energy(model, state) - drift)
     assert all(later <= earlier * (1 + 1e-9) for earlier, later in itertools.pairwise(energies))
     assert energies[-1] < 0.5 * energies[0]
+
+
+def tip_twist_rad(model):
+    """The twist of the last layer about +x: 2·atan2(q_x, q_w) of its mean orientation."""
+    tip = model.voxel_grid_index[:, 0] == model.voxel_grid_index[:, 0].max()
+    return lambda state: float(
+        2.0
+        * np.arctan2(
+            np.mean(state.voxel_orientation[tip, 1]), np.mean(state.voxel_orientation[tip, 0])
+        )
+    )
+
+
+@pytest.mark.parametrize(("voxels", "a", "torque_nm"), [(2, 0.001, 1e-9), (6, 0.01, 1e-6)])
+def test_twisted_voxel_line_turns_by_torque_length_over_gj(voxels, a, torque_nm):
+    """A bar fixed at x = 0 with a moment T about its axis at the free end twists by
+    θ = T·L/(G·J): G = E/2 (ν = 0), J = a⁴/6, L = (voxels − 1)·a (specs/physics.md §1.3);
+    for one bond of 1 mm at 1 nN·m that is the 1.2·10⁻⁵ rad of §3.1."""
+    shape = (voxels, 1, 1)
+    root = np.zeros(shape, dtype=bool)
+    root[0] = True
+    tip = np.zeros(shape, dtype=bool)
+    tip[-1] = True
+    material = Material(
+        youngs_modulus_pa=E, density_kg_m3=RHO, bond_damping_ratio=1.0, global_damping_ratio=0.2
+    )
+    description = RobotDescription(
+        "twisted bar",
+        a,
+        (material,),
+        np.ones(shape, dtype=np.int64),
+        boundary_conditions=(
+            BoundaryCondition(root, fixed_dof=FIX_ALL),
+            BoundaryCondition(tip, moment_nm=(torque_nm, 0.0, 0.0)),
+        ),
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description)
+    shear_modulus, polar_moment = E / 2.0, a**4 / 6.0
+    expected = torque_nm * (voxels - 1) * a / (shear_modulus * polar_moment)
+    if voxels == 2:
+        assert expected == pytest.approx(1.2e-5)
+    chunk_s = 200 * model.dt_s
+    got = settle(model, initial_state(model), tip_twist_rad(model), chunk_s, 400, 1e-6)
+    assert got == pytest.approx(expected, rel=0.01)
