@@ -2,10 +2,10 @@
 
 Usage (from the repository root; the machine is shared, so nice it and run it in chunks)::
 
-    nice -n 10 uv run python tools/mutate.py                 # every mutation in tools/mutations.toml
-    nice -n 10 uv run python tools/mutate.py --only tipi     # those whose file or id contains "tipi"
-    nice -n 10 uv run python tools/mutate.py --chunk 2/4     # the second quarter of the list
-    uv run python tools/mutate.py --list                     # print the list, run nothing
+    nice -n 10 uv run python tools/mutate.py               # all of tools/mutations.toml
+    nice -n 10 uv run python tools/mutate.py --only tipi   # file or id contains "tipi"
+    nice -n 10 uv run python tools/mutate.py --chunk 2/4   # the second quarter of the list
+    uv run python tools/mutate.py --list                   # print the list, run nothing
 
 Each entry of ``tools/mutations.toml`` names the file, the original line text (it must match
 exactly one line of the file, leading and trailing blanks ignored), its replacement and the
