@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from experiment.runs import read_run, write_run
+from analysis.patterns import find_patterns
+from experiment.runs import RunRecord, read_run, write_run
 from server.cli import main
 from tests.experiment.conftest import WAVE, motor_run
 
@@ -17,6 +18,28 @@ QUICK_REPLAY_ARGS = [
     "--mi-surrogates", "5", "--replay-interval", "0.5", "--workers", "1",
 ]  # fmt: skip
 FIGURES = ("tipi.png", "mi_vs_distance.png", "pattern_counts.png")
+
+
+def assert_report_describes_the_run(entry: dict, run: RunRecord) -> None:
+    """A report's run entry against what the run directory implies, recomputed here from its
+    arrays: start-to-end and path distances written out with NumPy, the patterns found anew."""
+    assert entry["steps"] == run.n_steps == len(run.motors)
+    track = np.vstack([run.start_com_position_m, run.com_position_m])
+    moved = track[-1] - track[0]
+    np.testing.assert_allclose(entry["displacement_mm"], 1e3 * moved, rtol=1e-12, atol=1e-12)
+    assert entry["net_travel_mm"] == pytest.approx(1e3 * np.hypot(moved[0], moved[1]), rel=1e-12)
+    path = np.sum(np.hypot(*np.diff(track[:, :2], axis=0).T))
+    assert entry["path_mm"] == pytest.approx(1e3 * path, rel=1e-12)
+    assert entry["path_mm"] >= entry["net_travel_mm"]
+    patterns = find_patterns(run.motors)
+    assert entry["patterns"] == len(patterns) == len(entry["pattern_table"])
+    assert entry["cycle_lengths"] == [p.period for p in patterns]
+    for row, pattern in zip(entry["pattern_table"], patterns, strict=True):
+        assert row["key"] == list(pattern.key)
+        starts = [(o.start_step, o.end_step) for o in pattern.occurrences]
+        assert [(o["start_step"], o["end_step"]) for o in row["occurrences"]] == starts
+    flips = sum(int(np.sum(a != b)) for a, b in zip(run.motors[:-1] > 0, run.motors[1:] > 0))
+    assert entry["motor_sign_changes"] == flips
 
 
 def test_explore_writes_a_run_directory(tmp_path, capsys):
@@ -42,6 +65,14 @@ def test_analyse_writes_figures_and_reports(tmp_path, capsys):
     report = json.loads((out / "report.json").read_text())
     assert report["runs"][0]["patterns"] == 1
     assert report["runs"][0]["cycle_lengths"] == [3]
+    run = read_run(tmp_path / "run")
+    assert_report_describes_the_run(report["runs"][0], run)
+    # The one pattern is the wave from step 2 on, three cycles: its in-run travel per cycle is
+    # the COM from the end of step 1 (row 1) to the end of the last cycle (row 10), over 3.
+    (row,) = report["runs"][0]["pattern_table"]
+    assert row["occurrences"] == [{"start_step": 2, "end_step": 11, "cycles": 3}]
+    in_run = (run.com_position_m[10] - run.com_position_m[1]) / 3
+    np.testing.assert_allclose(row["in_situ_displacement_per_cycle_mm"], 1e3 * in_run, rtol=1e-12)
     assert "claims, checked" in (out / "report.md").read_text()
     for name in (*FIGURES, "patterns_seed1.png"):
         assert (out / name).stat().st_size < 200_000
@@ -55,6 +86,10 @@ def test_reproduce_runs_the_whole_experiment(tmp_path):
     report = json.loads((out / "report.json").read_text())
     assert [run["seed"] for run in report["runs"]] == [1, 2]
     assert report["wall_time_s"] > 0
+    for entry in report["runs"]:
+        run = read_run(out / f"run-seed{entry['seed']}")
+        assert run.params["seed"] == entry["seed"] and entry["steps"] == 22
+        assert_report_describes_the_run(entry, run)
     assert (out / "run-seed2" / "steps.parquet").is_file()
     for name in (*FIGURES, "patterns_seed1.png", "patterns_seed2.png", "report.md"):
         assert (out / name).is_file()

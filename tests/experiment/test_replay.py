@@ -73,6 +73,39 @@ def test_the_wave_moves_the_inchworm_backwards_half_a_millimetre_per_cycle(forwa
     assert forward.distance_per_cycle_m == pytest.approx(np.hypot(moved[0], moved[1]))
 
 
+def quasi_static_crawl_per_cycle(cycle: np.ndarray) -> float:
+    """Displacement per cycle of a uniform bar of three segments, in bar lengths per unit of
+    command, by quasi-static Coulomb friction alone: at each step every segment's length
+    changes in proportion to its command's change, everything slides, and the bar's velocity
+    field v(s) = v_rear + ∫₀ˢ strain rate is the one whose friction forces balance (as much mass
+    sliding forward as backward: v_rear makes the mass median of v zero). The COM moves by the
+    mass mean of v. Independent of the engine: no bending, no stick, no inertia."""
+    position = (np.arange(3000) + 0.5) / 3000
+    segment = (3 * position).astype(int)
+    total = 0.0
+    for step in range(len(cycle)):
+        change = cycle[(step + 1) % len(cycle)] - cycle[step]
+        along = np.cumsum(change[segment]) / len(position)
+        total += float(np.mean(along - np.median(along)))
+    return total
+
+
+def test_the_wave_moves_the_inchworm_the_way_friction_alone_says(forward):
+    """Swelling lengthens a cell's segment. A wave of swelling from the rear to the front
+    (`WAVE`) pushes, at each step, the segment behind the shrinking one back against the
+    larger anchored remainder: the friction model gives −1/6 bar length per unit command per
+    cycle, i.e. a crawl towards −x, against the wave (as an earthworm's retrograde wave moves
+    it forwards). The engine must agree in sign, here and measured by hand on a SimBody."""
+    predicted = quasi_static_crawl_per_cycle(WAVE)
+    assert predicted == pytest.approx(-1 / 6, rel=1e-3)
+    assert quasi_static_crawl_per_cycle(WAVE[::-1]) == pytest.approx(+1 / 6, rel=1e-3)
+    direct = direct_x_travel_per_cycle(WAVE, QUICK_REPLAY.replace(initial_jitter_m=0.0))
+    assert np.sign(direct) == np.sign(predicted)
+    assert np.sign(forward.along_axis_per_cycle_m) == np.sign(predicted)
+    # Only the sign is the model's (stick and bending change the size), and it is a real crawl.
+    assert abs(direct) > 0.2 * MM
+
+
 def test_reversing_the_wave_reverses_the_direction(forward):
     backward = replay_pattern("inchworm", WAVE[::-1], QUICK_REPLAY, seed=0)
     assert np.sign(backward.along_axis_per_cycle_m) == -np.sign(forward.along_axis_per_cycle_m)

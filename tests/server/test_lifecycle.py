@@ -4,9 +4,15 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
+
+from exploration.builder import simulated_exploration
+from exploration.parameters import ExplorationParameters
+from sim.robots import load_robot
 
 from tests.server.conftest import all_steps, create, wait_state, wait_until
 from tests.server.reference import as_shown, sine_motors, tipi_run
@@ -175,7 +181,18 @@ def test_analysis_reports_travel_tipi_and_patterns(client):
     assert report["tipi_final"] == steps[-1]["stats"]["tipi"]
     assert [point[1] for point in report["tipi_curve"]] == [s["stats"]["tipi"] for s in steps]
     assert report["pattern_count"] == len(report["patterns"])
-    assert report["travel_distance_m"] >= 0.0
+    # Travel: start-to-end horizontal COM distance. The start is where the body's reset with
+    # the session's seed puts it, built here by the exploration layer (not by the service).
+    exploration = simulated_exploration(
+        load_robot("inchworm"), "tipi", ExplorationParameters(steps=24), 4
+    )
+    exploration.reset(seed=4)
+    start = np.asarray(exploration.start_info["com_position_m"])
+    exploration.body.close()
+    moved = np.asarray(steps[-1]["com_position_m"]) - start
+    np.testing.assert_allclose(report["com_displacement_m"], moved, rtol=0, atol=1e-12)
+    assert report["travel_distance_m"] == pytest.approx(math.hypot(moved[0], moved[1]), rel=1e-12)
+    assert report["travel_distance_m"] > 1e-6  # 24 steps of TiPI do move the inchworm
 
 
 def test_the_stream_sends_live_frames(client):

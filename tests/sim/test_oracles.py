@@ -325,3 +325,37 @@ def test_twisted_voxel_line_turns_by_torque_length_over_gj(voxels, a, torque_nm)
     chunk_s = 200 * model.dt_s
     got = settle(model, initial_state(model), tip_twist_rad(model), chunk_s, 400, 1e-6)
     assert got == pytest.approx(expected, rel=0.01)
+
+
+@pytest.mark.parametrize(
+    ("axis", "tilt_deg"), [(1, 20.0), (1, -35.0), (0, 15.0), (0, -50.0), (1, 90.0)]
+)
+def test_accelerometer_of_a_tilted_robot_reads_g_sin_tilt_on_the_raised_axis(axis, tilt_deg):
+    """A block held still (fixed), turned as a whole: +x raised by θ (a turn of −θ about y) or
+    +y raised by θ (a turn of +θ about x). An accelerometer at rest reads the specific force
+    +g along world up, so in the body frame: g·sin θ on the raised axis, g·cos θ on z, 0 on
+    the third (a positive reading on x: the nose is up)."""
+    g = STANDARD_GRAVITY_M_S2
+    shape = (3, 2, 1)
+    description = RobotDescription(
+        "tilted block",
+        0.01,
+        (Material(youngs_modulus_pa=E, density_kg_m3=RHO),),
+        np.ones(shape, dtype=np.int64),
+        boundary_conditions=(BoundaryCondition(np.ones(shape, dtype=bool), fixed_dof=FIX_ALL),),
+        environment=Environment(gravity_g=1.0, floor_enabled=False),
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    theta = math.radians(tilt_deg)
+    # Unit quaternion (w, x, y, z) of a turn by angle φ about the world axis e: (cos φ/2, e sin φ/2).
+    turn = -theta if axis == 0 else theta
+    quaternion = np.zeros(4)
+    quaternion[0] = math.cos(turn / 2)
+    quaternion[2 if axis == 0 else 1] = math.sin(turn / 2)
+    state.voxel_orientation[:] = quaternion
+    samples = advance(model, state, hold(model.cell_count), 20 * model.dt_s, model.dt_s)
+    expected = np.zeros(3)
+    expected[axis] = g * math.sin(theta)
+    expected[2] = g * math.cos(theta)
+    np.testing.assert_allclose(samples.acceleration_m_s2[-1], expected, atol=1e-9 * g)
