@@ -11,6 +11,9 @@ from pathlib import Path
 
 import pytest
 
+# In CI (CI=true) a skip is a failure: see tests/ci_skips.py.
+from tests.ci_skips import pytest_runtest_makereport  # noqa: F401 (a pytest hook)
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DIR = REPO_ROOT.parent / "shared"
 REFERENCE_DIR = SHARED_DIR / "reference"

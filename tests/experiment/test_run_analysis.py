@@ -36,11 +36,14 @@ def test_the_report_states_counts_against_surrogates(analysis):
     assert surrogates["observed_patterns"] == 1
     assert 0.0 <= surrogates["shuffled_patterns_mean"] < 1.0
     assert 0.0 < surrogates["markov_p_value"] <= 1.0
-    # The in-situ distance comes from the run's own straight COM path: 1 mm over 17 steps.
-    per_step = 1e-3 / (len(analysis.run.step) - 1)
-    assert report["pattern_table"][0]["in_situ_distance_per_cycle_mm"] == pytest.approx(
-        3 * per_step * 1e3, rel=0.2
-    )
+    # The in-situ distance comes from the run's own straight COM path, 1 mm along x in equal
+    # steps between rows 0 and 23 (24 steps: 6 filler, 4 wave cycles, 6 filler). The wave's
+    # 4 cycles are rows 6-17: from the end of row 5 to the end of row 17, 12 steps over 4
+    # cycles, exactly 3 steps' worth per cycle.
+    (row,) = report["pattern_table"]
+    assert row["occurrences"] == [{"start_step": 6, "end_step": 18, "cycles": 4}]
+    per_step_m = 1e-3 / 23
+    assert row["in_situ_distance_per_cycle_mm"] == pytest.approx(3 * per_step_m * 1e3, rel=1e-12)
 
 
 def replay_moving(displacement_m: list[float]) -> Replay:
