@@ -407,6 +407,20 @@ def test_pseudo_inverse_matches_the_reference(shape):
     np.testing.assert_allclose(pseudo_inverse(matrix), reference_pseudo_inverse(matrix), atol=1e-12)
 
 
+def test_pseudo_inverse_of_a_singular_gram_matrix_is_ridged_by_1e_8():
+    """M = diag(1e-4, 0): MMᵀ = diag(1e-8, 0) is singular, so (tipi.md §3) the ridge 1e-8 is
+    added: Mᵀ inv(MMᵀ + 1e-8 I) = diag(1e-4 / (1e-8 + 1e-8), 0) = diag(5000, 0)."""
+    matrix = np.array([[1e-4, 0.0], [0.0, 0.0]])
+    np.testing.assert_allclose(pseudo_inverse(matrix), [[5000.0, 0.0], [0.0, 0.0]], rtol=1e-12)
+
+
+def test_the_estimate_window_is_four_samples_per_sensor_beyond_twelve_sensors():
+    """W = max(50, 4n) (tipi.md §6: W ≥ 4n): 13 sensors keep 52 samples, as the reference."""
+    _run_beside_the_reference(TipiParams(eps_c=0.5), 13, 2, calls=30)
+    window = TipiController(13, 2, TipiParams()).state_dict()["estimate_delta_x_window"]
+    assert window.shape == (52, 13)
+
+
 @pytest.mark.parametrize("matrix", [[[1.0, 1.0], [1.0, 1.0]], [[0.0]], [[1.0, 2.0, 3.0]] * 2])
 def test_pseudo_inverse_of_a_singular_matrix_takes_the_1e_8_ridge(matrix):
     """A rank-deficient A: the plain Gram inverse fails and the ridge of 1e-8 decides the

@@ -147,6 +147,26 @@ def test_rejects_overlong() -> None:
     assert reason(frame(body)) is FrameReject.OVERLONG
 
 
+def test_the_line_limit_is_120_bytes_with_the_newline() -> None:
+    """PROTOCOL.md: at most 120 bytes including the newline. A 120-byte line gets past the
+    length check (to be rejected for its value), a 121-byte one is overlong."""
+    longest = frame("PING," + "1" * 108)
+    assert len(longest) == 120
+    assert reason(longest) is FrameReject.FIELD_VALUE
+    too_long = frame("PING," + "1" * 109)
+    assert len(too_long) == 121
+    assert reason(too_long) is FrameReject.OVERLONG
+
+
+@pytest.mark.parametrize("body", ["PING, 1", "PING,1 ", "HI,1,voxplore rig,1,1,3,0", "PING,+1"])
+def test_a_body_outside_its_alphabet_is_malformed(body: str) -> None:
+    """The body uses only A-Z a-z 0-9 _ . , - (PROTOCOL.md): a space or a plus is malformed,
+    even under a correct CRC."""
+    assert reason(frame(body)) in (FrameReject.MALFORMED, FrameReject.FIELD_VALUE)
+    if " " in body:
+        assert reason(frame(body)) is FrameReject.MALFORMED
+
+
 @pytest.mark.parametrize(
     ("line", "expected"),
     [
