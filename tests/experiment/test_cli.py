@@ -38,7 +38,8 @@ def assert_report_describes_the_run(entry: dict, run: RunRecord) -> None:
         assert row["key"] == list(pattern.key)
         starts = [(o.start_step, o.end_step) for o in pattern.occurrences]
         assert [(o["start_step"], o["end_step"]) for o in row["occurrences"]] == starts
-    flips = sum(int(np.sum(a != b)) for a, b in zip(run.motors[:-1] > 0, run.motors[1:] > 0))
+    positive = run.motors > 0
+    flips = sum(int(np.sum(positive[i] != positive[i + 1])) for i in range(len(positive) - 1))
     assert entry["motor_sign_changes"] == flips
 
 

@@ -13,7 +13,6 @@ import pytest
 from exploration.builder import simulated_exploration
 from exploration.parameters import ExplorationParameters
 from sim.robots import load_robot
-
 from tests.server.conftest import all_steps, create, wait_state, wait_until
 from tests.server.reference import as_shown, sine_motors, tipi_run
 

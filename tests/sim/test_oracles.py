@@ -348,7 +348,7 @@ def test_accelerometer_of_a_tilted_robot_reads_g_sin_tilt_on_the_raised_axis(axi
     model = build_model(description)
     state = initial_state(model)
     theta = math.radians(tilt_deg)
-    # Unit quaternion (w, x, y, z) of a turn by angle φ about the world axis e: (cos φ/2, e sin φ/2).
+    # The unit quaternion (w, x, y, z) of a turn by φ about the world axis e: (cos φ/2, e·sin φ/2).
     turn = -theta if axis == 0 else theta
     quaternion = np.zeros(4)
     quaternion[0] = math.cos(turn / 2)
