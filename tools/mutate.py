@@ -3,7 +3,8 @@
 Usage (from the repository root; the machine is shared, so nice it and run it in chunks)::
 
     nice -n 10 uv run python tools/mutate.py               # all of tools/mutations.toml
-    nice -n 10 uv run python tools/mutate.py --only tipi   # file or id contains "tipi"
+    nice -n 10 uv run python tools/mutate.py --only tipi   # files whose path has "tipi"
+    nice -n 10 uv run python tools/mutate.py --only model-27,travel-72   # these two ids
     nice -n 10 uv run python tools/mutate.py --chunk 2/4   # the second quarter of the list
     uv run python tools/mutate.py --list                   # print the list, run nothing
 
@@ -306,7 +307,8 @@ def format_outcome(outcome: Outcome) -> str:
 
 def selected(mutations: list[Mutation], only: str | None, chunk: str | None) -> list[Mutation]:
     if only:
-        mutations = [m for m in mutations if only in m.file or only in m.id]
+        wanted = [part for part in only.split(",") if part]
+        mutations = [m for m in mutations if any(w in m.file or w == m.id for w in wanted)]
     if chunk:
         index, count = (int(part) for part in chunk.split("/"))
         if not 1 <= index <= count:
@@ -318,7 +320,9 @@ def selected(mutations: list[Mutation], only: str | None, chunk: str | None) -> 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--only", help="run the mutations whose file or id contains this")
+    parser.add_argument(
+        "--only", help="comma-separated: mutations whose file contains one, or whose id is one"
+    )
     parser.add_argument("--chunk", help="I/N: run the I-th of N equal parts of the list")
     parser.add_argument("--list", action="store_true", help="print the mutations, run nothing")
     parser.add_argument("--keep", action="store_true", help="keep the scratch directory")

@@ -8,7 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from analysis.travel import TRAVEL_THRESHOLD_M_PER_CYCLE, planar_travel
+from analysis.travel import (
+    TRAVEL_THRESHOLD_M_PER_CYCLE,
+    body_axis,
+    body_frame,
+    heading_deg,
+    planar_travel,
+)
 
 MM = 1e-3
 
@@ -77,3 +83,38 @@ def test_one_replay_is_judged_on_its_length_alone():
     travel = planar_travel(np.array([at(-45.0, 0.2 * MM)]))
     assert travel.spread_m == 0.0 and travel.travels
     assert travel.heading_deg == pytest.approx(-45.0)
+
+
+@pytest.mark.parametrize(
+    ("turn_deg", "world_xy", "along", "across"),
+    [
+        (0.0, (1.0, 0.0), 1.0, 0.0),
+        (90.0, (1.0, 0.0), 0.0, -1.0),  # body turned to face +y: world +x is to its right
+        (90.0, (0.0, 2.0), 2.0, 0.0),
+        (-90.0, (1.0, 0.0), 0.0, 1.0),  # facing −y: world +x is to its left
+        (180.0, (0.0, 1.0), 0.0, -1.0),  # facing −x: world +y is to its right
+        (45.0, (1.0, 1.0), math.sqrt(2.0), 0.0),
+    ],
+)
+def test_body_frame_splits_a_move_into_ahead_and_to_the_left(turn_deg, world_xy, along, across):
+    """A body turned by φ (counter-clockwise from above) has its front along (cos φ, sin φ) and
+    its left along (−sin φ, cos φ): a world move d splits into d·front and d·left."""
+    phi = math.radians(turn_deg)
+    axis = np.array([math.cos(phi), math.sin(phi), 0.0])
+    np.testing.assert_allclose(body_frame(np.array(world_xy), axis), [along, across], atol=1e-12)
+    # The same turn found from voxel positions: a square of voxels turned by φ.
+    built = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0]], dtype=float)
+    rotation = [[math.cos(phi), math.sin(phi), 0], [-math.sin(phi), math.cos(phi), 0], [0, 0, 1]]
+    turned = built @ np.array(rotation)
+    np.testing.assert_allclose(body_axis(turned + 0.3, built), axis, atol=1e-12)
+    expected_heading = math.degrees(math.atan2(across, along))
+    assert heading_deg(np.array([along, across])) == pytest.approx(
+        180.0 if expected_heading == -180.0 else expected_heading
+    )
+
+
+def test_straight_back_is_heading_plus_180_never_minus_180():
+    """Headings lie in (−180, 180]: straight back is +180 even from below the axis (−0.0)."""
+    assert heading_deg(np.array([-1.0, -0.0])) == 180.0
+    assert heading_deg(np.array([-1.0, 0.0])) == 180.0
+    assert heading_deg(np.array([-1.0, -1e-9])) == pytest.approx(-180.0, abs=1e-6)

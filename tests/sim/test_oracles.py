@@ -359,3 +359,62 @@ def test_accelerometer_of_a_tilted_robot_reads_g_sin_tilt_on_the_raised_axis(axi
     expected[axis] = g * math.sin(theta)
     expected[2] = g * math.cos(theta)
     np.testing.assert_allclose(samples.acceleration_m_s2[-1], expected, atol=1e-9 * g)
+
+
+def free_pair(bond_zeta: float) -> tuple:
+    """Two free 1 cm voxels along x, no gravity, no global damping."""
+    description = RobotDescription(
+        "pair",
+        0.01,
+        (
+            Material(
+                youngs_modulus_pa=E,
+                density_kg_m3=RHO,
+                bond_damping_ratio=bond_zeta,
+                global_damping_ratio=0.0,
+            ),
+        ),
+        np.ones((2, 1, 1), dtype=np.int64),
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description, dt_fraction=0.1)
+    return model, initial_state(model)
+
+
+@pytest.mark.parametrize("mode", ["stretch", "twist"])
+def test_a_critically_damped_bond_returns_without_overshoot(mode):
+    """ζ_bond = 1 damps a free pair's relative mode critically (specs/physics.md §1.7: the
+    damping 2ζ√(μ·k) with the reduced mass μ = m/2, or inertia I/2 for the twist). Released
+    from rest at x₀, x(t) = x₀(1 + ωt)·e^(−ωt), ω = √(k/μ), k = E·a (axial) or E·a³/12
+    (torsion, ν = 0): it never crosses zero (an undamped bond swings to −x₀, ζ = 0.5 to −0.16 x₀)
+    and at ωt = 4 it is 5e^(−4) x₀ = 0.092 x₀. The engine decays a little slower (0.125 x₀
+    stretched, 0.106 x₀ twisted, as of ζ ≈ 1.1); the bound 0.15 x₀ rules out ζ ≥ 1.3 (0.2 x₀)."""
+    model, state = free_pair(bond_zeta=1.0)
+    a = model.voxel_size_m
+    mass = RHO * a**3
+    if mode == "stretch":
+        start = 1e-4 * a
+        state.voxel_position[1, 0] += start
+        omega = math.sqrt(E * a / (mass / 2))
+
+        def relative(s):
+            return s.voxel_position[1, 0] - s.voxel_position[0, 0] - a
+    else:
+        start = 1e-3  # rad, half on each voxel, opposite ways
+        for voxel, sign in ((0, -1.0), (1, 1.0)):
+            state.voxel_orientation[voxel] = [math.cos(start / 4), sign * math.sin(start / 4), 0, 0]
+        omega = math.sqrt((E * a**3 / 12) / (mass * a**2 / 6 / 2))
+
+        def relative(s):
+            q = s.voxel_orientation
+            return 2 * math.atan2(q[1, 1], q[1, 0]) - 2 * math.atan2(q[0, 1], q[0, 0])
+
+    assert relative(state) == pytest.approx(start, rel=1e-9)
+    values = []
+    period_s = 4.0 / omega
+    steps = 40
+    for _ in range(steps):
+        advance(model, state, hold(0), period_s / steps)
+        values.append(relative(state))
+    assert min(values) > -1e-3 * start  # no overshoot
+    assert 5 * math.exp(-4) * start < values[-1] < 0.15 * start
