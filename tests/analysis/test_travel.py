@@ -12,7 +12,10 @@ from analysis.travel import (
     TRAVEL_THRESHOLD_M_PER_CYCLE,
     body_axis,
     body_frame,
+    cycle_displacement_m,
     heading_deg,
+    net_travel_m,
+    path_length_m,
     planar_travel,
 )
 
@@ -118,3 +121,28 @@ def test_straight_back_is_heading_plus_180_never_minus_180():
     assert heading_deg(np.array([-1.0, -0.0])) == 180.0
     assert heading_deg(np.array([-1.0, 0.0])) == 180.0
     assert heading_deg(np.array([-1.0, -1e-9])) == pytest.approx(-180.0, abs=1e-6)
+
+
+def straight_track(n_steps: int, per_step_m: float) -> np.ndarray:
+    """COM at the end of steps 1..n of a body moving `per_step_m` along x each step from 0."""
+    return np.column_stack([per_step_m * np.arange(1, n_steps + 1), np.zeros((n_steps, 2))])
+
+
+def test_cycle_displacement_runs_from_the_end_of_the_step_before_to_the_last_whole_cycle():
+    track = straight_track(20, 1e-3)  # row r: 1 mm·(r + 1)
+    # From row 4 (steps 5..): before = row 3 (4 mm), after = row 4 + 3·4 − 1 = 15 (16 mm).
+    moved = cycle_displacement_m(track, np.zeros(3), start_row=4, cycles=3, period=4)
+    np.testing.assert_allclose(moved, [4e-3, 0, 0], rtol=1e-12)
+    # From the first step: before is the start of the run (0 mm), after row 5 (6 mm).
+    first = cycle_displacement_m(track, np.array([0.0, 0, 0]), start_row=0, cycles=2, period=3)
+    np.testing.assert_allclose(first, [3e-3, 0, 0], rtol=1e-12)
+
+
+def test_net_travel_and_path_length_of_a_there_and_back_walk():
+    """3 mm out along +y and 1 mm back: nets 2 mm, walks 4 mm (from a start at (1, 1) mm)."""
+    start = np.array([1e-3, 1e-3, 0.0])
+    ys = np.array([2, 3, 4, 3]) * 1e-3
+    track = np.column_stack([np.full(4, 1e-3), ys, np.full(4, 5e-3)])  # z is not travel
+    assert net_travel_m(track, start) == pytest.approx(2e-3, rel=1e-12)
+    assert path_length_m(track, start) == pytest.approx(4e-3, rel=1e-12)
+    assert math.isnan(net_travel_m(np.zeros((0, 3)), start))
