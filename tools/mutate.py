@@ -38,6 +38,7 @@ import argparse
 import ast
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -327,6 +328,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--list", action="store_true", help="print the mutations, run nothing")
     parser.add_argument("--keep", action="store_true", help="keep the scratch directory")
     args = parser.parse_args(argv)
+    # A terminated run still removes its scratch copy (the `finally` of `run_mutations`).
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     mutations = selected(load_mutations(), args.only, args.chunk)
     check_mutations(mutations)
     if args.list:
