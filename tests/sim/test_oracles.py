@@ -418,3 +418,37 @@ def test_a_critically_damped_bond_returns_without_overshoot(mode):
         values.append(relative(state))
     assert min(values) > -1e-3 * start  # no overshoot
     assert 5 * math.exp(-4) * start < values[-1] < 0.15 * start
+
+
+@pytest.mark.parametrize("stiff_end", ["root", "tip"])
+def test_a_bond_of_two_materials_is_two_springs_in_series(stiff_end):
+    """specs/physics.md §1.3: E of a two-material link is 2E₁E₂/(E₁ + E₂). A 1 mm bond of
+    1 MPa and 3 MPa, fixed at one end, pulled by 1 mN: it stretches F/(E·a) with E = 1.5 MPa,
+    whichever end is the stiff one."""
+    a, force = 0.001, 1e-3
+    soft = Material(youngs_modulus_pa=1e6, density_kg_m3=RHO, global_damping_ratio=0.2)
+    stiff = Material(youngs_modulus_pa=3e6, density_kg_m3=RHO, global_damping_ratio=0.2)
+    grid = np.array([2, 1] if stiff_end == "root" else [1, 2]).reshape(2, 1, 1)
+    root = np.array([True, False]).reshape(2, 1, 1)
+    description = RobotDescription(
+        "two-material bond",
+        a,
+        (soft, stiff),
+        grid,
+        boundary_conditions=(
+            BoundaryCondition(root, fixed_dof=FIX_ALL),
+            BoundaryCondition(~root, force_n=(force, 0.0, 0.0)),
+        ),
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description)
+    series = 2 * 1e6 * 3e6 / (1e6 + 3e6)
+    got = settle(
+        model,
+        initial_state(model),
+        lambda s: float(s.voxel_position[1, 0] - s.voxel_position[0, 0] - a),
+        200 * model.dt_s,
+        400,
+        1e-6,
+    )
+    assert got == pytest.approx(force / (series * a), rel=1e-3)
