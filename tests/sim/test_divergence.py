@@ -80,3 +80,25 @@ def test_a_fast_but_resolved_spin_turns_the_voxel_by_its_angle():
     want = Rotation.from_rotvec(axis * omega_rad_s * steps * model.dt_s).as_quat()  # x, y, z, w
     got = np.roll(state.voxel_orientation[0], -1)
     assert abs(np.dot(got, want)) == pytest.approx(1.0, abs=1e-13)
+
+
+@pytest.mark.parametrize(("gap_voxels", "diverges"), [(150.0, True), (50.0, False)])
+def test_a_link_stretched_past_strain_100_is_an_exploded_state(gap_voxels, diverges):
+    """specs/physics.md §1.3: divergence when any link strain exceeds 100. Two soft voxels at
+    rest, 150 voxel sizes apart (strain 149), stop the run at the first step; 50 apart (strain
+    49, still within the bound) they are pulled together without a divergence."""
+    weightless = Environment(gravity_g=0.0, floor_enabled=False)
+    soft = Material(youngs_modulus_pa=1.0, density_kg_m3=1000.0)
+    description = RobotDescription(
+        "pair", 0.01, (soft,), np.ones((2, 1, 1), dtype=np.int64), environment=weightless
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    state.voxel_position[1, 0] = gap_voxels * model.voxel_size_m
+    if diverges:
+        with pytest.raises(SimulationDiverged, match="link strain") as caught:
+            advance(model, state, hold(0), 10 * model.dt_s)
+        assert caught.value.time_s <= 2 * model.dt_s
+    else:
+        advance(model, state, hold(0), 10 * model.dt_s)
+        assert state.voxel_position[1, 0] < gap_voxels * model.voxel_size_m

@@ -452,3 +452,24 @@ def test_a_bond_of_two_materials_is_two_springs_in_series(stiff_end):
         1e-6,
     )
     assert got == pytest.approx(force / (series * a), rel=1e-3)
+
+
+@pytest.mark.parametrize("swollen", [0, 1])
+def test_a_link_rests_at_the_mean_of_its_two_voxels_sizes(swollen):
+    """specs/physics.md §1.3: rest length L₀ = ½(s₋ + s₊). Two free voxels, one an active cell
+    swollen to 1.2 and one passive (1.0): they settle 1.1·a apart, whichever is swollen."""
+    cells = np.full((2, 1, 1), -1, dtype=np.int64)
+    cells[swollen] = 0
+    description = RobotDescription(
+        "half-swollen pair",
+        0.01,
+        (Material(global_damping_ratio=0.05),),
+        np.ones((2, 1, 1), dtype=np.int64),
+        cell_grid=cells,
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    advance(model, state, step_to(np.ones(1), np.full(1, 1.2), ramp_duration_s=0.05), 0.5)
+    gap = np.linalg.norm(state.voxel_position[1] - state.voxel_position[0])
+    assert gap / 0.01 == pytest.approx(1.1, abs=1e-6)
