@@ -473,3 +473,30 @@ def test_a_link_rests_at_the_mean_of_its_two_voxels_sizes(swollen):
     advance(model, state, step_to(np.ones(1), np.full(1, 1.2), ramp_duration_s=0.05), 0.5)
     gap = np.linalg.norm(state.voxel_position[1] - state.voxel_position[0])
     assert gap / 0.01 == pytest.approx(1.1, abs=1e-6)
+
+
+def test_the_floor_pushes_but_never_pulls():
+    """A contact is a spring-damper that only pushes (specs/physics.md §1.4): a voxel just
+    below the floor surface (0.1 µm) leaving it at 1 m/s gets k·δ − c·v < 0 from the
+    spring-damper, which the floor clamps to 0. Without gravity or drag its momentum stays
+    m·v exactly through the step."""
+    material = Material(
+        youngs_modulus_pa=E,
+        density_kg_m3=RHO,
+        collision_damping_ratio=1.0,
+        global_damping_ratio=0.0,
+    )
+    description = RobotDescription(
+        "leaving voxel",
+        0.01,
+        (material,),
+        np.ones((1, 1, 1), dtype=np.int64),
+        environment=Environment(gravity_g=0.0, floor_enabled=True),
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    mass = RHO * 0.01**3
+    state.voxel_position[0, 2] -= 1e-7
+    state.voxel_linear_momentum[0, 2] = mass * 1.0
+    advance(model, state, hold(model.cell_count), model.dt_s)
+    assert state.voxel_linear_momentum[0, 2] == mass * 1.0
