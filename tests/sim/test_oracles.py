@@ -500,3 +500,24 @@ def test_the_floor_pushes_but_never_pulls():
     state.voxel_linear_momentum[0, 2] = mass * 1.0
     advance(model, state, hold(model.cell_count), model.dt_s)
     assert state.voxel_linear_momentum[0, 2] == mass * 1.0
+
+
+def test_global_rotational_damping_slows_a_free_spin_exponentially():
+    """specs/physics.md §1.7: the global drag on rotation is M = −2ζ√(I·E·a³)·ω, so a free
+    voxel's spin decays as e^(−t/T) with T = I / (2ζ√(I·E·a³)); after T it is e^(−1)."""
+    zeta, a = 0.005, 0.01
+    description = RobotDescription(
+        "spinning voxel",
+        a,
+        (Material(youngs_modulus_pa=E, density_kg_m3=RHO, global_damping_ratio=zeta),),
+        np.ones((1, 1, 1), dtype=np.int64),
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    inertia = RHO * a**3 * a**2 / 6
+    time_constant_s = inertia / (2 * zeta * math.sqrt(inertia * E * a**3))
+    state.voxel_angular_momentum[0] = inertia * np.array([0.0, 0.0, 10.0])  # 10 rad/s about z
+    advance(model, state, hold(model.cell_count), time_constant_s)
+    spin = state.voxel_angular_momentum[0, 2] / inertia
+    assert spin == pytest.approx(10.0 * math.exp(-1.0), rel=0.01)
