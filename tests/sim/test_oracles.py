@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sim.advance import advance
-from sim.control import hold, step_to
+from sim.control import hold, step_to, travelling_wave
 from sim.description import (
     FIX_ALL,
     BoundaryCondition,
@@ -521,3 +521,63 @@ def test_global_rotational_damping_slows_a_free_spin_exponentially():
     advance(model, state, hold(model.cell_count), time_constant_s)
     spin = state.voxel_angular_momentum[0, 2] / inertia
     assert spin == pytest.approx(10.0 * math.exp(-1.0), rel=0.01)
+
+
+def test_a_travelling_wave_lags_each_cell_by_its_phase_step():
+    """sim.control.travelling_wave: cell g's rest size is 1 + A·sin(2πft − g·Δφ). Two unlinked
+    voxels in cells 0 and 1, Δφ = π/2, at t = 1/(8f): 1 + A·sin(π/4) and 1 + A·sin(−π/4)."""
+    grid = np.array([1, 0, 1]).reshape(3, 1, 1)
+    cells = np.array([0, -1, 1]).reshape(3, 1, 1)
+    description = RobotDescription(
+        "two cells", 0.01, (Material(),), grid, cell_grid=cells, environment=NO_GRAVITY
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    amplitude, frequency_hz = 0.1, 1.0
+    wave = travelling_wave(2, amplitude, frequency_hz, math.pi / 2)
+    advance(model, state, wave, 1 / (8 * frequency_hz))
+    expected = 1 + amplitude * np.array([math.sin(math.pi / 4), math.sin(-math.pi / 4)])
+    np.testing.assert_allclose(state.voxel_rest_scale, expected, atol=1e-3 * amplitude)
+
+
+def test_cell_strain_reads_the_cells_own_stretch():
+    """Cell strain is the mean over a cell's voxels of the mean (length − a)/a of each voxel's
+    links (geometric, sim/kernels/sensors.py). A free bar of 4 voxels, cell 0 (voxels 0, 1)
+    swollen to 1.1 and cell 1 (voxels 2, 3) held at 1.0; each link rests at the mean of its two
+    ends' sizes."""
+    shape = (4, 1, 1)
+    cells = np.array([0, 0, 1, 1]).reshape(shape)
+    description = RobotDescription(
+        "two-cell bar",
+        0.01,
+        (Material(global_damping_ratio=0.05),),
+        np.ones(shape, dtype=np.int64),
+        cell_grid=cells,
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    control = step_to(np.ones(2), np.array([1.1, 1.0]), ramp_duration_s=0.05)
+    samples = advance(model, state, control, 0.5, sample_interval_s=0.25)
+    # Links at rest: 0-1 at 1.1 a (strain 0.1), 1-2 at 1.05 a (0.05), 2-3 at a (0).
+    # Cell 0: voxel 0 has link 0-1 (0.1), voxel 1 has 0-1 and 1-2 (mean 0.075): mean 0.0875.
+    # Cell 1: voxel 2 has 1-2 and 2-3 (mean 0.025), voxel 3 has 2-3 (0): mean 0.0125.
+    np.testing.assert_allclose(samples.cell_strain[-1], [0.0875, 0.0125], atol=1e-6)
+
+
+def test_a_turning_voxel_keeps_a_unit_quaternion_even_from_a_rounded_one():
+    """Orientations are renormalised every step: a pose whose quaternion is off unit length by
+    1e-6 (as one rounded on its way through storage) is a unit quaternion again after a step of
+    a spinning voxel, and stays one over many steps."""
+    description = RobotDescription(
+        "voxel", 0.01, (Material(global_damping_ratio=0.0),), np.ones((1, 1, 1), dtype=np.int64),
+        environment=NO_GRAVITY,
+    )  # fmt: skip
+    model = build_model(description)
+    state = initial_state(model)
+    state.voxel_orientation[0] = np.array([1.0, 0.0, 0.0, 0.0]) * (1 + 1e-6)
+    state.voxel_angular_momentum[0] = model.voxel_inertia[0] * np.array([300.0, -200.0, 100.0])
+    advance(model, state, hold(model.cell_count), model.dt_s)
+    assert np.linalg.norm(state.voxel_orientation[0]) == pytest.approx(1.0, abs=1e-15)
+    advance(model, state, hold(model.cell_count), 1000 * model.dt_s)
+    assert np.linalg.norm(state.voxel_orientation[0]) == pytest.approx(1.0, abs=1e-14)
