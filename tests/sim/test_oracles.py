@@ -581,3 +581,23 @@ def test_a_turning_voxel_keeps_a_unit_quaternion_even_from_a_rounded_one():
     assert np.linalg.norm(state.voxel_orientation[0]) == pytest.approx(1.0, abs=1e-15)
     advance(model, state, hold(model.cell_count), 1000 * model.dt_s)
     assert np.linalg.norm(state.voxel_orientation[0]) == pytest.approx(1.0, abs=1e-14)
+
+
+def test_thermal_actuation_expands_a_voxel_by_cte_times_temperature():
+    """VoxCAD's thermal actuation (specs/physics.md §1.3): rest size a·(1 + α·T) with
+    T = A·sin(2π(t/P + φ)); a passive voxel of α = 0.01 /°C, A = 5 °C, φ = 0, a quarter period
+    in: 1 + 0.01·5 = 1.05; three quarters in: 0.95."""
+    description = RobotDescription(
+        "warm voxel", 0.01, (Material(cte_per_c=0.01),), np.ones((1, 1, 1), dtype=np.int64),
+        environment=NO_GRAVITY,
+    )  # fmt: skip
+    model = build_model(description)
+    state = initial_state(model)
+    period_s = 0.2
+    heating = hold(model.cell_count)._replace(
+        temperature_amplitude_c=5.0, temperature_period_s=period_s
+    )
+    advance(model, state, heating, period_s / 4)
+    assert state.voxel_rest_scale[0] == pytest.approx(1.05, abs=1e-5)
+    advance(model, state, heating, period_s / 2)
+    assert state.voxel_rest_scale[0] == pytest.approx(0.95, abs=1e-5)

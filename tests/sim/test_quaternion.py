@@ -11,6 +11,9 @@ from sim.kernels.quaternion import (
     MAX_SERIES_ANGLE_RAD,
     atan_ratio,
     from_small_rotation_vector,
+    multiply,
+    rotate,
+    to_matrix,
     to_rotation_vector,
 )
 
@@ -56,3 +59,24 @@ def test_small_rotation_series_up_to_its_limit():
     want = np.roll(Rotation.from_rotvec(vectors).as_quat(), 1, axis=1)  # w, x, y, z
     got = np.array([from_small_rotation_vector(*vector) for vector in vectors])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+
+
+def wxyz(rotation: Rotation) -> np.ndarray:
+    """SciPy's scalar-last quaternion as (w, x, y, z), w ≥ 0."""
+    x, y, z, w = rotation.as_quat(canonical=True)
+    return np.array([w, x, y, z])
+
+
+def test_multiply_rotate_and_to_matrix_agree_with_scipy():
+    """Against SciPy's rotations: the product a ⊗ b is a after b, rotate(q, v) is R(q)v, and
+    to_matrix is R(q) row by row, for random rotations and vectors."""
+    rng = np.random.default_rng(3)
+    firsts = Rotation.random(20, random_state=np.random.default_rng(1))
+    seconds = Rotation.random(20, random_state=np.random.default_rng(2))
+    for first, second, vector in zip(firsts, seconds, rng.normal(size=(20, 3)), strict=True):
+        product = np.array(multiply(*wxyz(first), *wxyz(second)))
+        product *= np.sign(product[0])
+        np.testing.assert_allclose(product, wxyz(first * second), atol=1e-12)
+        np.testing.assert_allclose(rotate(*wxyz(first), *vector), first.apply(vector), atol=1e-12)
+        matrix = np.array(to_matrix(*wxyz(first))).reshape(3, 3)
+        np.testing.assert_allclose(matrix, first.as_matrix(), atol=1e-12)
