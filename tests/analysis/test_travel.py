@@ -8,7 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from analysis.travel import TRAVEL_THRESHOLD_M_PER_CYCLE, planar_travel
+from analysis.travel import (
+    TRAVEL_THRESHOLD_M_PER_CYCLE,
+    body_axis,
+    body_frame,
+    cycle_displacement_m,
+    heading_deg,
+    net_travel_m,
+    path_length_m,
+    planar_travel,
+)
 
 MM = 1e-3
 
@@ -77,3 +86,63 @@ def test_one_replay_is_judged_on_its_length_alone():
     travel = planar_travel(np.array([at(-45.0, 0.2 * MM)]))
     assert travel.spread_m == 0.0 and travel.travels
     assert travel.heading_deg == pytest.approx(-45.0)
+
+
+@pytest.mark.parametrize(
+    ("turn_deg", "world_xy", "along", "across"),
+    [
+        (0.0, (1.0, 0.0), 1.0, 0.0),
+        (90.0, (1.0, 0.0), 0.0, -1.0),  # body turned to face +y: world +x is to its right
+        (90.0, (0.0, 2.0), 2.0, 0.0),
+        (-90.0, (1.0, 0.0), 0.0, 1.0),  # facing −y: world +x is to its left
+        (180.0, (0.0, 1.0), 0.0, -1.0),  # facing −x: world +y is to its right
+        (45.0, (1.0, 1.0), math.sqrt(2.0), 0.0),
+    ],
+)
+def test_body_frame_splits_a_move_into_ahead_and_to_the_left(turn_deg, world_xy, along, across):
+    """A body turned by φ (counter-clockwise from above) has its front along (cos φ, sin φ) and
+    its left along (−sin φ, cos φ): a world move d splits into d·front and d·left."""
+    phi = math.radians(turn_deg)
+    axis = np.array([math.cos(phi), math.sin(phi), 0.0])
+    np.testing.assert_allclose(body_frame(np.array(world_xy), axis), [along, across], atol=1e-12)
+    # The same turn found from voxel positions: a square of voxels turned by φ.
+    built = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0]], dtype=float)
+    rotation = [[math.cos(phi), math.sin(phi), 0], [-math.sin(phi), math.cos(phi), 0], [0, 0, 1]]
+    turned = built @ np.array(rotation)
+    np.testing.assert_allclose(body_axis(turned + 0.3, built), axis, atol=1e-12)
+    expected_heading = math.degrees(math.atan2(across, along))
+    assert heading_deg(np.array([along, across])) == pytest.approx(
+        180.0 if expected_heading == -180.0 else expected_heading
+    )
+
+
+def test_straight_back_is_heading_plus_180_never_minus_180():
+    """Headings lie in (−180, 180]: straight back is +180 even from below the axis (−0.0)."""
+    assert heading_deg(np.array([-1.0, -0.0])) == 180.0
+    assert heading_deg(np.array([-1.0, 0.0])) == 180.0
+    assert heading_deg(np.array([-1.0, -1e-9])) == pytest.approx(-180.0, abs=1e-6)
+
+
+def straight_track(n_steps: int, per_step_m: float) -> np.ndarray:
+    """COM at the end of steps 1..n of a body moving `per_step_m` along x each step from 0."""
+    return np.column_stack([per_step_m * np.arange(1, n_steps + 1), np.zeros((n_steps, 2))])
+
+
+def test_cycle_displacement_runs_from_the_end_of_the_step_before_to_the_last_whole_cycle():
+    track = straight_track(20, 1e-3)  # row r: 1 mm·(r + 1)
+    # From row 4 (steps 5..): before = row 3 (4 mm), after = row 4 + 3·4 − 1 = 15 (16 mm).
+    moved = cycle_displacement_m(track, np.zeros(3), start_row=4, cycles=3, period=4)
+    np.testing.assert_allclose(moved, [4e-3, 0, 0], rtol=1e-12)
+    # From the first step: before is the start of the run (0 mm), after row 5 (6 mm).
+    first = cycle_displacement_m(track, np.array([0.0, 0, 0]), start_row=0, cycles=2, period=3)
+    np.testing.assert_allclose(first, [3e-3, 0, 0], rtol=1e-12)
+
+
+def test_net_travel_and_path_length_of_a_there_and_back_walk():
+    """3 mm out along +y and 1 mm back: nets 2 mm, walks 4 mm (from a start at (1, 1) mm)."""
+    start = np.array([1e-3, 1e-3, 0.0])
+    ys = np.array([2, 3, 4, 3]) * 1e-3
+    track = np.column_stack([np.full(4, 1e-3), ys, np.full(4, 5e-3)])  # z is not travel
+    assert net_travel_m(track, start) == pytest.approx(2e-3, rel=1e-12)
+    assert path_length_m(track, start) == pytest.approx(4e-3, rel=1e-12)
+    assert math.isnan(net_travel_m(np.zeros((0, 3)), start))
