@@ -25,7 +25,7 @@ import numpy as np
 
 from sim.control import Control
 from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
-from sim.kernels import closure_kernel
+from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
 from sim.kernels.links import (
     STRAIN_LIMIT,
@@ -125,7 +125,7 @@ def _interval_kernel(link_stage, voxel_stage):
                 row += 1
         return OK
 
-    return closure_kernel(substeps)
+    return kernel(substeps)
 
 
 _substeps_serial = _interval_kernel(link_forces, advance_voxels)

@@ -15,6 +15,8 @@ numba cache.
 
 import hashlib
 from collections.abc import Callable
+from functools import cache
+from pathlib import Path
 from typing import Any, Literal, TypedDict
 
 import llvmlite.binding
@@ -96,17 +98,38 @@ KERNEL_OPTIONS: KernelOptions = {
 # 1,000-voxel robot, large enough that the vectorised inner loops run long.
 PARALLEL_BLOCK = 128
 
-kernel = njit(**KERNEL_OPTIONS)
-"""Decorator of a serial kernel."""
-
-parallel_kernel = njit(parallel=True, **KERNEL_OPTIONS)
-"""Decorator of a kernel whose `prange` loops run on all numba threads. It must be a function
-of its own name: numba's on-disk cache keys a function by its name and source, not by
-`parallel=True`, so one function compiled both ways would load one variant's code for both."""
+KERNEL_SOURCES = (
+    *sorted(Path(__file__).parent.glob("*.py")),
+    Path(__file__).parents[1] / "advance.py",
+)
+"""The modules whose kernels call one another: a kernel's cache entry is keyed by all of them."""
 
 
-class ClosureCache(FunctionCache):
-    """numba's on-disk cache for a kernel that a factory builds over other kernels (a closure).
+@cache
+def kernel_sources_digest() -> str:
+    """SHA-256 of the source of every module in `KERNEL_SOURCES`."""
+    digest = hashlib.sha256()
+    for path in KERNEL_SOURCES:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+class KernelCache(FunctionCache):
+    """numba's on-disk cache of a kernel, keyed by the source of every kernel module as well.
+
+    numba checks a cached function against its own source file only, but a kernel holds its own
+    copies of the kernels it calls from other modules (`SelfContainedLibrary`): after an edit of
+    a callee, the cached caller would still run the old callee, and a warm cache would give other
+    bits than a cold one (or old physics).
+    """
+
+    def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
+        signature, magic, hashes = super()._index_key(sig, codegen)
+        return signature, magic, (*hashes, kernel_sources_digest())
+
+
+class ClosureCache(KernelCache):
+    """`KernelCache` for a kernel that a factory builds over other kernels (a closure).
 
     numba keys a closure's cache entries by the pickle of its cells, and a kernel pickles with a
     uuid drawn anew in every process: every process missed the cache, compiled the interval
@@ -116,9 +139,9 @@ class ClosureCache(FunctionCache):
     """
 
     def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
-        signature, magic, (code_hash, _) = super()._index_key(sig, codegen)
+        signature, magic, (code_hash, _, sources_hash) = super()._index_key(sig, codegen)
         cells = b"".join(_cell_identity(cell.cell_contents) for cell in self._py_func.__closure__)
-        return signature, magic, (code_hash, hashlib.sha256(cells).hexdigest())
+        return signature, magic, (code_hash, hashlib.sha256(cells).hexdigest(), sources_hash)
 
 
 def _cell_identity(value: Any) -> bytes:
@@ -129,10 +152,21 @@ def _cell_identity(value: Any) -> bytes:
     return name + py_func.__code__.co_code + repr(py_func.__code__.co_consts).encode()
 
 
-def closure_kernel(function: Callable[..., Any]) -> Any:
-    """`kernel` for a function built by a factory over other kernels: cached across processes
-    (`ClosureCache`)."""
-    dispatcher = kernel(function)
-    # What `Dispatcher.enable_caching` sets for `cache=True`, with the key above.
-    dispatcher._cache = ClosureCache(function)  # type: ignore[attr-defined]
+def _cached(dispatcher: Any) -> Any:
+    # What `Dispatcher.enable_caching` does for `cache=True`, with the keys above.
+    function = dispatcher.py_func
+    dispatcher._cache = (ClosureCache if function.__closure__ else KernelCache)(function)
     return dispatcher
+
+
+def kernel(function: Callable[..., Any]) -> Any:
+    """Decorator of a serial kernel (`KERNEL_OPTIONS`, cached with `KernelCache`)."""
+    return _cached(njit(**KERNEL_OPTIONS)(function))
+
+
+def parallel_kernel(function: Callable[..., Any]) -> Any:
+    """Decorator of a kernel whose `prange` loops run on all numba threads. It must be a
+    function of its own name: numba's on-disk cache keys a function by its name and source, not
+    by `parallel=True`, so one function compiled both ways would load one variant's code for
+    both."""
+    return _cached(njit(parallel=True, **KERNEL_OPTIONS)(function))

@@ -1,10 +1,14 @@
-"""The interval kernel, a closure over the stage kernels, is found in numba's disk cache by
-every process: its cache key must not depend on anything drawn anew per process."""
+"""numba's disk cache gives every process the kernels of the current source: the interval
+kernel, a closure over the stage kernels, is found by every process (its key must not depend on
+anything drawn anew per process), and a kernel's entry changes with the source of any kernel
+module, since a kernel holds its own copies of the kernels it calls."""
 
 import numba
 import numpy as np
+import pytest
 
-from sim.kernels import ClosureCache, closure_kernel
+import sim.kernels
+from sim.kernels import ClosureCache, KernelCache, kernel
 
 
 def _double(x):
@@ -22,23 +26,38 @@ def _applying(stage):
     return apply
 
 
-def _key(function) -> tuple:
+def _key(cache_class, function) -> tuple:
     signature = (numba.float64,)
     codegen = numba.core.registry.cpu_target.target_context.codegen()
-    return ClosureCache(function)._index_key(signature, codegen)
+    return cache_class(function)._index_key(signature, codegen)
 
 
 def test_a_closure_over_a_kernel_has_the_same_key_whichever_dispatcher_holds_it() -> None:
     # Two dispatchers of one function are what two processes have: numba gives each a new uuid.
     first, second = numba.njit(_double), numba.njit(_double)
     assert first._uuid != second._uuid
-    assert _key(_applying(first)) == _key(_applying(second))
+    assert _key(ClosureCache, _applying(first)) == _key(ClosureCache, _applying(second))
 
 
 def test_a_closure_over_another_kernel_has_another_key() -> None:
-    assert _key(_applying(numba.njit(_double))) != _key(_applying(numba.njit(_triple)))
+    doubling, tripling = _applying(numba.njit(_double)), _applying(numba.njit(_triple))
+    assert _key(ClosureCache, doubling) != _key(ClosureCache, tripling)
+
+
+def test_an_edit_of_any_kernel_module_changes_every_kernel_key(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    before = _key(KernelCache, _double)
+    monkeypatch.setattr(sim.kernels, "kernel_sources_digest", lambda: "edited")
+    assert _key(KernelCache, _double) != before
+
+
+def test_the_sources_digest_covers_the_stage_kernels_and_the_interval() -> None:
+    names = {path.name for path in sim.kernels.KERNEL_SOURCES}
+    assert {"links.py", "voxels.py", "quaternion.py", "sensors.py", "advance.py"} <= names
 
 
 def test_a_closure_kernel_computes_with_the_kernel_it_closes_over() -> None:
-    apply_triple = closure_kernel(_applying(numba.njit(_triple)))
+    apply_triple = kernel(_applying(numba.njit(_triple)))
+    assert isinstance(apply_triple._cache, ClosureCache)
     assert apply_triple(np.float64(2.0)) == 7.0
