@@ -21,6 +21,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from experiment.figures import DPI, RC, vector_path
 from experiment.sweep_spec import SweepSpec
 
 REPORT_FILE = "report.md"
@@ -115,32 +116,53 @@ def _axis_table(axis: str, groups: dict[Any, list[dict[str, Any]]]) -> list[str]
 
 
 def _axis_figure(axis: str, groups: dict[Any, list[dict[str, Any]]], path: Path) -> None:
+    """Each measure against the axis, learning and control, as the report's other figures
+    (`experiment.figures`: its style, a 200 dpi PNG and a PDF beside it)."""
     numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in groups)
     positions = list(groups) if numeric else list(range(len(groups)))
-    figure, panels = plt.subplots(1, len(MEASURES), figsize=(4.2 * len(MEASURES), 3.4))
-    for panel, (column, label, control) in zip(panels, MEASURES, strict=True):
-        for kind, key, colour in (("learning", column, "C0"), ("control", control, "C1")):
-            means, sds, xs = [], [], []
-            for x, members in zip(positions, groups.values(), strict=True):
-                values = _values(members, key)
-                if not values:
-                    continue
-                panel.scatter([x] * len(values), values, s=12, color=colour, alpha=0.5)
-                mean, sd = _mean_sd(values)
-                xs.append(x)
-                means.append(mean)
-                sds.append(sd)
-            if xs:
-                panel.errorbar(xs, means, yerr=sds, color=colour, capsize=3, label=kind)
-        panel.set_xlabel(axis)
-        panel.set_ylabel(label)
-        if not numeric:
-            panel.set_xticks(positions, [str(v) for v in groups], rotation=20, fontsize=7)
-        if panel.get_legend_handles_labels()[0]:
-            panel.legend(fontsize=7)
-    figure.tight_layout()
-    figure.savefig(path, dpi=90)
+    with plt.rc_context(RC):
+        figure, panels = plt.subplots(
+            1, len(MEASURES), figsize=(4.6 * len(MEASURES), 4.6), layout="constrained"
+        )
+        for panel, (column, label, control) in zip(panels, MEASURES, strict=True):
+            _draw_measure(panel, positions, groups, column, control)
+            panel.set_xlabel(axis)
+            panel.set_ylabel(label)
+            if not numeric:
+                ticks = [_tick_label(value) for value in groups]
+                panel.set_xticks(positions, ticks, rotation=90, fontsize=7)
+            if panel.get_legend_handles_labels()[0]:
+                panel.legend(fontsize=7)
+        figure.savefig(path, dpi=DPI, metadata={"Software": None})
+        figure.savefig(vector_path(path), metadata={"CreationDate": None, "Creator": None})
     plt.close(figure)
+
+
+def _draw_measure(
+    panel: Any,
+    positions: list[Any],
+    groups: dict[Any, list[dict[str, Any]]],
+    column: str,
+    control: str | None,
+) -> None:
+    for kind, key, colour in (("learning", column, "C0"), ("control", control, "C1")):
+        means, sds, xs = [], [], []
+        for x, members in zip(positions, groups.values(), strict=True):
+            values = _values(members, key)
+            if not values:
+                continue
+            panel.scatter([x] * len(values), values, s=12, color=colour, alpha=0.5)
+            mean, sd = _mean_sd(values)
+            xs.append(x)
+            means.append(mean)
+            sds.append(sd)
+        if xs:
+            panel.errorbar(xs, means, yerr=sds, color=colour, capsize=3, label=kind)
+
+
+def _tick_label(value: Any) -> str:
+    """A robot label such as "inchworm(cell_count=2, length_voxels=8)" on lines of its own."""
+    return str(value).replace("(", "\n").replace(", ", "\n").removesuffix(")")
 
 
 def _cell_table(rows: list[dict[str, Any]], axes: list[str]) -> list[str]:
