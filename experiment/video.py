@@ -112,16 +112,11 @@ def _write_mp4(container: av.container.OutputContainer, clip: Clip, rate: Fracti
     stream.pix_fmt = "yuv420p"
     if stream.codec_context.name == "libx264":
         stream.options = {"crf": MP4_QUALITY_CRF, "preset": "veryfast"}
-    for index, image in enumerate(clip.frames()):
-        frame = av.VideoFrame.from_ndarray(image, format="rgb24").reformat(format="yuv420p")
-        frame.pts = index
-        for packet in stream.encode(frame):
-            container.mux(packet)
-        if progress is not None:
-            progress(index + 1, clip.frame_count)
-    for packet in stream.encode():
-        container.mux(packet)
-    return clip.frame_count
+
+    def to_frame(image: np.ndarray) -> av.VideoFrame:
+        return av.VideoFrame.from_ndarray(image, format="rgb24").reformat(format="yuv420p")
+
+    return _encode(container, stream, clip, to_frame, progress)
 
 
 def _write_gif(container: av.container.OutputContainer, clip: Clip, rate: Fraction,
@@ -130,10 +125,25 @@ def _write_gif(container: av.container.OutputContainer, clip: Clip, rate: Fracti
     stream.width, stream.height = clip.settings.width_px, clip.settings.height_px
     stream.pix_fmt = "pal8"
     palette_image, argb = _gif_palette(clip)
-    for index, image in enumerate(clip.frames()):
+
+    def to_frame(image: np.ndarray) -> av.VideoFrame:
         indices = Image.fromarray(image).quantize(palette=palette_image, dither=Image.Dither.NONE)
         paletted: Any = (np.asarray(indices, dtype=np.uint8), argb)  # PyAV's pal8 pair
-        frame = av.VideoFrame.from_ndarray(paletted, format="pal8")
+        return av.VideoFrame.from_ndarray(paletted, format="pal8")
+
+    return _encode(container, stream, clip, to_frame, progress)
+
+
+def _encode(
+    container: av.container.OutputContainer,
+    stream: Any,
+    clip: Clip,
+    to_frame: Callable[[np.ndarray], av.VideoFrame],
+    progress: Progress | None,
+) -> int:
+    """Encode the clip's images in order (frame i at pts i), flush; the frame count."""
+    for index, image in enumerate(clip.frames()):
+        frame = to_frame(image)
         frame.pts = index
         for packet in stream.encode(frame):
             container.mux(packet)

@@ -25,17 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from sim.description import PASSIVE, Environment, RobotDescription
+from sim.description import PASSIVE, RobotDescription
 from sim.errors import SimInputError
-from sim.robots.designs import (
-    ACTIVE,
-    ACTIVE_ID,
-    MATERIALS,
-    PASSIVE_ID,
-    VOXCAD_TEMPERATURE_AMPLITUDE_C,
-    VOXCAD_TEMPERATURE_PERIOD_S,
-    VOXEL_SIZE_M,
-)
+from sim.robots.designs import ACTIVE, ACTIVE_ID, MATERIALS, PASSIVE_ID, two_material_robot
 
 IntRange = tuple[int, int]
 
@@ -106,26 +98,7 @@ def _description(
         active = replace(ACTIVE, youngs_modulus_pa=stiffness_ratio * passive.youngs_modulus_pa)
     materials = list(MATERIALS)
     materials[ACTIVE_ID - 1] = active
-    grid = np.where((grid > 0) & (cells >= 0), ACTIVE_ID, grid).astype(np.int64)
-    cell_grid = np.where(grid > 0, cells, PASSIVE).astype(np.int64)
-    # VoxCAD's own actuation, as the packaged robots have it (`sim.robots.designs`): a thermal
-    # wave, phase c / n on cell c. voxplore's motors drive the cells and never this wave.
-    return RobotDescription(
-        name=name,
-        voxel_size_m=VOXEL_SIZE_M,
-        materials=tuple(materials),
-        material_grid=grid,
-        cell_grid=cell_grid,
-        phase_offset_grid=np.where(cell_grid >= 0, cell_grid / len(cell_names), 0.0),
-        environment=Environment(
-            gravity_g=1.0,
-            floor_enabled=True,
-            dt_fraction=0.9,
-            temperature_amplitude_c=VOXCAD_TEMPERATURE_AMPLITUDE_C,
-            temperature_period_s=VOXCAD_TEMPERATURE_PERIOD_S,
-        ),
-        cell_names=cell_names,
-    )
+    return two_material_robot(name, grid, cells, cell_names, tuple(materials))
 
 
 def cell_bounds(length_voxels: int, cell_count: int) -> list[int]:

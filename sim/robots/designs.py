@@ -48,7 +48,16 @@ MATERIALS = (PASSIVE_MATERIAL, ACTIVE)
 PASSIVE_ID, ACTIVE_ID = 1, 2
 
 
-def _robot(name: str, grid: np.ndarray, cells: np.ndarray, cell_names: tuple[str, ...]):
+def two_material_robot(
+    name: str,
+    grid: np.ndarray,
+    cells: np.ndarray,
+    cell_names: tuple[str, ...],
+    materials: tuple[Material, ...] = MATERIALS,
+) -> RobotDescription:
+    """A robot of the paper's two materials (`materials`: passive, active): the voxels of a cell
+    (`cells` >= 0) are active, the others passive; VoxCAD's own thermal wave as well, phase
+    c / n on cell c (voxplore's motors drive the cells and never this wave)."""
     grid = grid.astype(np.int64)
     active = cells >= 0
     grid[active & (grid > 0)] = ACTIVE_ID
@@ -56,7 +65,7 @@ def _robot(name: str, grid: np.ndarray, cells: np.ndarray, cell_names: tuple[str
     return RobotDescription(
         name=name,
         voxel_size_m=VOXEL_SIZE_M,
-        materials=MATERIALS,
+        materials=materials,
         material_grid=grid,
         cell_grid=cell_grid,
         phase_offset_grid=np.where(cell_grid >= 0, cell_grid / len(cell_names), 0.0),
@@ -85,7 +94,7 @@ def inchworm() -> RobotDescription:
     cells = np.full(grid.shape, PASSIVE)
     for cell in range(3):
         cells[4 * cell : 4 * cell + 4, :, 1] = cell
-    return _robot("inchworm", grid, cells, ("rear", "middle", "front"))
+    return two_material_robot("inchworm", grid, cells, ("rear", "middle", "front"))
 
 
 def legged() -> RobotDescription:
@@ -114,7 +123,7 @@ def legged() -> RobotDescription:
         grid[x0 : x0 + 2, y, 0:2] = PASSIVE_ID
         cells[x0 : x0 + 2, y, 0:2] = cell
         names.append(f"{'rear' if x0 == 0 else 'front'}-{'left' if y == 4 else 'right'}")
-    return _robot("legged", grid, cells, tuple(names))
+    return two_material_robot("legged", grid, cells, tuple(names))
 
 
 def non_bio_inspired() -> RobotDescription:
@@ -135,7 +144,7 @@ def non_bio_inspired() -> RobotDescription:
     grid[0:2, 2:4, 2:6] = PASSIVE_ID
     cells[0:2, 2:4, 2:6] = 2
     grid[5:8, 0:2, 0] = PASSIVE_ID
-    return _robot("non-bio-inspired", grid, cells, ("base rear", "base front", "tower"))
+    return two_material_robot("non-bio-inspired", grid, cells, ("base rear", "base front", "tower"))
 
 
 DESIGNS = {"inchworm": inchworm, "legged": legged, "non-bio-inspired": non_bio_inspired}
