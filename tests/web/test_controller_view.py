@@ -5,36 +5,22 @@ the chosen channel's recorded values over the chosen window, and a baseline has 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from server.controller_matrices import ControllerMatrices
-from server.frames import Frame, FrameBus
+from server.frames import Frame
 from server.schemas import SessionCreate
 from server.sessions import SessionManager
-from server.settings import Settings
-from server.storage import Storage, StoredStep
+from server.storage import StoredStep
 from tests.web.browser import wait_for
 from web.controller_view import heatmap_html
 from web.viewer import Viewer
 
 TIMEOUT_S = 15.0
 STEPS = 150
-
-
-@pytest.fixture
-def manager(tmp_path: Path) -> Iterator[SessionManager]:
-    settings = Settings(data_dir=tmp_path)
-    storage = Storage(settings.database_path)
-    manager = SessionManager(storage, FrameBus(), settings)
-    manager.start()
-    yield manager
-    manager.close()
-    storage.close()
 
 
 def cell_colour(page: str, row: int, column: int) -> str:

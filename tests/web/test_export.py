@@ -5,21 +5,14 @@ through the same code as `GET /sessions/{id}/video`."""
 from __future__ import annotations
 
 import io
-from collections.abc import Iterator
-from pathlib import Path
 from types import SimpleNamespace
 
 import av
 import numpy as np
-import pytest
 
-from server.frames import FrameBus
 from server.media import manager_snapshot
 from server.schemas import SessionCreate
-from server.sessions import SessionManager
-from server.settings import Settings
 from server.states import SessionState
-from server.storage import Storage
 from tests.web.browser import wait_for
 from web.viewer import Viewer
 
@@ -36,17 +29,6 @@ class Browser:
 
     def send_file_download(self, filename: str, content: bytes, save_immediately: bool) -> None:
         self.files.append((filename, content))
-
-
-@pytest.fixture
-def manager(tmp_path: Path) -> Iterator[SessionManager]:
-    settings = Settings(data_dir=tmp_path)
-    storage = Storage(settings.database_path)
-    manager = SessionManager(storage, FrameBus(), settings)
-    manager.start()
-    yield manager
-    manager.close()
-    storage.close()
 
 
 def decoded(data: bytes) -> list[np.ndarray]:

@@ -4,36 +4,19 @@ run" makes a session of the cell's robot, parameters and seed and puts it on vie
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
-
-import pytest
 
 from experiment.sweep import PROGRESS_FILE, SPEC_FILE, write_table
 from experiment.sweep_cell import identity_row
 from experiment.sweep_spec import expand
-from server.frames import FrameBus
 from server.sessions import SessionManager
-from server.settings import Settings
-from server.storage import Storage
 from server.sweeps import SWEEPS_DIR
 from tests.experiment.sweep_checks import quick_spec
 from tests.web.browser import wait_for
 from web.viewer import Viewer
 
 TIMEOUT_S = 15.0
-
-
-@pytest.fixture
-def manager(tmp_path: Path) -> Iterator[SessionManager]:
-    settings = Settings(data_dir=tmp_path)
-    storage = Storage(settings.database_path)
-    manager = SessionManager(storage, FrameBus(), settings)
-    manager.start()
-    yield manager
-    manager.close()
-    storage.close()
 
 
 def finished_sweep(data_dir: Path) -> dict:

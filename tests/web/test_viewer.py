@@ -5,19 +5,16 @@ buffers, sends the frame's voxels to the scene, and its sliders use the REST PAT
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from exploration.parameters import ExplorationParameters
-from server.frames import Frame, FrameBus
+from server.frames import Frame
 from server.schemas import SessionCreate
 from server.sessions import SessionManager
-from server.settings import Settings
-from server.storage import SessionRecord, Storage, StoredStep
+from server.storage import SessionRecord, StoredStep
 from sim.robots import load_robot
 from sim.voxcad import dump_vxa
 from tests.web.browser import wait_for
@@ -25,17 +22,6 @@ from web.scene import voxel_colours
 from web.viewer import Viewer
 
 TIMEOUT_S = 15.0
-
-
-@pytest.fixture
-def manager(tmp_path: Path) -> Iterator[SessionManager]:
-    settings = Settings(data_dir=tmp_path)
-    storage = Storage(settings.database_path)
-    manager = SessionManager(storage, FrameBus(), settings)
-    manager.start()
-    yield manager
-    manager.close()
-    storage.close()
 
 
 @pytest.fixture

@@ -4,31 +4,15 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 
-from server.frames import FrameBus
 from server.schemas import SessionCreate
 from server.serve import ready_session
 from server.sessions import SessionManager
-from server.settings import Settings
-from server.storage import Storage
 from web.viewer import START_TIMEOUT_S, Viewer, ViewerError
 from web.wiring import start_viewer, stop_viewer
-
-
-@pytest.fixture
-def manager(tmp_path: Path) -> Iterator[SessionManager]:
-    settings = Settings(data_dir=tmp_path)
-    storage = Storage(settings.database_path)
-    manager = SessionManager(storage, FrameBus(), settings)
-    manager.start()
-    yield manager
-    manager.close()
-    storage.close()
 
 
 def test_serve_gets_one_inchworm_exploration_ready(manager: SessionManager) -> None:
