@@ -34,6 +34,7 @@ from sim.kernels.links import (
     link_forces_parallel,
     link_tables,
 )
+from sim.kernels.materials import material_stage
 from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD
 from sim.kernels.sensors import record_sample, total_momentum
 from sim.kernels.voxels import advance_voxels, advance_voxels_parallel
@@ -87,6 +88,7 @@ class _Buffers(NamedTuple):
     cell_scale: np.ndarray  # (c,)
     flat_angular_momentum: np.ndarray  # (3n,) view of the state's (n, 3)
     flat_orientation: np.ndarray  # (4n,) view of the state's (n, 4)
+    voxel_strain: np.ndarray  # (n, 3) scratch of the material stage (sim.kernels.materials)
 
 
 def _interval_kernel(link_stage, voxel_stage):
@@ -105,7 +107,10 @@ def _interval_kernel(link_stage, voxel_stage):
             update_rest_scale(
                 model, control, now - origin, now, buffers.cell_scale, state.voxel_rest_scale
             )
-            if link_stage(model, state, buffers.links):
+            exploded = link_stage(model, state, buffers.links)
+            if model.material_stage_enabled:
+                exploded -= material_stage(model, state, buffers.links, buffers.voxel_strain)
+            if exploded:
                 state.time_s[0] = now
                 return STRAIN_EXCEEDED
             if voxel_stage(
@@ -292,6 +297,7 @@ def _advance(
         np.zeros(cells),
         flat_view(state.voxel_angular_momentum),
         flat_view(state.voxel_orientation),
+        np.zeros((model.voxel_count, 3)),
     )
     per_call = chunk_substeps(model) if chunk is None else chunk
     if not (isinstance(per_call, int) and per_call >= 1):

@@ -9,6 +9,7 @@ Grid convention (VoxCAD's): voxel (i, j, k) of the grid sits with its centre at
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -114,8 +115,8 @@ class Material:
         name: display name.
         youngs_modulus_pa: Young's modulus E (Pa).
         density_kg_m3: density ρ (kg/m³).
-        poisson_ratio: ν (dimensionless). Held by the data model; the engine simulates ν = 0
-            (VoxCAD's default unless volume effects are enabled), see `sim.model.build_model`.
+        poisson_ratio: ν (dimensionless); simulated only when the environment enables volume
+            effects (`Environment.volume_effects_enabled`, as VoxCAD), else ν = 0.
         cte_per_c: coefficient of thermal expansion (1/°C); used by VoxCAD thermal actuation.
         static_friction: floor Coulomb coefficient μ_s.
         kinetic_friction: floor Coulomb coefficient μ_k.
@@ -123,6 +124,18 @@ class Material:
         global_damping_ratio: ζ of the drag on absolute velocity.
         collision_damping_ratio: ζ of the floor contact's normal velocity.
         colour_rgba: display colour, each component in [0, 1].
+        yield_stress_pa, plastic_modulus_pa: a bilinear stress–strain curve (VoxCAD `MatModel`
+            2): slope E up to the yield stress σ_y, then E_p (0 ≤ E_p < E); both or neither.
+        strain_data, stress_data: a piecewise-linear stress–strain curve (VoxCAD `MatModel` 3),
+            from (0, 0), strains strictly increasing, extrapolated past the last point along the
+            last segment; E must be the first segment's slope. Empty for none.
+        failure_stress_pa: axial stress (Pa) at which a link of this material breaks for good
+            (VoxCAD `FailModel` 0); None for none.
+        failure_strain: axial strain at which a link breaks (VoxCAD `FailModel` 1); None for none.
+            At most one of the two.
+
+    The curve sets the links' axial stress in tension and compression (compression and the first
+    segment follow E); bending and torsion stay on E (specs/physics.md §1.3).
     """
 
     name: str = "material"
@@ -136,18 +149,125 @@ class Material:
     global_damping_ratio: float = 0.0
     collision_damping_ratio: float = 0.0
     colour_rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
+    yield_stress_pa: float | None = None
+    plastic_modulus_pa: float | None = None
+    strain_data: tuple[float, ...] = ()
+    stress_data: tuple[float, ...] = ()
+    failure_stress_pa: float | None = None
+    failure_strain: float | None = None
 
     def __post_init__(self) -> None:
+        # Plain float tuples (a list would make the frozen material unhashable).
+        for name in ("strain_data", "stress_data"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         for name, allowed in MATERIAL_RANGES.items():
             problem = allowed.problem(getattr(self, name))
             if problem is not None:
                 raise DescriptionError(f"material {self.name!r}: {name} = {problem}")
+        problem = stress_strain_problem(self)
+        if problem is not None:
+            raise DescriptionError(f"material {self.name!r}: {problem}")
         if len(self.colour_rgba) != 4:
             raise DescriptionError(f"material {self.name!r}: colour_rgba must have 4 components")
         for component in self.colour_rgba:
             problem = COLOUR_RANGE.problem(component)
             if problem is not None:
                 raise DescriptionError(f"material {self.name!r}: colour_rgba component {problem}")
+
+    @property
+    def material_model(self) -> int:
+        """VoxCAD's `MatModel`: 0 linear, 1 linear with failure, 2 bilinear, 3 data."""
+        if self.strain_data:
+            return 3
+        if self.yield_stress_pa is not None:
+            return 2
+        return 1 if self.has_failure else 0
+
+    @property
+    def has_failure(self) -> bool:
+        """Whether links of this material can break."""
+        return self.failure_stress_pa is not None or self.failure_strain is not None
+
+    def stress_strain_curve(self) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+        """The axial curve as (strains, stresses) from (0, 0), extrapolated past the last point
+        along the last segment; None for a linear material."""
+        if self.strain_data:
+            return tuple(self.strain_data), tuple(self.stress_data)
+        if self.yield_stress_pa is None or self.plastic_modulus_pa is None:
+            return None
+        yield_strain = self.yield_stress_pa / self.youngs_modulus_pa
+        return (
+            (0.0, yield_strain, yield_strain + 1.0),
+            (0.0, self.yield_stress_pa, self.yield_stress_pa + self.plastic_modulus_pa),
+        )
+
+
+MAX_CURVE_POINTS = 256
+"""The most points of a data stress–strain curve (VoxCAD's curves have a handful)."""
+
+CURVE_STRESS_RANGE = Range(-1e13, 1e13, "Pa")
+CURVE_STRAIN_RANGE = Range(0.0, 100.0)  # the link strain beyond which a state counts as exploded
+FAILURE_STRESS_RANGE = Range(0.0, 1e13, "Pa", open_ends=True)
+FAILURE_STRAIN_RANGE = Range(0.0, 100.0, open_ends=True)
+# A data curve's E must be its first slope to this relative tolerance (a file rounds both).
+MODULUS_TOLERANCE = 1e-9
+
+
+def stress_strain_problem(material: Material) -> str | None:
+    """What is wrong with the nonlinear and failure settings of `material`, or None."""
+    for name, allowed in (
+        ("failure_stress_pa", FAILURE_STRESS_RANGE),
+        ("failure_strain", FAILURE_STRAIN_RANGE),
+        ("yield_stress_pa", FAILURE_STRESS_RANGE),
+    ):
+        value = getattr(material, name)
+        if value is not None and (problem := allowed.problem(value)) is not None:
+            return f"{name} = {problem}"
+    if material.failure_stress_pa is not None and material.failure_strain is not None:
+        return "give failure_stress_pa or failure_strain, not both (VoxCAD's FailModel picks one)"
+    bilinear = (material.yield_stress_pa, material.plastic_modulus_pa)
+    if (bilinear[0] is None) != (bilinear[1] is None):
+        return "a bilinear material needs both yield_stress_pa and plastic_modulus_pa"
+    if bilinear[1] is not None:
+        plastic = bilinear[1]
+        if not (np.isfinite(plastic) and 0.0 <= plastic < material.youngs_modulus_pa):
+            return (
+                f"plastic_modulus_pa = {plastic!r} must be in [0, youngs_modulus_pa = "
+                f"{material.youngs_modulus_pa:g}) Pa"
+            )
+    if material.strain_data or material.stress_data:
+        if bilinear[0] is not None:
+            return "give a bilinear curve (yield stress) or data points, not both"
+        return _data_curve_problem(material)
+    return None
+
+
+def _data_curve_problem(material: Material) -> str | None:
+    strains, stresses = material.strain_data, material.stress_data
+    if len(strains) != len(stresses):
+        return f"strain_data has {len(strains)} points, stress_data {len(stresses)}"
+    if not 2 <= len(strains) <= MAX_CURVE_POINTS:
+        return f"a stress–strain curve needs 2..{MAX_CURVE_POINTS} points, got {len(strains)}"
+    for name, values, allowed in (
+        ("strain_data", strains, CURVE_STRAIN_RANGE),
+        ("stress_data", stresses, CURVE_STRESS_RANGE),
+    ):
+        for value in values:
+            if (problem := allowed.problem(float(value))) is not None:
+                return f"{name} value {problem}"
+    if strains[0] != 0.0 or stresses[0] != 0.0:
+        return f"the curve must start at (0, 0), not ({strains[0]:g}, {stresses[0]:g})"
+    if any(b <= a for a, b in itertools.pairwise(strains)):
+        return f"strain_data must increase strictly, got {list(strains)}"
+    if stresses[1] <= 0.0:
+        return f"the first segment must rise (stress {stresses[1]:g} Pa at strain {strains[1]:g})"
+    slope = stresses[1] / strains[1]
+    if abs(material.youngs_modulus_pa - slope) > MODULUS_TOLERANCE * slope:
+        return (
+            f"youngs_modulus_pa = {material.youngs_modulus_pa:g} must be the first segment's "
+            f"slope {slope:g} Pa (the elastic modulus of a data curve)"
+        )
+    return None
 
 
 @dataclass(frozen=True)
@@ -187,6 +307,8 @@ class Environment:
         dt_fraction: time step as a fraction of the recommended (stability) step.
         temperature_amplitude_c: VoxCAD thermal actuation amplitude (°C, relative).
         temperature_period_s: VoxCAD thermal actuation period (s); 0 = no thermal actuation.
+        volume_effects_enabled: simulate the materials' Poisson's ratios (VoxCAD's
+            `VolumeEffectsEnabled`); off, every ν is simulated as 0.
     """
 
     gravity_g: float = 1.0
@@ -194,6 +316,7 @@ class Environment:
     dt_fraction: float = 0.9
     temperature_amplitude_c: float = 0.0
     temperature_period_s: float = 0.0
+    volume_effects_enabled: bool = False
 
     def __post_init__(self) -> None:
         if not (0.0 < self.dt_fraction <= 10.0 and np.isfinite(self.dt_fraction)):

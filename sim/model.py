@@ -6,8 +6,10 @@ positive end). Each link is a 3-D Euler–Bernoulli frame element of length a, s
 (specs/physics.md §1.3).
 
 Deliberate differences from Voxelyze, and why:
-* Poisson's ratio is held by the description but simulated as ν = 0 (VoxCAD's own behaviour
-  unless volume effects are enabled); `build_model` warns when a material sets it.
+* Poisson's ratio is simulated only when the environment enables volume effects (VoxCAD's
+  `VolumeEffectsEnabled`); otherwise ν = 0 and `build_model` warns when a material sets it.
+  The constitutive arrays (ν, curves, failure) come from `sim.constitutive`; with none of them
+  in use the material stage is off and a substep is today's arithmetic.
 * Bond damping acts on the rates of the link's deformation measures (axial stretch rate, the two
   ends' rotation rates relative to the link chord, twist rate) taken from the voxels' momenta,
   rather than on finite differences of link-local positions. It needs no per-link history and
@@ -22,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from sim.constitutive import link_materials
 from sim.description import FIX_ALL, RobotDescription
 
 STANDARD_GRAVITY_M_S2 = 9.80665
@@ -64,9 +67,14 @@ class VoxelModel(NamedTuple):
         link_youngs_modulus (k,) Pa: series combination of the two materials.
         link_area (k,) m²: a².
         link_bending_stiffness (k,) N·m/rad: 2EI/L = E·a³/6 (k_b3).
-        link_torsion_stiffness (k,) N·m/rad: GJ/L = E·a³/12 (ν = 0).
+        link_torsion_stiffness (k,) N·m/rad: GJ/L = E·a³/(12(1+ν)).
         link_axial_damping (k,) N·s/m; link_bending_damping (k,) N·m·s;
         link_torsion_damping (k,) N·m·s.
+    Constitutive model (`sim.constitutive.LinkMaterials`, read by `sim.kernels.materials`):
+        poisson_enabled, material_stage_enabled: scalar switches of the material stage.
+        voxel_poisson_ratio (n,); link_poisson_ratio (k,); link_constrained_modulus (k,) Pa;
+        link_curve_points (k,), link_curve_strain (k, P), link_curve_stress (k, P) Pa;
+        link_failure_stress (k,) Pa, link_failure_strain (k,).
     """
 
     voxel_size_m: float
@@ -107,6 +115,16 @@ class VoxelModel(NamedTuple):
     link_axial_damping: np.ndarray
     link_bending_damping: np.ndarray
     link_torsion_damping: np.ndarray
+    poisson_enabled: bool
+    material_stage_enabled: bool
+    voxel_poisson_ratio: np.ndarray
+    link_poisson_ratio: np.ndarray
+    link_constrained_modulus: np.ndarray
+    link_curve_points: np.ndarray
+    link_curve_strain: np.ndarray
+    link_curve_stress: np.ndarray
+    link_failure_stress: np.ndarray
+    link_failure_strain: np.ndarray
 
     @property
     def voxel_count(self) -> int:
@@ -128,7 +146,8 @@ def recommended_time_step(model_or_description: VoxelModel | RobotDescription) -
     """The stability time step 1/(2π ω_max), ω_max² = max over links k_axial / min(m₁, m₂) (s).
 
     For one material this is (a/2π)·√(ρ/E). A robot without links uses its lightest voxel on
-    its own floor spring of E·a, the same bound.
+    its own floor spring of E·a, the same bound. With Poisson's ratio the axial stiffness is
+    Ê·a, and a stress–strain curve steeper than E somewhere scales it by its steepest slope / E.
     """
     model = (
         model_or_description
@@ -137,6 +156,8 @@ def recommended_time_step(model_or_description: VoxelModel | RobotDescription) -
     )
     if model.link_count:
         axial = model.link_youngs_modulus * model.voxel_size_m
+        if model.material_stage_enabled:
+            axial = model.link_constrained_modulus * model.voxel_size_m * _curve_stiffening(model)
         lighter = np.minimum(
             model.voxel_mass[model.link_voxel_neg], model.voxel_mass[model.link_voxel_pos]
         )
@@ -144,6 +165,17 @@ def recommended_time_step(model_or_description: VoxelModel | RobotDescription) -
     else:
         omega_sq = np.max(model.voxel_floor_stiffness / 2.0 / model.voxel_mass)
     return float(1.0 / (2.0 * math.pi * math.sqrt(omega_sq)))
+
+
+def _curve_stiffening(model: VoxelModel) -> np.ndarray:
+    """Per link, max(1, steepest slope of its curve / E)."""
+    slopes = np.diff(model.link_curve_stress, axis=1) / np.maximum(
+        np.diff(model.link_curve_strain, axis=1), 1e-300
+    )
+    points = model.link_curve_points[:, None]
+    valid = np.arange(1, model.link_curve_strain.shape[1])[None, :] < points
+    steepest = np.max(np.where(valid, slopes, 0.0), axis=1, initial=0.0)
+    return np.maximum(1.0, steepest / model.link_youngs_modulus)
 
 
 def build_model(description: RobotDescription, dt_fraction: float | None = None) -> VoxelModel:
@@ -161,9 +193,9 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
     index_of[tuple(occupied.T)] = np.arange(n)
 
     materials = description.materials
-    if any(m.poisson_ratio != 0.0 for m in materials):
+    if not env.volume_effects_enabled and any(m.poisson_ratio != 0.0 for m in materials):
         warnings.warn(
-            "Poisson's ratio is simulated as 0 (VoxCAD without volume effects)",
+            "Poisson's ratio is simulated as 0 (volume effects are off, as VoxCAD's default)",
             stacklevel=2,
         )
     voxel_material = grid[tuple(occupied.T)].astype(np.int64) - 1
@@ -211,7 +243,11 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
     )
     link_inertia = link_mass * a**2 / 6.0
     bending = link_youngs * a**3 / 6.0
-    torsion = link_youngs * a**3 / 12.0
+    constitutive = link_materials(
+        description, voxel_material, link_voxel_neg, link_voxel_pos, link_youngs
+    )
+    # G = E/(2(1+ν)); with ν = 0 the division is by 12.0 exactly, as before.
+    torsion = link_youngs * a**3 / (12.0 * (1.0 + constitutive.link_poisson_ratio))
 
     voxel_fixed = np.zeros(n, dtype=np.int64)
     force = np.zeros((n, 3))
@@ -286,6 +322,7 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         # with this choice ζ up to about 1.2 stays stable in a 6-connected interior (measured).
         link_bending_damping=bond_zeta * np.sqrt(link_inertia * bending / 2.0),
         link_torsion_damping=2.0 * bond_zeta * np.sqrt(link_inertia * torsion),
+        **constitutive._asdict(),
     )
     fraction = env.dt_fraction if dt_fraction is None else dt_fraction
     return model._replace(dt_s=fraction * recommended_time_step(model))

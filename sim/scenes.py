@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -21,7 +22,7 @@ def benchmark_block(shape: tuple[int, int, int]) -> RobotDescription:
     ζ_global = 0, ζ_collision = 0.8; gravity 1 g, floor on, time step = the recommended one.
     """
     nx, ny, nz = shape
-    common = dict(
+    common: dict[str, Any] = dict(
         youngs_modulus_pa=1e6,
         density_kg_m3=1000.0,
         static_friction=1.0,

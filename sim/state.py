@@ -20,6 +20,10 @@ class VoxelState(NamedTuple):
         voxel_static_friction (n,) bool: True while the voxel is stuck to the floor.
         voxel_rest_scale (n,): current rest size of each voxel relative to the pitch a.
         time_s (1,) s: simulated time.
+        link_max_strain (k,): the largest axial strain each link has reached (0 at rest).
+        link_strain_offset (k,): its plastic set, where unloading meets zero stress.
+        link_broken (k,) bool: the link has failed and carries nothing from then on.
+    (The link fields change only for materials with a curve or a failure limit.)
     """
 
     voxel_position: np.ndarray
@@ -29,6 +33,9 @@ class VoxelState(NamedTuple):
     voxel_static_friction: np.ndarray
     voxel_rest_scale: np.ndarray
     time_s: np.ndarray
+    link_max_strain: np.ndarray
+    link_strain_offset: np.ndarray
+    link_broken: np.ndarray
 
     @property
     def time(self) -> float:
@@ -53,7 +60,15 @@ def initial_state(model: VoxelModel) -> VoxelState:
         voxel_static_friction=np.ones(n, dtype=np.bool_),
         voxel_rest_scale=np.ones(n),
         time_s=np.zeros(1),
+        link_max_strain=np.zeros(model.link_count),
+        link_strain_offset=np.zeros(model.link_count),
+        link_broken=np.zeros(model.link_count, dtype=np.bool_),
     )
+
+
+def broken_link_count(state: VoxelState) -> int:
+    """How many links have failed (`Material.failure_stress_pa` / `failure_strain`)."""
+    return int(np.count_nonzero(state.link_broken))
 
 
 def centre_of_mass(model: VoxelModel, state: VoxelState) -> np.ndarray:

@@ -26,7 +26,8 @@ def record_sample(model, state, row, momentum_before, interval_s, samples):
     interval, (ΔP / Δt) / M + g ẑ, in the frame of the sensor voxel: an ideal box-filtered
     accelerometer, so it reads +1 g up at rest and keeps the dynamics rather than aliasing the
     voxels' vibration. Cell strain is geometric: the mean over the cell's voxels of their links'
-    (length − a) / a, so a cell that swells reads positive whatever its rest size is.
+    (length − a) / a, so a cell that swells reads positive whatever its rest size is. Broken
+    links are left out (a voxel with none left reads nothing).
     """
     time_out, com_out, accel_out, strain_out = samples
     px, py, pz = total_momentum(model, state)
@@ -65,7 +66,7 @@ def record_sample(model, state, row, momentum_before, interval_s, samples):
         links = 0
         for slot in range(6):
             link = model.voxel_link[i, slot]
-            if link < 0:
+            if link < 0 or state.link_broken[link]:
                 continue
             n, p = model.link_voxel_neg[link], model.link_voxel_pos[link]
             dx, dy, dz = x[p, 0] - x[n, 0], x[p, 1] - x[n, 1], x[p, 2] - x[n, 2]

@@ -17,6 +17,8 @@ the wave as VoxCAD runs it.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from sim.description import PASSIVE, Environment, Material, RobotDescription
@@ -26,7 +28,7 @@ ACTIVE_CTE_PER_C = 0.01
 VOXCAD_TEMPERATURE_AMPLITUDE_C = 20.0
 VOXCAD_TEMPERATURE_PERIOD_S = 1.0
 
-_COMMON = dict(
+_COMMON: dict[str, Any] = dict(
     density_kg_m3=1000.0,
     static_friction=1.0,
     kinetic_friction=0.5,

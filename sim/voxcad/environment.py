@@ -48,7 +48,7 @@ handful)."""
 
 
 def read_environment(simulator: ET.Element | None, environment: ET.Element | None) -> Environment:
-    """Time step fraction, gravity, floor and thermal actuation."""
+    """Time step fraction, gravity, floor, thermal actuation and volume effects."""
     dt_fraction = number(simulator, "Integration/DtFrac", DEFAULT_DT_FRACTION, "<Simulator>")
     amplitude_c, period_s = _read_thermal(find_element(environment, "Thermal"))
     try:
@@ -58,6 +58,7 @@ def read_environment(simulator: ET.Element | None, environment: ET.Element | Non
             dt_fraction=dt_fraction,
             temperature_amplitude_c=amplitude_c,
             temperature_period_s=period_s,
+            volume_effects_enabled=flag(simulator, "Features/VolumeEffectsEnabled", "<Simulator>"),
         )
     except DescriptionError as error:  # the other numbers are checked as they are read
         raise RobotFileError(f"<Simulator> <Integration> <DtFrac>: {error}") from error

@@ -2,7 +2,8 @@
 
 Material m of the grid is the m-th `<Material>` (1-based). Damping ratios come from voxplore's
 per-material tags inside `<Mechanical>`, else VoxCAD's global `<Damping>` block, else the
-defaults; Poisson's ratio is kept only with `VolumeEffectsEnabled`. The rules and the warnings
+defaults; Poisson's ratio is kept (simulated only with `VolumeEffectsEnabled`, which
+`sim.voxcad.environment` reads into the environment). The rules and the warnings
 are listed in `sim.voxcad.reader`.
 """
 
@@ -75,16 +76,11 @@ def read_palette(vxc: ET.Element, simulator: ET.Element | None) -> list[PaletteE
         _read_material(element, index, global_damping, volume_effects)
         for index, element in enumerate(find_elements(vxc, "Palette/Material"), start=1)
     ]
-    with_poisson = [e.material.name for e in entries if e.file_poisson_ratio != 0.0]
+    with_poisson = [e.material.name for e in entries if e.material.poisson_ratio != 0.0]
     if with_poisson and not volume_effects:
         warn(
-            f"Poisson's ratio of {', '.join(with_poisson)} set to 0: VoxCAD ignores it unless "
-            "<VolumeEffectsEnabled> is 1"
-        )
-    elif with_poisson:
-        warn(
-            f"<VolumeEffectsEnabled> is 1: Poisson's ratio of {', '.join(with_poisson)} is kept "
-            "in the description, but voxplore simulates ν = 0"
+            f"Poisson's ratio of {', '.join(with_poisson)} is simulated as 0: VoxCAD ignores it "
+            "unless <VolumeEffectsEnabled> is 1"
         )
     heavy = [e.material.name for e in entries if e.material.density_kg_m3 >= HEAVY_DENSITY_KG_M3]
     if heavy:
@@ -156,16 +152,20 @@ def _read_material(
         for tag, default in zip(("Red", "Green", "Blue", "Alpha"), DEFAULT_COLOUR_RGBA, strict=True)
     )
     colour = (red, green, blue, alpha)
-    # Kept only with volume effects (else VoxCAD ignores it, and so does the description).
+    # Kept in the description; simulated only with volume effects (as VoxCAD). Without them a
+    # value no solid has is not an error (VoxCAD never uses it) but is dropped.
     poisson = number(mechanical, "Poissons_Ratio", 0.0, where_mechanical)
     if volume_effects:
         in_range("Poissons_Ratio", poisson, f"{where_mechanical} <Poissons_Ratio>")
+    elif not MATERIAL_RANGES["poisson_ratio"].allows(poisson):
+        warn(f"{where_mechanical} <Poissons_Ratio>: {poisson:g} is no solid's; read as 0")
+        poisson = 0.0
     try:
         material = Material(
             name=name,
             youngs_modulus_pa=required("Elastic_Mod"),
             density_kg_m3=required("Density"),
-            poisson_ratio=poisson if volume_effects else 0.0,
+            poisson_ratio=poisson,
             cte_per_c=optional("CTE"),
             static_friction=optional("uStatic"),
             kinetic_friction=optional("uDynamic"),

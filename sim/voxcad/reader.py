@@ -31,10 +31,10 @@ TempPeriod 0.1 s, gravity, floor and thermal actuation off. Unlike VoxCAD, which
 integration and damping settings uninitialised when their whole block is absent, they apply
 whether or not the enclosing block is present.
 
-Quirks are reported as `VoxcadWarning`: Poisson's ratio without `VolumeEffectsEnabled` (set to
-0, as VoxCAD simulates it), a kept Poisson's ratio (voxplore simulates ν = 0), evosoro's density
+Quirks are reported as `VoxcadWarning`: Poisson's ratio without `VolumeEffectsEnabled` (kept in
+the description, simulated as 0 as VoxCAD does), evosoro's density
 of 10⁶ kg/m³, the default global damping of 1, and features voxplore does not simulate
-(self-collision, non-cubic lattices, compound materials, nonlinear material models, constant
+(self-collision, non-cubic lattices, compound materials, constant
 temperature, angular displacements, other per-voxel layers such as evosoro's `Stiffness`).
 A malformed file raises `RobotFileError` naming the element and what is wrong.
 

@@ -134,8 +134,7 @@ def _simulator(description: RobotDescription) -> ET.Element:
     _add_all(integration, {"Integrator": 0, "DtFrac": description.environment.dt_fraction})
     _add_all(_add(simulator, "Damping"), _global_damping(description.materials))
     _add(_add(simulator, "Collisions"), "SelfColEnabled", False)
-    # Poisson's ratios other than 0 only survive a VoxCAD reader with volume effects on.
-    volume_effects = any(m.poisson_ratio != 0.0 for m in description.materials)
+    volume_effects = description.environment.volume_effects_enabled
     _add(_add(simulator, "Features"), "VolumeEffectsEnabled", volume_effects)
     return simulator
 

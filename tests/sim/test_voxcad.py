@@ -31,6 +31,7 @@ from sim.scenes import benchmark_block
 from sim.state import initial_state
 from sim.voxcad import (
     VoxcadWarning,
+    collected_warnings,
     dump_vxa,
     dump_vxc,
     load_robot_file,
@@ -382,19 +383,22 @@ def test_absent_tags_take_the_documented_defaults(reference_dir):
 # --- quirks reported as warnings ------------------------------------------------------------------
 
 
-def test_poisson_ratio_without_volume_effects_is_set_to_zero():
+def test_poisson_ratio_without_volume_effects_is_kept_but_not_simulated():
     materials = material_xml("rubber", "<Poissons_Ratio>0.35</Poissons_Ratio>")
-    with pytest.warns(VoxcadWarning, match="VolumeEffectsEnabled"):
+    with pytest.warns(VoxcadWarning, match="simulated as 0.*VolumeEffectsEnabled"):
         robot = loads_vxa(vxa(["1"], (1, 1, 1), materials=materials))
-    assert robot.materials[0].poisson_ratio == 0.0
+    assert robot.materials[0].poisson_ratio == 0.35
+    assert not robot.environment.volume_effects_enabled
 
 
-def test_poisson_ratio_with_volume_effects_is_kept_and_reported():
+def test_poisson_ratio_with_volume_effects_is_kept_and_simulated():
     materials = material_xml("rubber", "<Poissons_Ratio>0.35</Poissons_Ratio>")
     simulator = "<Features><VolumeEffectsEnabled>1</VolumeEffectsEnabled></Features>"
-    with pytest.warns(VoxcadWarning, match="simulates ν = 0"):
+    with collected_warnings() as found:
         robot = loads_vxa(vxa(["1"], (1, 1, 1), materials=materials, simulator=simulator))
+    assert not [w for w in found if "Poisson" in w]
     assert robot.materials[0].poisson_ratio == 0.35
+    assert robot.environment.volume_effects_enabled
 
 
 @pytest.mark.parametrize(
@@ -635,6 +639,7 @@ def any_robot(draw) -> RobotDescription:
         dt_fraction=draw(st.floats(0.01, 10.0)),
         temperature_amplitude_c=draw(st.floats(-50.0, 50.0)),
         temperature_period_s=draw(st.just(0.0) | st.floats(1e-3, 2.0)),
+        volume_effects_enabled=draw(st.booleans()),
     )
     return RobotDescription(
         name="random",
