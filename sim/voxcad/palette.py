@@ -9,10 +9,11 @@ are listed in `sim.voxcad.reader`.
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
-from sim.description import COLOUR_RANGE, MATERIAL_RANGES, Material
+from sim.description import COLOUR_RANGE, MATERIAL_RANGES, MODULUS_TOLERANCE, Material
 from sim.errors import DescriptionError, RobotFileError
 from sim.voxcad.format import (
     BOND_DAMPING_TAG,
@@ -112,15 +113,15 @@ def _read_material(
     if mechanical is None:
         raise RobotFileError(f"{where}: no <Mechanical> element (Elastic_Mod, Density, …)")
     where_mechanical = f"{where} <Mechanical>"
-    model = integer(mechanical, "MatModel", 0, where_mechanical)
-    if model != 0:
-        warn(f"{where}: MatModel {model} (nonlinear or failing) is simulated as linear elastic")
+    nonlinear = read_stress_strain(mechanical, where_mechanical)
 
     def in_range(tag: str, value: float, where_tag: str) -> float:
         return checked(value, MATERIAL_RANGES[MECHANICAL_FIELDS[tag]], where_tag)
 
     def required(tag: str) -> float:
         value = optional_number(mechanical, tag, where_mechanical)
+        if tag == "Elastic_Mod" and nonlinear.get("strain_data"):
+            value = _data_modulus(value, nonlinear, where_mechanical)
         if value is None:
             raise RobotFileError(f"{where_mechanical}: <{tag}> is missing (VoxCAD would read 0)")
         return in_range(tag, value, f"{where_mechanical} <{tag}>")
@@ -173,8 +174,97 @@ def _read_material(
             global_damping_ratio=damping[GLOBAL_DAMPING_TAG],
             collision_damping_ratio=damping[COLLISION_DAMPING_TAG],
             colour_rgba=colour,
+            **nonlinear,
         )
     except DescriptionError as error:
         raise RobotFileError(f"{where}: {error}") from error
     phase_rad = number(mechanical, "MaterialTempPhase", 0.0, where_mechanical)
     return PaletteEntry(material, phase_rad, poisson, global_defaulted)
+
+
+MATERIAL_MODELS = "0 (linear), 1 (linear with failure), 2 (bilinear) or 3 (stress–strain data)"
+
+
+def read_stress_strain(mechanical: ET.Element, where: str) -> dict[str, Any]:
+    """The `Material` fields of `<MatModel>` and its tags: `Plastic_Mod` and `Yield_Stress`
+    (bilinear), `<SSData>` (data), `FailModel` with `Fail_Stress` or `Fail_Strain`."""
+    model = integer(mechanical, "MatModel", 0, where)
+    if not 0 <= model <= 3:
+        raise RobotFileError(f"{where} <MatModel>: {model} is not {MATERIAL_MODELS}")
+    fields: dict[str, Any] = {}
+    if model == 2:
+        for tag, name in (
+            ("Yield_Stress", "yield_stress_pa"),
+            ("Plastic_Mod", "plastic_modulus_pa"),
+        ):
+            value = optional_number(mechanical, tag, where)
+            if value is None:
+                raise RobotFileError(f"{where}: MatModel 2 (bilinear) needs <{tag}>")
+            fields[name] = value
+    if model == 3:
+        fields["strain_data"], fields["stress_data"] = _read_data(mechanical, where)
+    if model == 0:  # VoxCAD's linear model never fails, whatever the failure tags say
+        return fields
+    fail_model = integer(mechanical, "FailModel", 0, where)
+    if fail_model not in (0, 1):
+        raise RobotFileError(f"{where} <FailModel>: {fail_model} is not 0 (stress) or 1 (strain)")
+    tag, name = (("Fail_Stress", "failure_stress_pa"), ("Fail_Strain", "failure_strain"))[
+        fail_model
+    ]
+    limit = optional_number(mechanical, tag, where)
+    if limit is not None and limit > 0.0:
+        fields[name] = limit
+    elif model == 1:
+        raise RobotFileError(
+            f"{where}: MatModel 1 (linear with failure) with FailModel {fail_model} needs a "
+            f"<{tag}> > 0"
+        )
+    return fields
+
+
+def _read_data(mechanical: ET.Element, where: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    data = mechanical.find("SSData")
+    if data is None:
+        raise RobotFileError(f"{where}: MatModel 3 (stress–strain data) needs <SSData>")
+    where_data = f"{where} <SSData>"
+    strains = tuple(
+        _value(e, f"{where_data} <StrainData><Strain>") for e in data.findall("StrainData/Strain")
+    )
+    stresses = tuple(
+        _value(e, f"{where_data} <StressData><Stress>") for e in data.findall("StressData/Stress")
+    )
+    count = integer(data, "NumDataPts", len(strains), where_data)
+    if not len(strains) == len(stresses) == count:
+        raise RobotFileError(
+            f"{where_data}: <NumDataPts> {count}, but {len(strains)} <Strain> and "
+            f"{len(stresses)} <Stress> values"
+        )
+    return strains, stresses
+
+
+def _value(element: ET.Element, where: str) -> float:
+    text = (element.text or "").strip()
+    try:
+        value = float(text)
+    except ValueError:
+        raise RobotFileError(f"{where}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise RobotFileError(f"{where}: {text!r} is not finite")
+    return value
+
+
+def _data_modulus(elastic: float | None, fields: dict[str, Any], where: str) -> float:
+    """A data curve's E: `Elastic_Mod` where it is the first segment's slope (to the
+    description's tolerance), else that slope, as VoxCAD sets it."""
+    strains, stresses = fields["strain_data"], fields["stress_data"]
+    if len(strains) < 2 or strains[1] <= 0.0:
+        return 1.0 if elastic is None else elastic  # the description names what is wrong
+    slope = stresses[1] / strains[1]
+    if elastic is not None and abs(elastic - slope) <= MODULUS_TOLERANCE * abs(slope):
+        return elastic
+    if elastic is not None:
+        warn(
+            f"{where}: <Elastic_Mod> {elastic:g} Pa replaced by the first slope of <SSData>, "
+            f"{slope:g} Pa"
+        )
+    return slope

@@ -257,7 +257,7 @@ def _material(
     _add_all(
         mechanical,
         {
-            "MatModel": 0,
+            "MatModel": material.material_model,
             "Elastic_Mod": material.youngs_modulus_pa,
             "Density": material.density_kg_m3,
             "Poissons_Ratio": material.poisson_ratio,
@@ -266,10 +266,29 @@ def _material(
             "uDynamic": material.kinetic_friction,
         },
     )
+    _stress_strain(mechanical, material)
     own = _damping(material)
     if own != global_damping:
         _add_all(mechanical, own)
     return element
+
+
+def _stress_strain(mechanical: ET.Element, material: Material) -> None:
+    """The tags of the material's `MatModel`: bilinear, data and failure."""
+    if material.yield_stress_pa is not None:
+        _add(mechanical, "Plastic_Mod", material.plastic_modulus_pa)
+        _add(mechanical, "Yield_Stress", material.yield_stress_pa)
+    if material.failure_stress_pa is not None:
+        _add_all(mechanical, {"FailModel": 0, "Fail_Stress": material.failure_stress_pa})
+    if material.failure_strain is not None:
+        _add_all(mechanical, {"FailModel": 1, "Fail_Strain": material.failure_strain})
+    if material.strain_data:
+        data = _add(mechanical, "SSData")
+        _add(data, "NumDataPts", len(material.strain_data))
+        strains, stresses = _add(data, "StrainData"), _add(data, "StressData")
+        for strain, stress in zip(material.strain_data, material.stress_data, strict=True):
+            _add(strains, "Strain", strain)
+            _add(stresses, "Stress", stress)
 
 
 def _structure(description: RobotDescription, encoding: Encoding) -> ET.Element:

@@ -20,8 +20,10 @@ from sim.description import (
     Material,
     RobotDescription,
 )
+from sim.errors import DescriptionError, RobotFileError
 from sim.model import build_model, recommended_time_step
 from sim.state import initial_state
+from sim.voxcad import collected_warnings, dump_vxa, loads_vxa
 
 A = 0.01  # m
 E = 1e6  # Pa
@@ -199,3 +201,192 @@ def test_a_free_bar_with_volume_effects_conserves_momentum():
     assert np.all(np.abs(momentum) < 1e-12 * impulse_scale)
     axial, lateral, _ = strains(state.voxel_position, model.voxel_grid_index, shape)
     assert axial > 0 and lateral < 0  # it is stretched, and contracts
+
+
+# --- stress–strain curves, yield -----------------------------------------------------------------
+
+
+class PulledLink:
+    """One link: voxel 0 fixed, voxel 1 pulled along x by a stress that changes in small steps
+    (a slowly ramped load), each step settled (overdamped, so the strain never overshoots)."""
+
+    def __init__(self, material: Material) -> None:
+        region = np.array([True, False]).reshape(2, 1, 1)
+        description = RobotDescription(
+            "link",
+            A,
+            (material,),
+            np.ones((2, 1, 1), dtype=np.int64),
+            boundary_conditions=(BoundaryCondition(region, 0x3F),),
+            environment=Environment(gravity_g=0.0, floor_enabled=False),
+        )
+        self.model = build_model(description)
+        self.state = initial_state(self.model)
+
+    def strain_at(self, stress_pa: float, settle_s: float = 0.3) -> float:
+        force = np.zeros((2, 3))
+        force[1, 0] = stress_pa * A * A
+        advance(self.model._replace(voxel_external_force=force), self.state, rest(), settle_s)
+        x = self.state.voxel_position
+        return float((x[1, 0] - x[0, 0]) / A - 1.0)
+
+    def ramp(self, stresses: np.ndarray) -> np.ndarray:
+        return np.array([self.strain_at(s) for s in stresses])
+
+
+def overdamped(**changes: object) -> Material:
+    return Material(
+        youngs_modulus_pa=E,
+        density_kg_m3=RHO,
+        bond_damping_ratio=1.0,
+        # With the bond damping, just over critical on the elastic line: overdamped everywhere.
+        global_damping_ratio=0.3,
+        **changes,  # type: ignore[arg-type]
+    )
+
+
+YIELD_PA, PLASTIC_PA = 1e3, 2e5
+
+
+def bilinear_strain(stress_pa: np.ndarray) -> np.ndarray:
+    """The loading branch: ε = σ/E below yield, σ_y/E + (σ − σ_y)/E_p above."""
+    return np.where(
+        stress_pa <= YIELD_PA, stress_pa / E, YIELD_PA / E + (stress_pa - YIELD_PA) / PLASTIC_PA
+    )
+
+
+def test_a_bilinear_link_follows_its_curve_under_a_slowly_ramped_load():
+    link = PulledLink(overdamped(yield_stress_pa=YIELD_PA, plastic_modulus_pa=PLASTIC_PA))
+    stresses = np.linspace(0.0, 3e3, 31)[1:]
+    np.testing.assert_allclose(link.ramp(stresses), bilinear_strain(stresses), rtol=1e-4)
+
+
+def data_strain(stress_pa: np.ndarray, strains: tuple, stresses: tuple) -> np.ndarray:
+    """The inverse of the piecewise-linear curve (rising), extrapolated along its last segment."""
+    last = (stresses[-1] - stresses[-2]) / (strains[-1] - strains[-2])
+    inside = np.interp(stress_pa, stresses, strains)
+    return np.where(
+        stress_pa <= stresses[-1], inside, strains[-1] + (stress_pa - stresses[-1]) / last
+    )
+
+
+def test_a_data_link_follows_the_piecewise_linear_curve_and_its_extrapolation():
+    strains, stresses = (0.0, 0.002, 0.006, 0.01), (0.0, 2e3, 3e3, 3.2e3)
+    link = PulledLink(overdamped(strain_data=strains, stress_data=stresses))
+    ramp = np.linspace(0.0, 3.5e3, 36)[1:]  # past the last point (3.2 kPa)
+    np.testing.assert_allclose(link.ramp(ramp), data_strain(ramp, strains, stresses), rtol=1e-4)
+
+
+# --- the description and its VoxCAD tags --------------------------------------------------------
+
+NONLINEAR = (
+    Material(name="bilinear", yield_stress_pa=1e3, plastic_modulus_pa=2e5, failure_stress_pa=4e3),
+    Material(
+        name="data",
+        youngs_modulus_pa=1e6,
+        strain_data=(0.0, 0.002, 0.006),
+        stress_data=(0.0, 2e3, 2.5e3),
+        failure_strain=0.05,
+    ),
+    Material(name="brittle", failure_stress_pa=5e2),
+    Material(name="linear"),
+)
+
+
+def test_the_material_models_are_voxcads():
+    assert [m.material_model for m in NONLINEAR] == [2, 3, 1, 0]
+
+
+def test_nonlinear_materials_survive_a_vxa_round_trip():
+    robot = RobotDescription(
+        "mixed", A, NONLINEAR, np.arange(1, 5, dtype=np.int64).reshape(4, 1, 1)
+    )
+    with collected_warnings():
+        assert loads_vxa(dump_vxa(robot)).materials == NONLINEAR
+
+
+def mechanical(tags: str) -> str:
+    return (
+        "<VXC Version='0.94'><Lattice><Lattice_Dim>0.01</Lattice_Dim></Lattice><Palette>"
+        f"<Material><Name>m</Name><Mechanical><Density>1000</Density>{tags}</Mechanical>"
+        "</Material></Palette><Structure Compression='ASCII_READABLE'><X_Voxels>1</X_Voxels>"
+        "<Y_Voxels>1</Y_Voxels><Z_Voxels>1</Z_Voxels><Data><Layer>1</Layer></Data></Structure></VXC>"
+    )
+
+
+def read_material(tags: str) -> Material:
+    with collected_warnings():
+        return loads_vxa(mechanical(tags)).materials[0]
+
+
+def test_voxcad_material_model_tags_are_read():
+    bilinear = read_material(
+        "<MatModel>2</MatModel><Elastic_Mod>1e6</Elastic_Mod><Plastic_Mod>5e5</Plastic_Mod>"
+        "<Yield_Stress>1e3</Yield_Stress><Fail_Stress>1.5e4</Fail_Stress>"
+    )
+    assert (bilinear.yield_stress_pa, bilinear.plastic_modulus_pa) == (1e3, 5e5)
+    assert bilinear.failure_stress_pa == 1.5e4 and bilinear.failure_strain is None
+    data = read_material(
+        "<MatModel>3</MatModel><FailModel>1</FailModel><Fail_Strain>0.2</Fail_Strain>"
+        "<SSData><NumDataPts>3</NumDataPts><StrainData><Strain>0</Strain><Strain>0.01</Strain>"
+        "<Strain>0.1</Strain></StrainData><StressData><Stress>0</Stress><Stress>1e4</Stress>"
+        "<Stress>2e4</Stress></StressData></SSData>"
+    )
+    # VoxCAD's E of a data curve is its first slope.
+    assert data.youngs_modulus_pa == pytest.approx(1e6)
+    assert data.strain_data == (0.0, 0.01, 0.1) and data.stress_data == (0.0, 1e4, 2e4)
+    assert data.failure_strain == 0.2 and data.failure_stress_pa is None
+    # The linear model never fails, whatever the failure tags say.
+    linear = read_material(
+        "<MatModel>0</MatModel><Elastic_Mod>1e6</Elastic_Mod><Fail_Stress>1</Fail_Stress>"
+    )
+    assert not linear.has_failure
+
+
+@pytest.mark.parametrize(
+    ("tags", "message"),
+    [
+        ("<MatModel>5</MatModel><Elastic_Mod>1e6</Elastic_Mod>", r"<MatModel>: 5 is not 0"),
+        (
+            "<MatModel>2</MatModel><Elastic_Mod>1e6</Elastic_Mod><Yield_Stress>1</Yield_Stress>",
+            "needs <Plastic_Mod>",
+        ),
+        ("<MatModel>1</MatModel><Elastic_Mod>1e6</Elastic_Mod>", "needs a <Fail_Stress> > 0"),
+        ("<MatModel>3</MatModel>", "needs <SSData>"),
+        (
+            "<MatModel>3</MatModel><SSData><NumDataPts>3</NumDataPts><StrainData><Strain>0</Strain>"
+            "<Strain>0.1</Strain></StrainData><StressData><Stress>0</Stress><Stress>1</Stress>"
+            "</StressData></SSData>",
+            "<NumDataPts> 3, but 2 <Strain>",
+        ),
+        (
+            "<MatModel>3</MatModel><SSData><StrainData><Strain>0</Strain><Strain>0.1</Strain>"
+            "<Strain>0.05</Strain></StrainData><StressData><Stress>0</Stress><Stress>1</Stress>"
+            "<Stress>2</Stress></StressData></SSData>",
+            "must increase strictly",
+        ),
+    ],
+)
+def test_a_bad_material_model_in_a_file_is_refused_naming_the_tag(tags, message):
+    with pytest.raises(RobotFileError, match=message):
+        read_material(tags)
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"yield_stress_pa": 1e3}, "needs both yield_stress_pa and plastic_modulus_pa"),
+        ({"yield_stress_pa": 1e3, "plastic_modulus_pa": 1e6}, r"must be in \[0, youngs"),
+        ({"strain_data": (0.0, 0.1), "stress_data": (0.0,)}, "strain_data has 2 points"),
+        ({"strain_data": (0.01, 0.1), "stress_data": (0.0, 1e5)}, r"start at \(0, 0\)"),
+        ({"strain_data": (0.0, 0.1, 0.1), "stress_data": (0.0, 1e5, 2e5)}, "increase strictly"),
+        ({"strain_data": (0.0, 0.1), "stress_data": (0.0, 1e4)}, "first segment's slope 100000"),
+        ({"strain_data": (0.0, 0.1), "stress_data": (0.0, -1e5)}, "first segment must rise"),
+        ({"failure_stress_pa": 1.0, "failure_strain": 0.1}, "not both"),
+        ({"failure_stress_pa": -1.0}, r"failure_stress_pa = -1 is outside \(0"),
+        ({"failure_strain": math.inf}, "failure_strain = inf is not finite"),
+    ],
+)
+def test_a_bad_stress_strain_description_is_refused_clearly(fields, message):
+    with pytest.raises(DescriptionError, match=message):
+        Material(name="m", **fields)

@@ -417,13 +417,6 @@ def test_poisson_ratio_with_volume_effects_is_kept_and_simulated():
         ({"mat_type": 3}, "MatType 3"),
         (
             {
-                "mechanical": "<MatModel>2</MatModel><Elastic_Mod>1</Elastic_Mod>"
-                "<Density>1</Density>"
-            },
-            "MatModel 2",
-        ),
-        (
-            {
                 "environment": "<Boundary_Conditions><FRegion><AngDisplaceZ>0.1</AngDisplaceZ>"
                 "</FRegion></Boundary_Conditions>"
             },
