@@ -390,3 +390,55 @@ def test_a_bad_material_model_in_a_file_is_refused_naming_the_tag(tags, message)
 def test_a_bad_stress_strain_description_is_refused_clearly(fields, message):
     with pytest.raises(DescriptionError, match=message):
         Material(name="m", **fields)
+
+
+def test_a_yielded_link_unloads_parallel_to_the_elastic_line():
+    link = PulledLink(overdamped(yield_stress_pa=YIELD_PA, plastic_modulus_pa=PLASTIC_PA))
+    peak_pa = 3e3
+    link.ramp(np.linspace(0.0, peak_pa, 31)[1:])
+    peak_strain = float(bilinear_strain(np.array(peak_pa)))
+    residual = peak_strain - peak_pa / E  # the plastic set: ε_max − σ_max/E
+    unloading = np.linspace(peak_pa, 0.0, 7)[1:]
+    np.testing.assert_allclose(link.ramp(unloading), residual + unloading / E, rtol=1e-4, atol=1e-9)
+    assert link.strain_at(0.0) == pytest.approx(residual, rel=1e-4)
+    assert link.state.link_max_strain[0] == pytest.approx(peak_strain, rel=1e-4)
+    assert link.state.link_strain_offset[0] == pytest.approx(residual, rel=1e-4)
+    # Reloading runs back up the elastic line to the old peak, then on along the curve.
+    reloading = np.array([1.5e3, 3e3, 3.5e3])
+    expected = np.array(
+        [residual + 1.5e3 / E, peak_strain, float(bilinear_strain(np.array(3.5e3)))]
+    )
+    np.testing.assert_allclose(link.ramp(reloading), expected, rtol=1e-4)
+
+
+def test_the_plastic_state_is_part_of_the_state():
+    link = PulledLink(overdamped(yield_stress_pa=YIELD_PA, plastic_modulus_pa=PLASTIC_PA))
+    link.ramp(np.array([1.5e3, 3e3]))
+    copy = link.state.copy()
+    assert copy.link_max_strain[0] > YIELD_PA / E and copy.link_strain_offset[0] > 0.0
+    assert copy.link_max_strain is not link.state.link_max_strain
+    fresh = initial_state(link.model)
+    assert fresh.link_max_strain[0] == 0.0 and fresh.link_strain_offset[0] == 0.0
+
+
+def test_chunks_and_threads_change_no_bit_of_a_yielding_run():
+    material = Material(
+        yield_stress_pa=YIELD_PA, plastic_modulus_pa=PLASTIC_PA, failure_stress_pa=4e3
+    )
+    shape = (6, 2, 2)
+    description = tensile_bar(
+        material,
+        shape,
+        stress_pa=3.5e3,
+        environment=Environment(gravity_g=0.0, floor_enabled=False),
+    )
+    model = build_model(description)
+    runs = []
+    for chunk, parallel in ((None, False), (7, False), (None, True)):
+        state = initial_state(model)
+        advance(model, state, rest(), 0.01, chunk=chunk, parallel=parallel)
+        runs.append(state)
+    assert runs[0].link_max_strain.max() > YIELD_PA / E  # it did yield
+    for other in runs[1:]:
+        for field, expected in zip(other, runs[0], strict=True):
+            np.testing.assert_array_equal(field, expected)
