@@ -1,7 +1,8 @@
 """`advance(model, state, control, duration)`: all substeps of one control interval in one call.
 
-Each substep reads top to bottom as its stages: actuation (rest sizes) → link forces → per-voxel
-loads, contact, friction and integration → sensor samples. The interval runs in `@njit(nogil=True)`
+Each substep reads top to bottom as its stages: actuation (rest sizes) → link forces →
+self-collision impulses (only for a model that enables it) → per-voxel loads, contact, friction
+and integration → sensor samples. The interval runs in `@njit(nogil=True)`
 kernel calls of at most `CHUNK_VOXEL_SUBSTEPS` voxel-substeps each (substeps × voxels), so there is
 no Python per substep and the GIL is released while a chunk runs. Between chunks, `should_stop` is
 asked whether to abandon the interval (`SimulationStopped`): a stop reaches the physics within one
@@ -27,6 +28,7 @@ from sim.control import Control
 from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
 from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
+from sim.kernels.collision import CollisionScratch, collide, collision_scratch
 from sim.kernels.links import (
     STRAIN_LIMIT,
     LinkTables,
@@ -87,6 +89,7 @@ class _Buffers(NamedTuple):
     cell_scale: np.ndarray  # (c,)
     flat_angular_momentum: np.ndarray  # (3n,) view of the state's (n, 3)
     flat_orientation: np.ndarray  # (4n,) view of the state's (n, 4)
+    collision: CollisionScratch  # see sim.kernels.collision (empty unless the model collides)
 
 
 def _interval_kernel(link_stage, voxel_stage):
@@ -100,6 +103,7 @@ def _interval_kernel(link_stage, voxel_stage):
         dt = model.dt_s
         rows = samples[0].shape[0]
         row = min(first // every, rows) if every > 0 else 0
+        pairs = buffers.collision.pairs  # the collision pass may grow its pair list
         for step in range(first, first + count):
             now = origin + step * dt
             update_rest_scale(
@@ -108,6 +112,8 @@ def _interval_kernel(link_stage, voxel_stage):
             if link_stage(model, state, buffers.links):
                 state.time_s[0] = now
                 return STRAIN_EXCEEDED
+            if model.self_collision_enabled:
+                pairs = collide(model, state, buffers.collision, pairs, dt)
             if voxel_stage(
                 model,
                 state,
@@ -292,6 +298,7 @@ def _advance(
         np.zeros(cells),
         flat_view(state.voxel_angular_momentum),
         flat_view(state.voxel_orientation),
+        collision_scratch(model),
     )
     per_call = chunk_substeps(model) if chunk is None else chunk
     if not (isinstance(per_call, int) and per_call >= 1):

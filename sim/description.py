@@ -121,7 +121,7 @@ class Material:
         kinetic_friction: floor Coulomb coefficient μ_k.
         bond_damping_ratio: ζ of the links' relative motion.
         global_damping_ratio: ζ of the drag on absolute velocity.
-        collision_damping_ratio: ζ of the floor contact's normal velocity.
+        collision_damping_ratio: ζ of the normal velocity in floor and voxel–voxel contacts.
         colour_rgba: display colour, each component in [0, 1].
     """
 
@@ -187,6 +187,8 @@ class Environment:
         dt_fraction: time step as a fraction of the recommended (stability) step.
         temperature_amplitude_c: VoxCAD thermal actuation amplitude (°C, relative).
         temperature_period_s: VoxCAD thermal actuation period (s); 0 = no thermal actuation.
+        self_collision_enabled: surface voxels repel one another on contact (VoxCAD
+            `SelfColEnabled`, specs/physics.md §1.8; `sim.kernels.collision`). Off by default.
     """
 
     gravity_g: float = 1.0
@@ -194,6 +196,7 @@ class Environment:
     dt_fraction: float = 0.9
     temperature_amplitude_c: float = 0.0
     temperature_period_s: float = 0.0
+    self_collision_enabled: bool = False
 
     def __post_init__(self) -> None:
         if not (0.0 < self.dt_fraction <= 10.0 and np.isfinite(self.dt_fraction)):

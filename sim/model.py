@@ -38,6 +38,8 @@ class VoxelModel(NamedTuple):
         dt_s: integration time step (s) = dt_fraction × recommended step.
         gravity_m_s2: gravitational acceleration along −z (m/s²).
         floor_enabled: whether the floor plane z = −a/2 exists.
+        self_collision_enabled: whether surface voxels collide with one another
+            (`sim.kernels.collision`; the interval kernel skips the pass when False).
         cell_count: c, the number of actuated cells.
         sensor_voxel: index of the voxel nearest the initial centroid (carries the accelerometer).
         total_mass_kg: Σ voxel mass.
@@ -49,9 +51,11 @@ class VoxelModel(NamedTuple):
             multiply rather than divide).
         voxel_material (n,) int: 0-based palette index.
         voxel_cell (n,) int: actuated cell, -1 for passive.
+        voxel_world (n,) int: voxels interact (collide) only with voxels of the same world; a
+            batch of independent robots puts each in its own world.
         voxel_cte (n,) 1/°C; voxel_phase_offset (n,) cycles (VoxCAD thermal actuation).
         voxel_floor_stiffness (n,) N/m: 2·E·a.
-        voxel_collision_damping (n,) N·s/m: 2ζ√(m·E·a).
+        voxel_collision_damping (n,) N·s/m: 2ζ√(m·E·a) (floor and voxel–voxel contact).
         voxel_global_damping (n,) N·s/m; voxel_global_rotational_damping (n,) N·m·s.
         voxel_static_friction (n,), voxel_kinetic_friction (n,): μ_s, μ_k.
         voxel_link (n, 6) int: link in slot (−x, +x, −y, +y, −z, +z), -1 for none.
@@ -73,6 +77,7 @@ class VoxelModel(NamedTuple):
     dt_s: float
     gravity_m_s2: float
     floor_enabled: bool
+    self_collision_enabled: bool
     cell_count: int
     sensor_voxel: int
     total_mass_kg: float
@@ -84,6 +89,7 @@ class VoxelModel(NamedTuple):
     voxel_inverse_inertia: np.ndarray
     voxel_material: np.ndarray
     voxel_cell: np.ndarray
+    voxel_world: np.ndarray
     voxel_cte: np.ndarray
     voxel_phase_offset: np.ndarray
     voxel_floor_stiffness: np.ndarray
@@ -246,6 +252,7 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         dt_s=1.0,
         gravity_m_s2=float(env.gravity_g) * STANDARD_GRAVITY_M_S2,
         floor_enabled=bool(env.floor_enabled),
+        self_collision_enabled=bool(env.self_collision_enabled),
         cell_count=description.cell_count,
         sensor_voxel=sensor_voxel,
         total_mass_kg=float(mass.sum()),
@@ -257,6 +264,7 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_inverse_inertia=1.0 / inertia,
         voxel_material=voxel_material,
         voxel_cell=cells[tuple(occupied.T)].astype(np.int64),
+        voxel_world=np.zeros(n, dtype=np.int64),
         voxel_cte=per_voxel("cte_per_c"),
         voxel_phase_offset=phase,
         voxel_floor_stiffness=2.0 * stiffness_ea,

@@ -1,7 +1,7 @@
 """The environment of a VoxCAD document and its boundary conditions.
 
-`Environment` from `<Simulator>` (DtFrac) and `<Environment>` (gravity, floor, thermal
-actuation); a `BoundaryCondition` per box `<FRegion>`. The rules are listed in
+`Environment` from `<Simulator>` (DtFrac, SelfColEnabled) and `<Environment>` (gravity, floor,
+thermal actuation); a `BoundaryCondition` per box `<FRegion>`. The rules are listed in
 `sim.voxcad.reader`.
 """
 
@@ -48,8 +48,9 @@ handful)."""
 
 
 def read_environment(simulator: ET.Element | None, environment: ET.Element | None) -> Environment:
-    """Time step fraction, gravity, floor and thermal actuation."""
+    """Time step fraction, self-collision, gravity, floor and thermal actuation."""
     dt_fraction = number(simulator, "Integration/DtFrac", DEFAULT_DT_FRACTION, "<Simulator>")
+    self_collision = flag(simulator, "Collisions/SelfColEnabled", "<Simulator>")
     amplitude_c, period_s = _read_thermal(find_element(environment, "Thermal"))
     try:
         return Environment(
@@ -58,6 +59,7 @@ def read_environment(simulator: ET.Element | None, environment: ET.Element | Non
             dt_fraction=dt_fraction,
             temperature_amplitude_c=amplitude_c,
             temperature_period_s=period_s,
+            self_collision_enabled=self_collision,
         )
     except DescriptionError as error:  # the other numbers are checked as they are read
         raise RobotFileError(f"<Simulator> <Integration> <DtFrac>: {error}") from error

@@ -14,8 +14,10 @@ The rules of specs/physics.md §2, and what the reader does with each part of a 
   material's damping ratios, unless voxplore's per-material tags of the same names inside
   `<Mechanical>` override them.
 * Environment: gravity_g = −GravAcc / 9.80665 when `GravEnabled` (else 0), `FloorEnabled`,
-  dt_fraction = `DtFrac`; thermal actuation (amplitude = `TempAmplitude`, or legacy
-  `TempAmp − TempBase`; `TempPeriod`) only when both `TempEnabled` and `VaryTempEnabled`.
+  dt_fraction = `DtFrac`, self-collision = `SelfColEnabled` (`ColSystem` and
+  `CollisionHorizon`, VoxCAD's choice of collision algorithm, are not read); thermal
+  actuation (amplitude = `TempAmplitude`, or legacy `TempAmp − TempBase`; `TempPeriod`) only
+  when both `TempEnabled` and `VaryTempEnabled`.
 * Boundary conditions: each box `<FRegion>` (in `Boundary_Conditions`, or the older
   `Fixed_Regions` / `Forced_Regions`) selects the grid positions whose voxel cube overlaps it;
   `DofFixed` (or legacy `Fixed` = all six), `ForceX/Y/Z`, `TorqueX/Y/Z`, `DisplaceX/Y/Z`.
@@ -27,14 +29,14 @@ The rules of specs/physics.md §2, and what the reader does with each part of a 
 
 Defaults of absent tags are applied explicitly (`sim.voxcad.format`): Lattice_Dim 1 mm,
 DtFrac 0.9, BondDampingZ 0.1, ColDampingZ 1, SlowDampingZ 1, GravAcc −9.81 m/s², TempBase 25 °C,
-TempPeriod 0.1 s, gravity, floor and thermal actuation off. Unlike VoxCAD, which leaves the
-integration and damping settings uninitialised when their whole block is absent, they apply
-whether or not the enclosing block is present.
+TempPeriod 0.1 s, gravity, floor, self-collision and thermal actuation off. Unlike VoxCAD,
+which leaves the integration and damping settings uninitialised when their whole block is
+absent, they apply whether or not the enclosing block is present.
 
 Quirks are reported as `VoxcadWarning`: Poisson's ratio without `VolumeEffectsEnabled` (set to
 0, as VoxCAD simulates it), a kept Poisson's ratio (voxplore simulates ν = 0), evosoro's density
 of 10⁶ kg/m³, the default global damping of 1, and features voxplore does not simulate
-(self-collision, non-cubic lattices, compound materials, nonlinear material models, constant
+(non-cubic lattices, compound materials, nonlinear material models, constant
 temperature, angular displacements, other per-voxel layers such as evosoro's `Stiffness`).
 A malformed file raises `RobotFileError` naming the element and what is wrong.
 
@@ -93,7 +95,6 @@ def element_limit(max_positions: int) -> int:
 
 # Switches of VoxCAD features voxplore does not simulate: (path from <VXA>, what it is).
 UNSUPPORTED_SWITCHES = (
-    ("Simulator/Collisions/SelfColEnabled", "self-collision"),
     ("Simulator/EquilibriumMode/EquilibriumModeEnabled", "equilibrium mode"),
     ("Simulator/Features/BlendingEnabled", "material blending"),
     ("Simulator/Features/FluidDampEnabled", "fluid damping"),

@@ -133,7 +133,8 @@ def _simulator(description: RobotDescription) -> ET.Element:
     integration = _add(simulator, "Integration")
     _add_all(integration, {"Integrator": 0, "DtFrac": description.environment.dt_fraction})
     _add_all(_add(simulator, "Damping"), _global_damping(description.materials))
-    _add(_add(simulator, "Collisions"), "SelfColEnabled", False)
+    collisions = _add(simulator, "Collisions")
+    _add(collisions, "SelfColEnabled", description.environment.self_collision_enabled)
     # Poisson's ratios other than 0 only survive a VoxCAD reader with volume effects on.
     volume_effects = any(m.poisson_ratio != 0.0 for m in description.materials)
     _add(_add(simulator, "Features"), "VolumeEffectsEnabled", volume_effects)

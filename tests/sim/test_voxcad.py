@@ -402,8 +402,11 @@ def test_poisson_ratio_with_volume_effects_is_kept_and_reported():
     [
         ({"mechanical": "<Elastic_Mod>1e7</Elastic_Mod><Density>1e+006</Density>"}, "evosoro"),
         (
-            {"simulator": "<Collisions><SelfColEnabled>1</SelfColEnabled></Collisions>"},
-            "self-collision",
+            {
+                "simulator": "<EquilibriumMode><EquilibriumModeEnabled>1</EquilibriumModeEnabled>"
+                "</EquilibriumMode>"
+            },
+            "equilibrium mode",
         ),
         (
             {"lattice": "<Lattice_Dim>0.01</Lattice_Dim><X_Line_Offset>0.5</X_Line_Offset>"},
@@ -547,7 +550,10 @@ def test_voxplore_robot_round_trips_with_its_cells(tmp_path):
     robot = benchmark_block((6, 2, 2)).replace(
         boundary_conditions=(BoundaryCondition(bottom, fixed_dof=FIX_Z),),
         environment=Environment(
-            gravity_g=0.3, temperature_amplitude_c=5.0, temperature_period_s=0.25
+            gravity_g=0.3,
+            temperature_amplitude_c=5.0,
+            temperature_period_s=0.25,
+            self_collision_enabled=True,
         ),
     )
     for suffix in (".vxa", ".vxc"):
@@ -558,6 +564,19 @@ def test_voxplore_robot_round_trips_with_its_cells(tmp_path):
         np.testing.assert_array_equal(loaded.cells, robot.cells)
         assert loaded.materials == robot.materials
     assert_same_robot(robot, load_robot_file(tmp_path / "robot.vxa"))
+
+
+def test_self_collision_is_read_from_and_written_to_its_switch():
+    on = Environment(self_collision_enabled=True)
+    root = ET.fromstring(dump_vxa(benchmark_block((2, 1, 1)).replace(environment=on)))
+    assert root.findtext("Simulator/Collisions/SelfColEnabled") == "1"
+    off = ET.fromstring(dump_vxa(benchmark_block((2, 1, 1))))
+    assert off.findtext("Simulator/Collisions/SelfColEnabled") == "0"
+    simulator = "<Collisions><SelfColEnabled>1</SelfColEnabled></Collisions>"
+    assert loads_vxa(vxa(["1"], (1, 1, 1), simulator=simulator)).environment == Environment(
+        gravity_g=0.0, floor_enabled=False, self_collision_enabled=True
+    )
+    assert not loads_vxa(vxa(["1"], (1, 1, 1))).environment.self_collision_enabled
 
 
 def test_vxc_holds_the_object_without_the_environment():
@@ -635,6 +654,7 @@ def any_robot(draw) -> RobotDescription:
         dt_fraction=draw(st.floats(0.01, 10.0)),
         temperature_amplitude_c=draw(st.floats(-50.0, 50.0)),
         temperature_period_s=draw(st.just(0.0) | st.floats(1e-3, 2.0)),
+        self_collision_enabled=draw(st.booleans()),
     )
     return RobotDescription(
         name="random",

@@ -1,0 +1,386 @@
+"""Voxel–voxel self-collision (specs/physics.md §1.8), a separate pass of the substep that the
+interval kernel runs only for a model with `self_collision_enabled`.
+
+Contact model. Every surface voxel (one with a free face) is a sphere of radius
+`COLLISION_RADIUS` × its rest size (a·rest scale). Two spheres of the same world that overlap by
+δ = r_i + r_j − d (d the distance of the centres) push each other apart along the centre line
+with F = k·δ − c·v_n (never pulling), where k is the harmonic mean of the two voxels' contact
+stiffness k_p = 2·E·a (the floor's), c the mean of their collision damping 2ζ√(m·E·a) and
+v_n the rate at which the centres approach. The pair's forces are equal and opposite, so the
+pass conserves linear momentum (to round-off); it applies them as impulses F·dt on the momenta
+before the voxel stage integrates, which is the same as adding them to the voxel's force sum.
+
+Excluded pairs. Voxels at most `EXCLUDED_LINKS` links apart through the structure never collide
+(graph distance, not lattice distance): their spacing is the structure's own business, and
+even a chain of 5 links must bend by more than 180° over its length before its ends come within
+the contact distance 1.25·a, whereas a face neighbour (1 link, distance a) or an edge neighbour
+(2 links, √2·a, 1.41·a) at rest, or one a bend brings nearer, would otherwise be pushed apart and
+stiffen ordinary bending. Lattice distance would also exclude the facing arms of a hairpin that
+lie two lattice steps but many links apart, exactly the voxels that must collide. Graph distance
+≥ lattice distance, so a pair more than `EXCLUDED_LINKS` lattice steps apart needs no look-up.
+
+Broad phase, linear in the number of surface voxels: a spatial hash grid of cell
+h = 2·r_max + margin builds a candidate (Verlet) list of the pairs closer than
+r_i + r_j + margin; it is rebuilt only when some surface voxel has moved, plus grown in radius,
+more than margin/2 since the last build, so that no pair outside the list can touch before the
+next build. A substep with an unchanged list costs one pass over the surface voxels (the
+rebuild test) plus one over the listed pairs. The list is kept sorted (i, then j), and only
+touching pairs contribute: the forces, and so the result, do not depend on when the list was
+rebuilt (or on chunking, or on how an interval is split into `advance` calls).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from sim.kernels import kernel
+from sim.model import VoxelModel
+
+COLLISION_RADIUS = 0.625
+"""Contact sphere radius as a fraction of the voxel's rest size (Voxelyze's)."""
+
+EXCLUDED_LINKS = 5
+"""Pairs at most this many links apart through the structure do not collide."""
+
+MAX_WITHIN_EXCLUSION = 231
+"""Lattice points within `EXCLUDED_LINKS` = 5 steps of a point, itself included
+(1 + 6 + 18 + 38 + 66 + 102): the most voxels one exclusion search can reach."""
+
+MARGIN_VOXELS = 0.5
+"""The Verlet margin as a fraction of the lattice pitch a: a larger one lists more pairs, a
+smaller one rebuilds more often."""
+
+PAIRS_PER_SURFACE_VOXEL = 4
+"""Initial capacity of the pair list per surface voxel (it grows when needed)."""
+
+# Multipliers of the cell hash (large primes; int64 products wrap, which is fine for a hash).
+_HASH_X, _HASH_Y, _HASH_Z, _HASH_WORLD = 73_856_093, 19_349_663, 83_492_791, 2_654_435_761
+
+
+class CollisionScratch(NamedTuple):
+    """Scratch of the collision pass, built per `advance` call. s surface voxels, b buckets.
+
+    Attributes:
+        surface (s,) int: voxel index of each surface voxel.
+        excluded (s, MAX_WITHIN_EXCLUSION) int: surface indices of the other surface voxels at
+            most `EXCLUDED_LINKS` links away, sorted, in the first `excluded_count` columns.
+        excluded_count (s,) int.
+        built_position (s, 3) m: positions at the last build of the pair list.
+        built_radius (s,) m: contact radii at the last build.
+        cell (s, 3) int: hash grid cell of each surface voxel at the last build.
+        bucket_start (b + 1,) int; bucket_fill (b,) int; bucket_entry (s,) int: the surface
+            voxels of each hash bucket, in `bucket_entry[bucket_start[k]:bucket_start[k + 1]]`.
+        candidates (s,) int: the partners found for one voxel during a build.
+        force (s, 3) N: contact forces of one substep (zero between substeps).
+        pair_count (1,) int: listed pairs.
+        built_capacity (1,) int: rows of the pair array the list was built in (0 = none yet;
+            a different array, e.g. the initial one after the list grew, means rebuild).
+        margin_m (1,) m: the Verlet margin.
+        pairs (p, 2) int: the initial pair array (surface indices i < j); grows in a new array.
+    """
+
+    surface: np.ndarray
+    excluded: np.ndarray
+    excluded_count: np.ndarray
+    built_position: np.ndarray
+    built_radius: np.ndarray
+    cell: np.ndarray
+    bucket_start: np.ndarray
+    bucket_fill: np.ndarray
+    bucket_entry: np.ndarray
+    candidates: np.ndarray
+    force: np.ndarray
+    pair_count: np.ndarray
+    built_capacity: np.ndarray
+    margin_m: np.ndarray
+    pairs: np.ndarray
+
+
+def surface_voxels(model: VoxelModel) -> np.ndarray:
+    """Indices of the voxels with at least one free face (no link in some slot)."""
+    return np.flatnonzero((model.voxel_link < 0).any(axis=1)).astype(np.int64)
+
+
+def collision_scratch(model: VoxelModel) -> CollisionScratch:
+    """The scratch of one `advance` call: empty when the model does not collide."""
+    surface = surface_voxels(model) if model.self_collision_enabled else np.zeros(0, np.int64)
+    count = surface.size
+    buckets = 1 << max(1, 2 * count - 1).bit_length()  # a power of two ≥ 2·s
+    excluded = np.zeros((count, MAX_WITHIN_EXCLUSION), dtype=np.int64)
+    excluded_count = np.zeros(count, dtype=np.int64)
+    if count:
+        surface_of = -np.ones(model.voxel_count, dtype=np.int64)
+        surface_of[surface] = np.arange(count)
+        exclusion_lists(
+            model.voxel_link,
+            model.link_voxel_neg,
+            model.link_voxel_pos,
+            surface,
+            surface_of,
+            excluded,
+            excluded_count,
+        )
+    return CollisionScratch(
+        surface=surface,
+        excluded=excluded,
+        excluded_count=excluded_count,
+        built_position=np.zeros((count, 3)),
+        built_radius=np.zeros(count),
+        cell=np.zeros((count, 3), dtype=np.int64),
+        bucket_start=np.zeros(buckets + 1, dtype=np.int64),
+        bucket_fill=np.zeros(buckets, dtype=np.int64),
+        bucket_entry=np.zeros(count, dtype=np.int64),
+        candidates=np.zeros(count, dtype=np.int64),
+        force=np.zeros((count, 3)),
+        pair_count=np.zeros(1, dtype=np.int64),
+        built_capacity=np.zeros(1, dtype=np.int64),
+        margin_m=np.array([MARGIN_VOXELS * model.voxel_size_m]),
+        pairs=np.zeros((PAIRS_PER_SURFACE_VOXEL * count + 16, 2), dtype=np.int64),
+    )
+
+
+@kernel
+def exclusion_lists(
+    voxel_link, link_voxel_neg, link_voxel_pos, surface, surface_of, excluded, excluded_count
+):
+    """For each surface voxel, the sorted surface indices of the other surface voxels at most
+    `EXCLUDED_LINKS` links away (a breadth-first search through the links)."""
+    voxels = voxel_link.shape[0]
+    stamp = np.full(voxels, -1, dtype=np.int64)  # the search that last reached each voxel
+    depth = np.zeros(voxels, dtype=np.int64)
+    queue = np.zeros(MAX_WITHIN_EXCLUSION, dtype=np.int64)
+    for s in range(surface.shape[0]):
+        origin = surface[s]
+        stamp[origin] = s
+        depth[origin] = 0
+        queue[0] = origin
+        head, tail, found = 0, 1, 0
+        while head < tail:
+            voxel = queue[head]
+            head += 1
+            if voxel != origin and surface_of[voxel] >= 0:
+                excluded[s, found] = surface_of[voxel]
+                found += 1
+            if depth[voxel] == EXCLUDED_LINKS:
+                continue
+            for slot in range(voxel_link.shape[1]):
+                link = voxel_link[voxel, slot]
+                if link < 0:
+                    continue
+                neg, pos = link_voxel_neg[link], link_voxel_pos[link]
+                other = pos if neg == voxel else neg
+                if stamp[other] != s:
+                    stamp[other] = s
+                    depth[other] = depth[voxel] + 1
+                    queue[tail] = other
+                    tail += 1
+        excluded[s, :found].sort()
+        excluded_count[s] = found
+
+
+@kernel
+def _is_excluded(excluded, excluded_count, i, j):
+    """Whether surface voxel j is in i's sorted exclusion row (binary search)."""
+    low, high = 0, excluded_count[i]
+    while low < high:
+        middle = (low + high) // 2
+        value = excluded[i, middle]
+        if value == j:
+            return True
+        if value < j:
+            low = middle + 1
+        else:
+            high = middle
+    return False
+
+
+@kernel
+def _bucket(cx, cy, cz, world, mask):
+    return ((cx * _HASH_X) ^ (cy * _HASH_Y) ^ (cz * _HASH_Z) ^ (world * _HASH_WORLD)) & mask
+
+
+@kernel
+def _needs_rebuild(model, state, scratch):
+    """Whether some surface voxel moved plus grew in radius by more than half the margin since
+    the last build (then a pair outside the list may touch)."""
+    half_margin = 0.5 * scratch.margin_m[0]
+    reach = COLLISION_RADIUS * model.voxel_size_m
+    x = state.voxel_position
+    built = scratch.built_position
+    for s in range(scratch.surface.shape[0]):
+        voxel = scratch.surface[s]
+        allowed = half_margin - max(
+            0.0, reach * state.voxel_rest_scale[voxel] - scratch.built_radius[s]
+        )
+        dx = x[voxel, 0] - built[s, 0]
+        dy = x[voxel, 1] - built[s, 1]
+        dz = x[voxel, 2] - built[s, 2]
+        if allowed < 0.0 or dx * dx + dy * dy + dz * dz > allowed * allowed:
+            return True
+    return False
+
+
+@kernel
+def _insertion_sort(values, count):
+    for k in range(1, count):
+        value = values[k]
+        m = k - 1
+        while m >= 0 and values[m] > value:
+            values[m + 1] = values[m]
+            m -= 1
+        values[m + 1] = value
+
+
+@kernel
+def build_pairs(model, state, scratch, pairs):
+    """Rebuild the candidate list: the non-excluded same-world pairs of surface voxels closer
+    than r_i + r_j + margin, sorted by (i, j). Returns the pair array (a new, larger one when
+    the list outgrew `pairs`)."""
+    surface = scratch.surface
+    count = surface.shape[0]
+    margin = scratch.margin_m[0]
+    reach = COLLISION_RADIUS * model.voxel_size_m
+    x = state.voxel_position
+    world = model.voxel_world
+    grid = model.voxel_grid_index
+    largest = 0.0
+    for s in range(count):
+        voxel = surface[s]
+        radius = reach * state.voxel_rest_scale[voxel]
+        scratch.built_radius[s] = radius
+        largest = max(largest, radius)
+        for axis in range(3):
+            scratch.built_position[s, axis] = x[voxel, axis]
+    cell_size = 2.0 * largest + margin
+    mask = scratch.bucket_fill.shape[0] - 1
+    starts, fill, entry, cell = (
+        scratch.bucket_start,
+        scratch.bucket_fill,
+        scratch.bucket_entry,
+        scratch.cell,
+    )
+    starts[:] = 0
+    for s in range(count):
+        for axis in range(3):
+            cell[s, axis] = math.floor(scratch.built_position[s, axis] / cell_size)
+        key = _bucket(cell[s, 0], cell[s, 1], cell[s, 2], world[surface[s]], mask)
+        starts[key + 1] += 1
+    for key in range(mask + 1):
+        starts[key + 1] += starts[key]
+        fill[key] = starts[key]
+    for s in range(count):  # ascending: each bucket's entries are sorted
+        key = _bucket(cell[s, 0], cell[s, 1], cell[s, 2], world[surface[s]], mask)
+        entry[fill[key]] = s
+        fill[key] += 1
+
+    listed = 0
+    candidates = scratch.candidates
+    for i in range(count):
+        vi = surface[i]
+        found = 0
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                for oz in range(-1, 2):
+                    cx, cy, cz = cell[i, 0] + ox, cell[i, 1] + oy, cell[i, 2] + oz
+                    key = _bucket(cx, cy, cz, world[vi], mask)
+                    for k in range(starts[key], starts[key + 1]):
+                        j = entry[k]
+                        vj = surface[j]
+                        if (
+                            j <= i
+                            or cell[j, 0] != cx
+                            or cell[j, 1] != cy
+                            or cell[j, 2] != cz
+                            or world[vj] != world[vi]
+                        ):
+                            continue
+                        within = scratch.built_radius[i] + scratch.built_radius[j] + margin
+                        dx = x[vi, 0] - x[vj, 0]
+                        dy = x[vi, 1] - x[vj, 1]
+                        dz = x[vi, 2] - x[vj, 2]
+                        if dx * dx + dy * dy + dz * dz >= within * within:
+                            continue
+                        lattice = (
+                            abs(grid[vi, 0] - grid[vj, 0])
+                            + abs(grid[vi, 1] - grid[vj, 1])
+                            + abs(grid[vi, 2] - grid[vj, 2])
+                        )
+                        if lattice <= EXCLUDED_LINKS and _is_excluded(
+                            scratch.excluded, scratch.excluded_count, i, j
+                        ):
+                            continue
+                        candidates[found] = j
+                        found += 1
+        _insertion_sort(candidates, found)
+        if listed + found > pairs.shape[0]:
+            grown = np.zeros((2 * (listed + found), 2), dtype=np.int64)
+            grown[:listed] = pairs[:listed]
+            pairs = grown
+        for k in range(found):
+            pairs[listed, 0] = i
+            pairs[listed, 1] = candidates[k]
+            listed += 1
+    scratch.pair_count[0] = listed
+    scratch.built_capacity[0] = pairs.shape[0]
+    return pairs
+
+
+@kernel
+def apply_contacts(model, state, scratch, pairs, dt):
+    """Add the impulses F·dt of the touching listed pairs to the momenta: all forces from the
+    momenta at the start of the pass, then applied, equal and opposite."""
+    surface = scratch.surface
+    force = scratch.force
+    x = state.voxel_position
+    p = state.voxel_linear_momentum
+    reach = COLLISION_RADIUS * model.voxel_size_m
+    listed = scratch.pair_count[0]
+    for q in range(listed):
+        i, j = pairs[q, 0], pairs[q, 1]
+        vi, vj = surface[i], surface[j]
+        touch = reach * (state.voxel_rest_scale[vi] + state.voxel_rest_scale[vj])
+        dx = x[vi, 0] - x[vj, 0]
+        dy = x[vi, 1] - x[vj, 1]
+        dz = x[vi, 2] - x[vj, 2]
+        distance_sq = dx * dx + dy * dy + dz * dz
+        if distance_sq >= touch * touch or distance_sq == 0.0:
+            continue
+        distance = math.sqrt(distance_sq)
+        nx, ny, nz = dx / distance, dy / distance, dz / distance  # from j to i
+        mi, mj = model.voxel_inverse_mass[vi], model.voxel_inverse_mass[vj]
+        approach = -(
+            (p[vi, 0] * mi - p[vj, 0] * mj) * nx
+            + (p[vi, 1] * mi - p[vj, 1] * mj) * ny
+            + (p[vi, 2] * mi - p[vj, 2] * mj) * nz
+        )
+        ki, kj = model.voxel_floor_stiffness[vi], model.voxel_floor_stiffness[vj]
+        stiffness = 2.0 * ki * kj / (ki + kj)
+        damping = 0.5 * (model.voxel_collision_damping[vi] + model.voxel_collision_damping[vj])
+        push = stiffness * (touch - distance) + damping * approach
+        if push <= 0.0:
+            continue
+        force[i, 0] += push * nx
+        force[i, 1] += push * ny
+        force[i, 2] += push * nz
+        force[j, 0] -= push * nx
+        force[j, 1] -= push * ny
+        force[j, 2] -= push * nz
+    for q in range(listed):
+        for s in (pairs[q, 0], pairs[q, 1]):
+            voxel = surface[s]
+            for axis in range(3):
+                p[voxel, axis] += force[s, axis] * dt
+                force[s, axis] = 0.0  # applied once; the scratch is all zero between substeps
+
+
+@kernel
+def collide(model, state, scratch, pairs, dt):
+    """The collision pass of one substep: rebuild the candidate list if it may be stale, then
+    apply the contact impulses. Returns the pair array to pass to the next substep."""
+    if pairs.shape[0] != scratch.built_capacity[0] or _needs_rebuild(model, state, scratch):
+        pairs = build_pairs(model, state, scratch, pairs)
+    apply_contacts(model, state, scratch, pairs, dt)
+    return pairs

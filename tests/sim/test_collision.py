@@ -1,0 +1,244 @@
+"""Voxel–voxel self-collision (specs/physics.md §1.8, `sim.kernels.collision`), against
+conservation laws and bounds derived from the contact stiffness, not against its own output."""
+
+from __future__ import annotations
+
+import importlib
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+
+from sim.advance import advance, advance_with_poses
+from sim.control import hold
+from sim.description import Environment, Material, RobotDescription
+from sim.kernels.collision import (
+    COLLISION_RADIUS,
+    EXCLUDED_LINKS,
+    collision_scratch,
+    surface_voxels,
+)
+from sim.model import STANDARD_GRAVITY_M_S2, VoxelModel, build_model
+from sim.scenes import benchmark_block, benchmark_wave
+from sim.state import VoxelState, initial_state
+
+COLLISION_MODULE = importlib.import_module("sim.kernels.collision")
+
+A = 0.01  # voxel size (m)
+COLLIDING = Environment(gravity_g=0.0, floor_enabled=False, self_collision_enabled=True)
+
+
+def lattice_graph_distances(model: VoxelModel) -> np.ndarray:
+    """(n, n) number of face-adjacent steps between two voxels through occupied positions
+    (breadth-first search over the lattice coordinates; -1 when not connected)."""
+    index = {tuple(cell): v for v, cell in enumerate(model.voxel_grid_index.tolist())}
+    n = model.voxel_count
+    distances = -np.ones((n, n), dtype=np.int64)
+    steps = [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)]
+    for origin in range(n):
+        distances[origin, origin] = 0
+        queue = deque([origin])
+        while queue:
+            voxel = queue.popleft()
+            x, y, z = model.voxel_grid_index[voxel]
+            for dx, dy, dz in steps:
+                other = index.get((x + dx, y + dy, z + dz))
+                if other is not None and distances[origin, other] < 0:
+                    distances[origin, other] = distances[origin, voxel] + 1
+                    queue.append(other)
+    return distances
+
+
+def colliding_pairs(model: VoxelModel) -> tuple[np.ndarray, np.ndarray]:
+    """The voxel pairs (i < j) that may collide: both on the surface (a free face), more than
+    `EXCLUDED_LINKS` links apart or not connected at all."""
+    grid = {tuple(cell) for cell in model.voxel_grid_index.tolist()}
+    surface = [
+        any(
+            tuple(np.add(cell, step)) not in grid
+            for step in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
+        )
+        for cell in model.voxel_grid_index.tolist()
+    ]
+    distances = lattice_graph_distances(model)
+    first, second = np.triu_indices(model.voxel_count, 1)
+    keep = (
+        np.array(surface)[first]
+        & np.array(surface)[second]
+        & ((distances[first, second] > EXCLUDED_LINKS) | (distances[first, second] < 0))
+    )
+    return first[keep], second[keep]
+
+
+def min_pair_distance(frames: np.ndarray, first: np.ndarray, second: np.ndarray) -> float:
+    """The smallest centre distance of the given pairs over all frames (f, n, 3) (m)."""
+    gaps = frames[:, first, :] - frames[:, second, :]
+    return float(np.sqrt(np.min(np.sum(gaps * gaps, axis=2))))
+
+
+# --- two blocks thrown at each other ------------------------------------------------------------
+
+
+def two_blocks(environment: Environment, collision_damping: float) -> RobotDescription:
+    """Two 3×3×3 blocks 3 empty voxels apart along x."""
+    grid = np.zeros((9, 3, 3), dtype=np.int64)
+    grid[0:3] = 1
+    grid[6:9] = 1
+    material = Material(collision_damping_ratio=collision_damping)
+    return RobotDescription("two blocks", A, (material,), grid, environment=environment)
+
+
+def thrown(model: VoxelModel, speed_m_s: float) -> tuple[VoxelState, np.ndarray]:
+    """The blocks at rest, the left one moving at +speed, the right one at −speed."""
+    state = initial_state(model)
+    left = model.voxel_grid_index[:, 0] < 4
+    state.voxel_linear_momentum[:, 0] = np.where(left, speed_m_s, -speed_m_s) * model.voxel_mass
+    return state, left
+
+
+@pytest.mark.parametrize("collision_damping", [0.0, 1.0])
+def test_two_blocks_thrown_at_each_other_conserve_momentum_and_bounce_back(collision_damping):
+    model = build_model(two_blocks(COLLIDING, collision_damping))
+    speed = 0.5  # m/s each: the facing surfaces (2·a apart beyond contact) meet after 15 ms
+    state, left = thrown(model, speed)
+    before = state.voxel_linear_momentum.sum(axis=0)
+    scale = np.abs(state.voxel_linear_momentum).sum()
+    _, poses = advance_with_poses(model, state, hold(0), 0.1, frame_interval_s=model.dt_s)
+    after = state.voxel_linear_momentum.sum(axis=0)
+    # Every contact impulse is equal and opposite (and so is every link load): only round-off.
+    np.testing.assert_allclose(after, before, rtol=0, atol=1e-13 * scale)
+    velocity_left = state.voxel_linear_momentum[left, 0].sum() / model.voxel_mass[left].sum()
+    assert velocity_left < 0.0  # bounced back
+    gap = state.voxel_position[~left, 0].min() - state.voxel_position[left, 0].max()
+    assert gap > 2.0 * COLLISION_RADIUS * A  # separated again
+    # Energy bound on the deepest overlap: the kinetic energy of the approach, ½·M·v² per block
+    # with reduced mass M/2 overall, can at most all go into one contact spring of stiffness
+    # k = 2·E·a (the harmonic mean of two equal k_p): δ ≤ v_rel·√(μ/k).
+    mass = model.voxel_mass[left].sum()
+    reduced = mass / 2.0
+    stiffness = 2.0 * 1e6 * A
+    bound = 2.0 * speed * math.sqrt(reduced / stiffness)
+    first, second = colliding_pairs(model)
+    closest = min_pair_distance(poses.voxel_position_m, first, second)
+    assert closest >= 2.0 * COLLISION_RADIUS * A - bound
+
+
+def test_without_self_collision_the_blocks_pass_through_each_other():
+    model = build_model(two_blocks(Environment(gravity_g=0.0, floor_enabled=False), 0.0))
+    state, left = thrown(model, 0.5)
+    advance(model, state, hold(0), 0.1)
+    assert state.voxel_position[left, 0].min() > state.voxel_position[~left, 0].max()
+
+
+def test_voxels_of_different_worlds_do_not_collide():
+    model = build_model(two_blocks(COLLIDING, 0.0))
+    state, left = thrown(model, 0.5)
+    apart = model._replace(voxel_world=np.where(left, 0, 1).astype(np.int64))
+    advance(apart, state, hold(0), 0.1)
+    assert state.voxel_position[left, 0].min() > state.voxel_position[~left, 0].max()
+
+
+# --- a hairpin folding onto itself ----------------------------------------------------------------
+
+ARM = 12  # voxels
+SOFT_PA = 1e5  # a 12-voxel cantilever sags far more than the gap under its own weight
+
+
+def hairpin(self_collision: bool) -> RobotDescription:
+    """A U lying on the floor: a bottom arm (z = 0) and a top arm (z = 2·a) of `ARM` voxels,
+    joined by one voxel at x = 0; under 1 g the top arm folds down onto the bottom one."""
+    grid = np.zeros((ARM, 1, 3), dtype=np.int64)
+    grid[:, 0, 0] = 1
+    grid[:, 0, 2] = 1
+    grid[0, 0, 1] = 1
+    material = Material(youngs_modulus_pa=SOFT_PA, collision_damping_ratio=1.0)
+    environment = Environment(
+        gravity_g=1.0, floor_enabled=True, self_collision_enabled=self_collision
+    )
+    return RobotDescription("hairpin", A, (material,), grid, environment=environment)
+
+
+def fold(description: RobotDescription, duration_s: float = 1.0, **options) -> np.ndarray:
+    model = build_model(description)
+    state = initial_state(model)
+    _, poses = advance_with_poses(
+        model, state, hold(0), duration_s, frame_interval_s=model.dt_s, **options
+    )
+    return poses.voxel_position_m
+
+
+def test_a_hairpin_folded_by_gravity_does_not_interpenetrate():
+    model = build_model(hairpin(True))
+    first, second = colliding_pairs(model)
+    assert first.size > 0
+    # Rigorous energy bound: at rest the structure is unstrained; what gravity can release is
+    # the top arm's weight M·g over at most its height above the bottom arm, 2·a, and the most
+    # of it one contact spring k = 2·E·a can store gives δ ≤ √(2·M·g·2a / k).
+    top_mass = ARM * 1000.0 * A**3
+    stiffness = 2.0 * SOFT_PA * A
+    bound = math.sqrt(2.0 * top_mass * STANDARD_GRAVITY_M_S2 * 2.0 * A / stiffness)
+    assert bound < 0.2 * A  # the bound means something
+    with_contact = min_pair_distance(fold(hairpin(True)), first, second)
+    assert with_contact >= 2.0 * COLLISION_RADIUS * A - bound
+    # The same fold without self-collision passes the top arm through the bottom one.
+    without = min_pair_distance(fold(hairpin(False)), first, second)
+    assert without < 0.5 * A
+
+
+def test_collision_results_do_not_depend_on_when_the_pair_list_is_rebuilt(monkeypatch):
+    """The list only holds candidates; the forces come from the touching pairs in (i, j)
+    order. A zero margin rebuilds on every substep, a one-pair initial capacity makes the list
+    grow (a new array, rebuilt at every chunk), small chunks split the interval: same bits."""
+    reference = fold(hairpin(True), 0.5)
+    monkeypatch.setattr(COLLISION_MODULE, "MARGIN_VOXELS", 0.0)
+    np.testing.assert_array_equal(fold(hairpin(True), 0.5), reference)
+    monkeypatch.setattr(COLLISION_MODULE, "PAIRS_PER_SURFACE_VOXEL", 0)
+    np.testing.assert_array_equal(fold(hairpin(True), 0.5, chunk=7), reference)
+
+
+def test_a_colliding_run_is_the_same_in_parallel():
+    np.testing.assert_array_equal(fold(hairpin(True), 0.3, parallel=True), fold(hairpin(True), 0.3))
+
+
+# --- nothing touching: the same run as without self-collision ------------------------------------
+
+
+def test_with_nothing_touching_self_collision_changes_no_bit():
+    """The benchmark block crawls with its upper layers swelling by 10 %: its surface voxels
+    only come near voxels a few links away, which never collide, so there are no forces."""
+    states = []
+    for enabled in (False, True):
+        description = benchmark_block((12, 3, 2))
+        environment = Environment(
+            gravity_g=1.0, floor_enabled=True, dt_fraction=1.0, self_collision_enabled=enabled
+        )
+        model = build_model(description.replace(environment=environment))
+        state = initial_state(model)
+        advance(model, state, benchmark_wave(), 0.5)
+        states.append(state)
+    for off, on in zip(*states, strict=True):
+        np.testing.assert_array_equal(on, off)
+
+
+# --- surface and exclusion ------------------------------------------------------------------------
+
+
+def test_surface_voxels_are_those_with_a_free_face():
+    model = build_model(
+        RobotDescription("cube", A, (Material(),), np.ones((3, 3, 3), dtype=np.int64))
+    )
+    centre = int(np.flatnonzero((model.voxel_grid_index == 1).all(axis=1))[0])
+    assert sorted(surface_voxels(model)) == sorted(set(range(27)) - {centre})
+
+
+def test_excluded_partners_are_the_surface_voxels_within_five_links():
+    description = hairpin(True)
+    model = build_model(description)
+    scratch = collision_scratch(model)
+    distances = lattice_graph_distances(model)
+    surface = scratch.surface
+    for s, voxel in enumerate(surface):
+        listed = surface[scratch.excluded[s, : scratch.excluded_count[s]]]
+        expected = [v for v in surface if v != voxel and 0 < distances[voxel, v] <= EXCLUDED_LINKS]
+        assert sorted(listed) == sorted(expected)
