@@ -49,7 +49,7 @@ MAX_WITHIN_EXCLUSION = 231
 """Lattice points within `EXCLUDED_LINKS` = 5 steps of a point, itself included
 (1 + 6 + 18 + 38 + 66 + 102): the most voxels one exclusion search can reach."""
 
-MARGIN_VOXELS = 0.5
+MARGIN_VOXELS = 1.0
 """The Verlet margin as a fraction of the lattice pitch a: a larger one lists more pairs, a
 smaller one rebuilds more often."""
 

@@ -64,14 +64,21 @@ def test_downloading_an_unknown_robot_is_a_404(client):
         assert "unknown robot 'octopus'" in message(response)
 
 
+# VoxCAD's equilibrium mode, which voxplore does not simulate (and warns about).
+EQUILIBRIUM_MODE = (
+    b"<EquilibriumMode><EquilibriumModeEnabled>1</EquilibriumModeEnabled></EquilibriumMode>"
+    b"<Collisions>"
+)
+
+
 def test_an_uploads_warnings_are_in_its_response_and_its_listing(client):
-    quirky = edited(("SelfColEnabled", "1"), ("SlowDampingZ", "0.01"))
+    quirky = edited(("SlowDampingZ", "0.01")).replace(b"<Collisions>", EQUILIBRIUM_MODE)
     quirky = re.sub(rb"<SlowDampingZ>[^<]*</SlowDampingZ>", b"", quirky)  # VoxCAD's drag of 1
     response = upload(client, quirky, "quirky.vxa")
     assert response.status_code == 201, response.text
     warnings = response.json()["warnings"]
     assert len(warnings) == 2
-    assert "self-collision" in warnings[0] and "not simulated" in warnings[0]
+    assert "equilibrium mode" in warnings[0] and "not simulated" in warnings[0]
     assert "no <SlowDampingZ>" in warnings[1]
     assert client.get(f"/robots/{response.json()['name']}").json()["warnings"] == warnings
     assert upload(client, INCHWORM.encode()).json()["warnings"] == []

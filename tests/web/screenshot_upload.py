@@ -3,7 +3,7 @@
     uv run python -m tests.web.screenshot_upload [--out docs]
 
 Starts the service with its viewer (a temporary data folder), opens it in headless Chromium,
-uploads the legged robot's packaged file with self-collision switched on (which voxplore warns
+uploads the legged robot's packaged file with equilibrium mode switched on (which voxplore warns
 about) as `walker.vxa` through the panel's *upload robot file* button, waits for the session the
 panel creates on it, starts it, and saves `viewer-upload.png` once it has taken a few steps.
 """
@@ -34,7 +34,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder, LiveService(Path(folder) / "data") as service:
         walker = Path(folder) / "walker.vxa"
         text = robot_file("legged").replace(
-            "<SelfColEnabled>0</SelfColEnabled>", "<SelfColEnabled>1</SelfColEnabled>"
+            "<Collisions>",
+            "<EquilibriumMode><EquilibriumModeEnabled>1</EquilibriumModeEnabled></EquilibriumMode>"
+            "<Collisions>",
         )
         walker.write_text(text, encoding="iso-8859-1")
         driver = browser.open_chromium()
@@ -59,7 +61,7 @@ def main() -> None:
                 "three steps",
             )
             browser.dismiss_notifications(driver)
-            warning = driver.find_element("xpath", "//*[contains(text(), 'self-collision')]")
+            warning = driver.find_element("xpath", "//*[contains(text(), 'equilibrium mode')]")
             driver.execute_script("arguments[0].scrollIntoView({block: 'end'});", warning)
             time.sleep(SETTLE_S)  # a screenshot script, not a test: let the frames draw
             args.out.mkdir(parents=True, exist_ok=True)

@@ -38,9 +38,11 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveService]:
 
 @pytest.fixture
 def walker(tmp_path: Path) -> Path:
-    """The legged robot's file with self-collision switched on, which voxplore warns about."""
+    """The legged robot's file with equilibrium mode switched on, which voxplore warns about."""
     text = robot_file("legged").replace(
-        "<SelfColEnabled>0</SelfColEnabled>", "<SelfColEnabled>1</SelfColEnabled>"
+        "<Collisions>",
+        "<EquilibriumMode><EquilibriumModeEnabled>1</EquilibriumModeEnabled></EquilibriumMode>"
+        "<Collisions>",
     )
     path = tmp_path / "walker.vxa"
     path.write_text(text, encoding="iso-8859-1")
@@ -104,9 +106,9 @@ def test_uploading_a_vxa_in_the_panel_creates_a_session_on_it(
         assert robot_names(service) == [*BUILT_IN, expected]
         robot = service.api.get(f"/robots/{expected}").json()
         assert robot["voxel_count"] == 73 and robot["cell_count"] == 4  # the legged robot
-        assert len(robot["warnings"]) == 1 and "self-collision" in robot["warnings"][0]
+        assert len(robot["warnings"]) == 1 and "equilibrium mode" in robot["warnings"][0]
         browser.wait_for(
-            lambda: panel_says(driver, "self-collision") and panel_says(driver, expected),
+            lambda: panel_says(driver, "equilibrium mode") and panel_says(driver, expected),
             WORK_TIMEOUT_S,
             "the stored name and the warning in the panel",
         )
