@@ -122,7 +122,7 @@ class Material:
         kinetic_friction: floor Coulomb coefficient μ_k.
         bond_damping_ratio: ζ of the links' relative motion.
         global_damping_ratio: ζ of the drag on absolute velocity.
-        collision_damping_ratio: ζ of the floor contact's normal velocity.
+        collision_damping_ratio: ζ of the normal velocity in floor and voxel–voxel contacts.
         colour_rgba: display colour, each component in [0, 1].
         yield_stress_pa, plastic_modulus_pa: a bilinear stress–strain curve (VoxCAD `MatModel`
             2): slope E up to the yield stress σ_y, then E_p (0 ≤ E_p < E); both or neither.
@@ -309,6 +309,8 @@ class Environment:
         temperature_period_s: VoxCAD thermal actuation period (s); 0 = no thermal actuation.
         volume_effects_enabled: simulate the materials' Poisson's ratios (VoxCAD's
             `VolumeEffectsEnabled`); off, every ν is simulated as 0.
+        self_collision_enabled: surface voxels repel one another on contact (VoxCAD
+            `SelfColEnabled`, specs/physics.md §1.8; `sim.kernels.collision`). Off by default.
     """
 
     gravity_g: float = 1.0
@@ -317,6 +319,7 @@ class Environment:
     temperature_amplitude_c: float = 0.0
     temperature_period_s: float = 0.0
     volume_effects_enabled: bool = False
+    self_collision_enabled: bool = False
 
     def __post_init__(self) -> None:
         if not (0.0 < self.dt_fraction <= 10.0 and np.isfinite(self.dt_fraction)):

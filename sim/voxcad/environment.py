@@ -1,7 +1,7 @@
 """The environment of a VoxCAD document and its boundary conditions.
 
-`Environment` from `<Simulator>` (DtFrac) and `<Environment>` (gravity, floor, thermal
-actuation); a `BoundaryCondition` per box `<FRegion>`. The rules are listed in
+`Environment` from `<Simulator>` (DtFrac, SelfColEnabled) and `<Environment>` (gravity, floor,
+thermal actuation); a `BoundaryCondition` per box `<FRegion>`. The rules are listed in
 `sim.voxcad.reader`.
 """
 
@@ -48,8 +48,9 @@ handful)."""
 
 
 def read_environment(simulator: ET.Element | None, environment: ET.Element | None) -> Environment:
-    """Time step fraction, gravity, floor, thermal actuation and volume effects."""
+    """Time step fraction, self-collision, gravity, floor, thermal actuation and volume effects."""
     dt_fraction = number(simulator, "Integration/DtFrac", DEFAULT_DT_FRACTION, "<Simulator>")
+    self_collision = flag(simulator, "Collisions/SelfColEnabled", "<Simulator>")
     amplitude_c, period_s = _read_thermal(find_element(environment, "Thermal"))
     try:
         return Environment(
@@ -59,6 +60,7 @@ def read_environment(simulator: ET.Element | None, environment: ET.Element | Non
             temperature_amplitude_c=amplitude_c,
             temperature_period_s=period_s,
             volume_effects_enabled=flag(simulator, "Features/VolumeEffectsEnabled", "<Simulator>"),
+            self_collision_enabled=self_collision,
         )
     except DescriptionError as error:  # the other numbers are checked as they are read
         raise RobotFileError(f"<Simulator> <Integration> <DtFrac>: {error}") from error

@@ -133,7 +133,8 @@ def _simulator(description: RobotDescription) -> ET.Element:
     integration = _add(simulator, "Integration")
     _add_all(integration, {"Integrator": 0, "DtFrac": description.environment.dt_fraction})
     _add_all(_add(simulator, "Damping"), _global_damping(description.materials))
-    _add(_add(simulator, "Collisions"), "SelfColEnabled", False)
+    collisions = _add(simulator, "Collisions")
+    _add(collisions, "SelfColEnabled", description.environment.self_collision_enabled)
     volume_effects = description.environment.volume_effects_enabled
     _add(_add(simulator, "Features"), "VolumeEffectsEnabled", volume_effects)
     return simulator
