@@ -22,7 +22,13 @@ from sim.errors import (
     SimulationStopped,
 )
 from sim.model import VoxelModel, build_model, recommended_time_step
-from sim.state import VoxelState, centre_of_mass, initial_state, kinetic_energy
+from sim.state import (
+    VoxelState,
+    broken_link_count,
+    centre_of_mass,
+    initial_state,
+    kinetic_energy,
+)
 
 __all__ = [
     "BoundaryCondition",
@@ -41,6 +47,7 @@ __all__ = [
     "VoxelState",
     "advance",
     "block",
+    "broken_link_count",
     "build_model",
     "centre_of_mass",
     "hold",

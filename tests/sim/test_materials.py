@@ -22,7 +22,7 @@ from sim.description import (
 )
 from sim.errors import DescriptionError, RobotFileError
 from sim.model import build_model, recommended_time_step
-from sim.state import initial_state
+from sim.state import broken_link_count, initial_state
 from sim.voxcad import collected_warnings, dump_vxa, loads_vxa
 
 A = 0.01  # m
@@ -442,3 +442,80 @@ def test_chunks_and_threads_change_no_bit_of_a_yielding_run():
     for other in runs[1:]:
         for field, expected in zip(other, runs[0], strict=True):
             np.testing.assert_array_equal(field, expected)
+
+
+# --- failure --------------------------------------------------------------------------------------
+
+FAIL_PA = 2e3
+
+
+def breaking_bar(weak: Material) -> tuple[RobotDescription, float]:
+    """A free line of 5 voxels pulled apart at its ends by ±2σ_f·a² (no gravity, no floor);
+    voxel 0 is of the `weak` material, so only the link 0–1 can fail. Returns it and the pull
+    (N)."""
+    strong = Material(name="strong", youngs_modulus_pa=E, density_kg_m3=RHO)
+    grid = np.array([1, 2, 2, 2, 2], dtype=np.int64).reshape(5, 1, 1)
+    pull = 2.0 * FAIL_PA * A * A
+    ends = [np.zeros((5, 1, 1), dtype=bool) for _ in range(2)]
+    ends[0][0] = ends[1][4] = True
+    conditions = (
+        BoundaryCondition(ends[0], 0, (-pull, 0.0, 0.0)),
+        BoundaryCondition(ends[1], 0, (pull, 0.0, 0.0)),
+    )
+    cells = np.array([0, 1, 1, 1, 1]).reshape(5, 1, 1)
+    environment = Environment(gravity_g=0.0, floor_enabled=False)
+    description = RobotDescription(
+        "breaking", A, (weak, strong), grid, cells, None, conditions, environment
+    )
+    return description, pull
+
+
+@pytest.mark.parametrize(
+    "weak",
+    [
+        Material(name="weak", youngs_modulus_pa=E, density_kg_m3=RHO, failure_stress_pa=FAIL_PA),
+        Material(name="weak", youngs_modulus_pa=E, density_kg_m3=RHO, failure_strain=FAIL_PA / E),
+    ],
+)
+def test_a_bar_pulled_past_its_failure_limit_breaks_and_conserves_momentum(weak):
+    description, pull = breaking_bar(weak)
+    model = build_model(description)
+    state = initial_state(model)
+    control = Control(np.ones(2), np.ones(2), 0.0)
+    interval = 0.002
+    for _ in range(10):
+        samples = advance(model, state, control, interval, sample_interval_s=interval / 4)
+        momentum = state.voxel_linear_momentum.sum(axis=0)
+        # The loads are ±pull: total momentum stays 0, to round-off, while the link breaks.
+        assert np.all(np.abs(momentum) < 1e-12 * pull * state.time)
+        assert np.all(np.isfinite(samples.cell_strain))  # cell 0 has no link left: reads 0
+    assert broken_link_count(state) == 1
+    assert state.link_broken[model.voxel_link[0, 1]]  # the weak voxel's +x link
+    # Freed, voxel 0 feels the pull alone: its momentum changes by −pull·Δt exactly (no link).
+    before = state.voxel_linear_momentum[0, 0]
+    gap_before = state.voxel_position[1, 0] - state.voxel_position[0, 0]
+    advance(model, state, control, interval)
+    steps = round(interval / model.dt_s)
+    assert state.voxel_linear_momentum[0, 0] - before == pytest.approx(
+        -pull * steps * model.dt_s, rel=1e-9
+    )
+    assert state.voxel_position[1, 0] - state.voxel_position[0, 0] > gap_before + A  # it moves off
+    assert samples.cell_strain[-1, 0] == 0.0
+    # A broken link is no exploded one, however far apart its voxels fly (strain > 100).
+    advance(model, state, control, 0.1)
+    assert (state.voxel_position[1, 0] - state.voxel_position[0, 0]) / A > 101.0
+
+
+def test_a_link_below_its_failure_limit_holds():
+    weak = Material(
+        name="weak",
+        youngs_modulus_pa=E,
+        density_kg_m3=RHO,
+        failure_stress_pa=10 * FAIL_PA,
+        bond_damping_ratio=1.0,
+    )
+    description, _ = breaking_bar(weak)
+    model = build_model(description)
+    state = initial_state(model)
+    advance(model, state, Control(np.ones(2), np.ones(2), 0.0), 0.01)
+    assert broken_link_count(state) == 0
