@@ -210,13 +210,14 @@ class PulledLink:
     """One link: voxel 0 fixed, voxel 1 pulled along x by a stress that changes in small steps
     (a slowly ramped load), each step settled (overdamped, so the strain never overshoots)."""
 
-    def __init__(self, material: Material) -> None:
+    def __init__(self, material: Material, pulled: Material | None = None) -> None:
         region = np.array([True, False]).reshape(2, 1, 1)
+        materials = (material,) if pulled is None else (material, pulled)
         description = RobotDescription(
             "link",
             A,
-            (material,),
-            np.ones((2, 1, 1), dtype=np.int64),
+            materials,
+            np.array([1, len(materials)], dtype=np.int64).reshape(2, 1, 1),
             boundary_conditions=(BoundaryCondition(region, 0x3F),),
             environment=Environment(gravity_g=0.0, floor_enabled=False),
         )
@@ -235,8 +236,8 @@ class PulledLink:
 
 
 def overdamped(**changes: object) -> Material:
+    changes.setdefault("youngs_modulus_pa", E)
     return Material(
-        youngs_modulus_pa=E,
         density_kg_m3=RHO,
         bond_damping_ratio=1.0,
         # With the bond damping, just over critical on the elastic line: overdamped everywhere.
@@ -390,6 +391,18 @@ def test_a_bad_material_model_in_a_file_is_refused_naming_the_tag(tags, message)
 def test_a_bad_stress_strain_description_is_refused_clearly(fields, message):
     with pytest.raises(DescriptionError, match=message):
         Material(name="m", **fields)
+
+
+def test_a_link_of_two_materials_is_their_two_half_links_in_series():
+    soft = 4e5
+    link = PulledLink(
+        overdamped(yield_stress_pa=YIELD_PA, plastic_modulus_pa=PLASTIC_PA),
+        overdamped(youngs_modulus_pa=soft),
+    )
+    stresses = np.linspace(0.0, 3e3, 16)[1:]
+    # At each stress the link strain is the mean of the two half-links' strains.
+    expected = 0.5 * (bilinear_strain(stresses) + stresses / soft)
+    np.testing.assert_allclose(link.ramp(stresses), expected, rtol=1e-4)
 
 
 def test_a_yielded_link_unloads_parallel_to_the_elastic_line():

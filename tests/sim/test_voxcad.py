@@ -585,9 +585,23 @@ ratios = st.floats(0.0, 2.0)
 
 @st.composite
 def any_material(draw) -> Material:
+    youngs = draw(st.floats(1.0, 1e12))
+    curve = {}
+    if draw(st.booleans()):  # bilinear
+        curve = {
+            "yield_stress_pa": draw(st.floats(1e-3, 1e12)),
+            "plastic_modulus_pa": youngs * draw(st.floats(0.0, 0.99)),
+        }
+    failure = draw(
+        st.just({})
+        | st.builds(lambda v: {"failure_stress_pa": v}, st.floats(1e-3, 1e12))
+        | st.builds(lambda v: {"failure_strain": v}, st.floats(1e-6, 10.0))
+    )
     return Material(
+        **curve,
+        **failure,
         name=draw(latin_names),
-        youngs_modulus_pa=draw(st.floats(1.0, 1e12)),
+        youngs_modulus_pa=youngs,
         density_kg_m3=draw(st.floats(0.1, 1e7)),
         poisson_ratio=draw(st.floats(-0.9, 0.49)),
         cte_per_c=draw(st.floats(-0.1, 0.1)),
