@@ -28,7 +28,7 @@ from sim.control import Control
 from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
 from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
-from sim.kernels.collision import CollisionScratch, collide, collision_scratch
+from sim.kernels.collision import CollisionScratch, collide, collision_scratch, no_collision
 from sim.kernels.links import (
     STRAIN_LIMIT,
     LinkTables,
@@ -92,9 +92,10 @@ class _Buffers(NamedTuple):
     collision: CollisionScratch  # see sim.kernels.collision (empty unless the model collides)
 
 
-def _interval_kernel(link_stage, voxel_stage):
-    """The kernel of one interval, built on serial or parallel stage functions (compiled lazily:
-    a serial run never pays for compiling the parallel variant)."""
+def _interval_kernel(link_stage, voxel_stage, collision_stage):
+    """The kernel of one interval, built on serial or parallel stage functions and on `collide`
+    or `no_collision` (compiled lazily: a serial run never pays for compiling the parallel
+    variant, a robot without self-collision runs a kernel without a trace of it)."""
 
     def substeps(model, state, control, buffers, origin, first, count, every, samples, momentum):
         """Substeps `first` .. `first + count - 1` of the interval that began at `origin` (s);
@@ -112,8 +113,7 @@ def _interval_kernel(link_stage, voxel_stage):
             if link_stage(model, state, buffers.links):
                 state.time_s[0] = now
                 return STRAIN_EXCEEDED
-            if model.self_collision_enabled:
-                pairs = collide(model, state, buffers.collision, pairs, dt)
+            pairs = collision_stage(model, state, buffers.collision, pairs, dt)
             if voxel_stage(
                 model,
                 state,
@@ -134,8 +134,13 @@ def _interval_kernel(link_stage, voxel_stage):
     return kernel(substeps)
 
 
-_substeps_serial = _interval_kernel(link_forces, advance_voxels)
-_substeps_parallel = _interval_kernel(link_forces_parallel, advance_voxels_parallel)
+_substeps_serial = _interval_kernel(link_forces, advance_voxels, no_collision)
+_substeps_parallel = _interval_kernel(link_forces_parallel, advance_voxels_parallel, no_collision)
+# Self-collision (a model with `self_collision_enabled`): the same stages plus the contact pass.
+_substeps_colliding = _interval_kernel(link_forces, advance_voxels, collide)
+_substeps_colliding_parallel = _interval_kernel(
+    link_forces_parallel, advance_voxels_parallel, collide
+)
 
 
 def flat_view(array: np.ndarray) -> np.ndarray:
@@ -303,7 +308,10 @@ def _advance(
     per_call = chunk_substeps(model) if chunk is None else chunk
     if not (isinstance(per_call, int) and per_call >= 1):
         raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
-    kernel = _substeps_parallel if parallel else _substeps_serial
+    if model.self_collision_enabled:
+        kernel = _substeps_colliding_parallel if parallel else _substeps_colliding
+    else:
+        kernel = _substeps_parallel if parallel else _substeps_serial
     typed_control = kernel_control(control, cells)
     origin = float(state.time_s[0])
     momentum = np.array(total_momentum(model, state), dtype=np.float64)

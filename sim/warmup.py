@@ -7,6 +7,7 @@ first run compiles and caches by itself).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 from sim.advance import advance
 from sim.model import build_model
@@ -18,11 +19,17 @@ def warm_up_physics(parallel: tuple[bool, ...] = (False, True)) -> float:
     """Run a tiny interval through the serial and (in `parallel`) the parallel kernels, so that
     numba compiles them or loads them from its cache; return the wall time it took (s)."""
     started = time.perf_counter()
-    model = build_model(benchmark_block((3, 2, 2)))
+    block = benchmark_block((3, 2, 2))
+    model = build_model(block)
     for variant in parallel:
         advance(
             model, initial_state(model), benchmark_wave(), 10 * model.dt_s, 2 * model.dt_s, variant
         )
+    # The serial kernel with the self-collision pass (VoxCAD files that enable it).
+    colliding = build_model(
+        block.replace(environment=replace(block.environment, self_collision_enabled=True))
+    )
+    advance(colliding, initial_state(colliding), benchmark_wave(), 10 * colliding.dt_s)
     return time.perf_counter() - started
 
 

@@ -1,5 +1,6 @@
-"""Voxel–voxel self-collision (specs/physics.md §1.8), a separate pass of the substep that the
-interval kernel runs only for a model with `self_collision_enabled`.
+"""Voxel–voxel self-collision (specs/physics.md §1.8), a separate pass of the substep (`collide`,
+after the link forces, before the voxel stage) that only the interval kernel of a model with
+`self_collision_enabled` runs; the kernel of any other model is built on `no_collision`.
 
 Contact model. Every surface voxel (one with a free face) is a sphere of radius
 `COLLISION_RADIUS` × its rest size (a·rest scale). Two spheres of the same world that overlap by
@@ -383,4 +384,11 @@ def collide(model, state, scratch, pairs, dt):
     if pairs.shape[0] != scratch.built_capacity[0] or _needs_rebuild(model, state, scratch):
         pairs = build_pairs(model, state, scratch, pairs)
     apply_contacts(model, state, scratch, pairs, dt)
+    return pairs
+
+
+@kernel
+def no_collision(model, state, scratch, pairs, dt):
+    """The collision stage of a model without self-collision: nothing (the interval kernel
+    built on it is the one without a contact pass)."""
     return pairs
