@@ -89,9 +89,11 @@ BOUNDARY_RANGES: dict[str, Range] = {
     "force_n": Range(-1e6, 1e6, "N"),
     "moment_nm": Range(-1e6, 1e6, "N·m"),
     "displacement_m": Range(-10.0, 10.0, "m"),
+    "rotation_rad": Range(-2.0 * np.pi, 2.0 * np.pi, "rad"),
 }
 """The range of each component of a `BoundaryCondition`'s loads and prescribed displacement
-(a meganewton on a voxel robot, or ten metres, the largest lattice pitch, is far beyond use)."""
+(a meganewton on a voxel robot, or ten metres, the largest lattice pitch, is far beyond use;
+a rotation of more than a full turn means nothing more than its remainder)."""
 
 MIN_TEMPERATURE_PERIOD_S = 1e-6
 """The shortest thermal period (s) other than 0 (off): shorter ones have no meaning at any time
@@ -161,6 +163,10 @@ class BoundaryCondition:
         force_n: total force (N) spread evenly over the region's voxels.
         moment_nm: total moment (N·m) spread evenly over the region's voxels.
         displacement_m: prescribed displacement of the fixed translational DOFs (m).
+        rotation_rad: prescribed rotation (a rotation vector, world axes, rad: VoxCAD's
+            `AngDisplaceX/Y/Z`): the region's voxels start turned by it; with all three
+            rotations fixed they are held there, a fixed rotation alone only stops the voxel
+            turning about that world axis (docs/physics.md, "Boundary conditions").
     """
 
     region: np.ndarray
@@ -168,6 +174,7 @@ class BoundaryCondition:
     force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
     moment_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     displacement_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name, allowed in BOUNDARY_RANGES.items():

@@ -58,6 +58,8 @@ class VoxelModel(NamedTuple):
         voxel_fixed_dof (n,) int: `FIX_*` bitmask.
         voxel_external_force (n, 3) N; voxel_external_moment (n, 3) N·m.
         voxel_prescribed_displacement (n, 3) m.
+        voxel_prescribed_orientation (n, 4): unit quaternion (w, x, y, z) of the prescribed
+            rotation (identity unless a boundary condition turns the voxel).
     Link arrays:
         link_voxel_neg (k,), link_voxel_pos (k,) int: end voxels; link_axis (k,) int 0/1/2.
             Links are ordered by negative voxel, then axis.
@@ -97,6 +99,7 @@ class VoxelModel(NamedTuple):
     voxel_external_force: np.ndarray
     voxel_external_moment: np.ndarray
     voxel_prescribed_displacement: np.ndarray
+    voxel_prescribed_orientation: np.ndarray
     link_voxel_neg: np.ndarray
     link_voxel_pos: np.ndarray
     link_axis: np.ndarray
@@ -117,6 +120,15 @@ class VoxelModel(NamedTuple):
     def link_count(self) -> int:
         """Number of links k."""
         return int(self.link_voxel_neg.shape[0])
+
+
+def rotation_quaternion(rotation_vector_rad: tuple[float, float, float]) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a rotation vector (axis × angle, rad)."""
+    vector = np.asarray(rotation_vector_rad, dtype=np.float64)
+    angle = float(np.linalg.norm(vector))
+    if angle == 0.0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate(([math.cos(0.5 * angle)], math.sin(0.5 * angle) * vector / angle))
 
 
 def series_modulus(youngs_a: np.ndarray, youngs_b: np.ndarray) -> np.ndarray:
@@ -217,6 +229,7 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
     force = np.zeros((n, 3))
     moment = np.zeros((n, 3))
     displacement = np.zeros((n, 3))
+    orientation = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     for condition in description.boundary_conditions:
         region = np.asarray(condition.region, dtype=bool)
         if region.shape != grid.shape:
@@ -230,6 +243,7 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         force[members] += np.asarray(condition.force_n) / members.size
         moment[members] += np.asarray(condition.moment_nm) / members.size
         displacement[members] = np.asarray(condition.displacement_m)
+        orientation[members] = rotation_quaternion(condition.rotation_rad)
 
     phase = (
         np.zeros(n)
@@ -272,6 +286,7 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_external_force=force,
         voxel_external_moment=moment,
         voxel_prescribed_displacement=displacement,
+        voxel_prescribed_orientation=orientation,
         link_voxel_neg=link_voxel_neg,
         link_voxel_pos=link_voxel_pos,
         link_axis=link_axis,

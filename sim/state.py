@@ -41,10 +41,10 @@ class VoxelState(NamedTuple):
 
 
 def initial_state(model: VoxelModel) -> VoxelState:
-    """The robot at rest on its lattice positions, all voxels at rest size 1."""
+    """The robot at rest on its lattice positions (voxels turned by a boundary condition's
+    prescribed rotation), all voxels at rest size 1."""
     n = model.voxel_count
-    orientation = np.zeros((n, 4))
-    orientation[:, 0] = 1.0
+    orientation = model.voxel_prescribed_orientation.copy()  # identity unless turned by a BC
     return VoxelState(
         voxel_position=model.voxel_initial_position.copy(),
         voxel_orientation=orientation,

@@ -14,7 +14,7 @@ from sim.kernels import PARALLEL_BLOCK, kernel, parallel_kernel
 from sim.kernels.links import LOAD_FORCE_NEG, LOAD_MOMENT_NEG, LOAD_MOMENT_POS
 from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD, from_small_rotation_vector, multiply
 
-FIX_X, FIX_Y, FIX_Z, FIX_ROTATION = 0x01, 0x02, 0x04, 0x38
+FIX_X, FIX_Y, FIX_Z, FIX_RX, FIX_ROTATION = 0x01, 0x02, 0x04, 0x08, 0x38
 
 # Unsigned index constants (numba types uint64 ± an int literal as signed int64); unsigned loop
 # indices spare its negative-index wrap-around and keep the flat accesses affine, so the turn
@@ -148,10 +148,12 @@ def integrate_voxels(model, state, loads, dt, start, stop):
             else:
                 x[i, axis] += mom[i, axis] * inverse_mass * dt
         if fixed & FIX_ROTATION:
-            # Any fixed rotation holds the orientation (partial rotational fixing is not modelled).
-            ang[i, 0] = 0.0
-            ang[i, 1] = 0.0
-            ang[i, 2] = 0.0
+            # A fixed rotation has no angular velocity about its world axis, so `turn_voxels`
+            # turns the voxel about the free axes only; all three fixed hold the orientation the
+            # voxel started with (`initial_state`: the prescribed rotation). docs/physics.md.
+            for axis in range(3):
+                if fixed & (FIX_RX << axis):
+                    ang[i, axis] = 0.0
 
 
 @kernel

@@ -1,0 +1,104 @@
+"""Boundary conditions against analytic truth: per-axis fixed rotations (a pinned bar turns about
+its free axis as a rigid body, α = F·L / I_pivot), prescribed rotations (a clamped root turned by
+θ carries the whole bar round)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.advance import advance
+from sim.control import hold
+from sim.description import (
+    FIX_ALL,
+    FIX_RX,
+    FIX_RY,
+    FIX_TRANSLATION,
+    BoundaryCondition,
+    Environment,
+    Material,
+    RobotDescription,
+)
+from sim.model import build_model
+from sim.state import initial_state
+
+NO_GRAVITY = Environment(gravity_g=0.0, floor_enabled=False)
+E, RHO, A = 1e6, 1000.0, 0.01
+
+
+def voxel_line(voxels, conditions, global_zeta=0.0):
+    """A line of `voxels` voxels along x (1 cm, E = 1 MPa, ρ = 1000 kg/m³), no gravity, no floor;
+    `conditions` maps a voxel's x index to its boundary condition's keyword arguments."""
+    shape = (voxels, 1, 1)
+    material = Material(
+        youngs_modulus_pa=E,
+        density_kg_m3=RHO,
+        bond_damping_ratio=1.0,
+        global_damping_ratio=global_zeta,
+    )
+    boundary = []
+    for index, arguments in conditions.items():
+        region = np.zeros(shape, dtype=bool)
+        region[index] = True
+        boundary.append(BoundaryCondition(region, **arguments))
+    return RobotDescription(
+        "line",
+        A,
+        (material,),
+        np.ones(shape, dtype=np.int64),
+        boundary_conditions=tuple(boundary),
+        environment=NO_GRAVITY,
+    )
+
+
+def test_a_pinned_bar_turns_about_its_free_axis_as_a_rigid_body():
+    """Voxel 0 of a 5-voxel line has its translations and its x and y rotations fixed, z free; a
+    tip force (0, F_y, F_z) turns the bar about z with the rigid-body angular acceleration
+    α = F_y·L / I_pivot, I_pivot = Σ (I_voxel + m r²), while about x and y the root holds like a
+    clamp: the pin never turns about them and the tip's z deflection stays within the elastic
+    cantilever's."""
+    voxels, force_y, force_z = 5, 1.2e-5, 1e-6
+    length = (voxels - 1) * A
+    pin = FIX_TRANSLATION | FIX_RX | FIX_RY
+    robot = voxel_line(
+        voxels, {0: {"fixed_dof": pin}, voxels - 1: {"force_n": (0.0, force_y, force_z)}}
+    )
+    model = build_model(robot)
+    state = initial_state(model)
+    duration = 0.5
+    advance(model, state, hold(0), duration)
+
+    mass = RHO * A**3
+    pivot_inertia = sum(mass * A**2 / 6 + mass * (i * A) ** 2 for i in range(voxels))
+    alpha = force_y * length / pivot_inertia
+    expected = 0.5 * alpha * duration**2
+    tip, root = state.voxel_position[-1], state.voxel_position[0]
+    turned = math.atan2(tip[1] - root[1], tip[0] - root[0])
+    # Deviations from the rigid body: the elastic tip deflection, at most twice the static one
+    # under a suddenly applied load (δ = F L³/3EI), and the moment arm L·cos θ ≥ L(1 − θ²/2).
+    bending = E * A**4 / 12
+    static_y = force_y * length**3 / (3 * bending)
+    tolerance = 2 * static_y / length + expected**3 / 2
+    assert abs(turned - expected) <= tolerance, (turned, expected, tolerance)
+    assert expected > 100 * tolerance  # a real rotation, far beyond the bending
+    # About x and y the pin is a clamp: no turn at all, and the tip bends as a cantilever only.
+    _, qx, qy, qz = state.voxel_orientation[0]
+    assert qx == 0.0 and qy == 0.0 and abs(qz) > 0.0
+    assert state.voxel_angular_momentum[0, 0] == 0.0 and state.voxel_angular_momentum[0, 1] == 0.0
+    static_z = force_z * length**3 / (3 * bending)
+    assert abs(tip[2] - root[2]) <= 2 * static_z + 1e-12
+
+
+def test_fixing_every_rotation_still_clamps():
+    """All three rotations fixed (no prescribed turn): the root never turns, the tip force bends
+    the line as a cantilever (no rigid rotation: the tip moves by the elastic deflection only)."""
+    voxels, force = 5, 1e-5
+    length = (voxels - 1) * A
+    robot = voxel_line(voxels, {0: {"fixed_dof": FIX_ALL}, voxels - 1: {"force_n": (0, force, 0)}})
+    model = build_model(robot)
+    state = initial_state(model)
+    advance(model, state, hold(0), 0.5)
+    np.testing.assert_array_equal(state.voxel_orientation[0], [1.0, 0.0, 0.0, 0.0])
+    static = force * length**3 / (3 * E * A**4 / 12)
+    assert abs(state.voxel_position[-1, 1]) <= 2 * static
