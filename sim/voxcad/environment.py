@@ -157,12 +157,11 @@ def _read_region(element: ET.Element, shape: tuple[int, int, int], where: str) -
         fixed = FIX_ALL if flag(element, "Fixed", where) else 0
     if not 0 <= fixed <= FIX_ALL:
         raise RobotFileError(f"{where} <DofFixed>: {fixed} is not a 6-bit mask (0..{FIX_ALL})")
-    if any(vector(("AngDisplaceX", "AngDisplaceY", "AngDisplaceZ"))):
-        warn(f"{where}: prescribed rotations (AngDisplaceX/Y/Z) are not supported; ignored")
     return BoundaryCondition(
         region=box_region(corner, size, shape),
         fixed_dof=fixed,
         force_n=vector(("ForceX", "ForceY", "ForceZ"), "force_n"),
         moment_nm=vector(("TorqueX", "TorqueY", "TorqueZ"), "moment_nm"),
         displacement_m=vector(("DisplaceX", "DisplaceY", "DisplaceZ"), "displacement_m"),
+        rotation_rad=vector(("AngDisplaceX", "AngDisplaceY", "AngDisplaceZ"), "rotation_rad"),
     )

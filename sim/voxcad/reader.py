@@ -18,7 +18,8 @@ The rules of specs/physics.md §2, and what the reader does with each part of a 
   `TempAmp − TempBase`; `TempPeriod`) only when both `TempEnabled` and `VaryTempEnabled`.
 * Boundary conditions: each box `<FRegion>` (in `Boundary_Conditions`, or the older
   `Fixed_Regions` / `Forced_Regions`) selects the grid positions whose voxel cube overlaps it;
-  `DofFixed` (or legacy `Fixed` = all six), `ForceX/Y/Z`, `TorqueX/Y/Z`, `DisplaceX/Y/Z`.
+  `DofFixed` (or legacy `Fixed` = all six), `ForceX/Y/Z`, `TorqueX/Y/Z`, `DisplaceX/Y/Z`,
+  `AngDisplaceX/Y/Z` (a rotation vector, rad, as Voxelyze reads it).
 * Cells (voxplore's motor channels; VoxCAD robots have none, they actuate by temperature): a
   voxplore `<CellId>` layer inside `<Structure>` gives them explicitly (-1 or empty = passive)
   with names from `<Cells><Cell><Name>`; a `<Cells>` list without a layer means "no cells".
@@ -35,7 +36,7 @@ Quirks are reported as `VoxcadWarning`: Poisson's ratio without `VolumeEffectsEn
 0, as VoxCAD simulates it), a kept Poisson's ratio (voxplore simulates ν = 0), evosoro's density
 of 10⁶ kg/m³, the default global damping of 1, and features voxplore does not simulate
 (self-collision, non-cubic lattices, compound materials, nonlinear material models, constant
-temperature, angular displacements, other per-voxel layers such as evosoro's `Stiffness`).
+temperature, other per-voxel layers such as evosoro's `Stiffness`).
 A malformed file raises `RobotFileError` naming the element and what is wrong.
 
 Limits, so that no file costs more than its size allows or holds a value the model cannot use:

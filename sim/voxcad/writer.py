@@ -190,7 +190,7 @@ def _region(condition: BoundaryCondition, material_grid: np.ndarray, index: int)
         ("Force", condition.force_n),
         ("Torque", condition.moment_nm),
         ("Displace", condition.displacement_m),
-        ("AngDisplace", (0.0, 0.0, 0.0)),
+        ("AngDisplace", condition.rotation_rad),
     ):
         _add_all(
             region, {f"{prefix}{axis}": float(v) for axis, v in zip("XYZ", values, strict=True)}

@@ -102,3 +102,32 @@ def test_fixing_every_rotation_still_clamps():
     np.testing.assert_array_equal(state.voxel_orientation[0], [1.0, 0.0, 0.0, 0.0])
     static = force * length**3 / (3 * E * A**4 / 12)
     assert abs(state.voxel_position[-1, 1]) <= 2 * static
+
+
+def test_a_cantilever_whose_root_is_turned_carries_the_bar_round():
+    """The root voxel of a 5-voxel line is fixed in all six DOFs and turned by θ about y: the
+    stress-free shape is the whole line turned rigidly about the root, so at rest the tip sits at
+    root + L·(cos θ, 0, −sin θ) (a turn about +y takes +x to (cos θ, 0, −sin θ)) and every voxel
+    is turned by θ as the root is."""
+    voxels, theta = 5, 0.3
+    length = (voxels - 1) * A
+    robot = voxel_line(
+        voxels, {0: {"fixed_dof": FIX_ALL, "rotation_rad": (0.0, theta, 0.0)}}, global_zeta=0.05
+    )
+    model = build_model(robot)
+    state = initial_state(model)
+    root_orientation = [math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0]
+    np.testing.assert_allclose(state.voxel_orientation[0], root_orientation, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(state.voxel_position[:, 0], np.arange(voxels) * A)  # straight
+    advance(model, state, hold(0), 1.0)
+    # What is left of the motion bounds the tolerance: a residual oscillation of speed v in the
+    # first bending mode (ω₁ ≈ 2π·25 Hz for this line, 1.875²√(EI/ρAL⁴) with L = 4.5a) has an
+    # amplitude v/ω₁; v < 10 nm/s makes it below 0.1 nm.
+    speed = np.abs(state.voxel_linear_momentum).max() / (RHO * A**3)
+    assert speed < 1e-8
+    tip = state.voxel_position[-1] - state.voxel_position[0]
+    expected = length * np.array([math.cos(theta), 0.0, -math.sin(theta)])
+    np.testing.assert_allclose(tip, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(state.voxel_orientation[0], root_orientation, rtol=0, atol=1e-15)
+    for orientation in state.voxel_orientation:
+        np.testing.assert_allclose(np.abs(orientation), root_orientation, rtol=0, atol=1e-7)

@@ -31,6 +31,7 @@ from sim.scenes import benchmark_block
 from sim.state import initial_state
 from sim.voxcad import (
     VoxcadWarning,
+    collected_warnings,
     dump_vxa,
     dump_vxc,
     load_robot_file,
@@ -145,6 +146,7 @@ def assert_same_robot(a: RobotDescription, b: RobotDescription) -> None:
         assert tuple(map(float, mine.force_n)) == theirs.force_n
         assert tuple(map(float, mine.moment_nm)) == theirs.moment_nm
         assert tuple(map(float, mine.displacement_m)) == theirs.displacement_m
+        assert tuple(map(float, mine.rotation_rad)) == theirs.rotation_rad
 
 
 # --- the reference files --------------------------------------------------------------------------
@@ -418,13 +420,6 @@ def test_poisson_ratio_with_volume_effects_is_kept_and_reported():
             },
             "MatModel 2",
         ),
-        (
-            {
-                "environment": "<Boundary_Conditions><FRegion><AngDisplaceZ>0.1</AngDisplaceZ>"
-                "</FRegion></Boundary_Conditions>"
-            },
-            "AngDisplace",
-        ),
     ],
 )
 def test_unsupported_features_and_quirks_are_reported(change, message):
@@ -481,6 +476,23 @@ def test_region_force_and_torque_are_read():
     assert condition.fixed_dof == FIX_Z
     assert condition.force_n == (0.0, 0.0, -2.0)
     assert condition.moment_nm == (0.5, 0.0, 0.0)
+
+
+def test_region_prescribed_rotation_is_read_as_a_rotation_vector():
+    region = (
+        "<Boundary_Conditions><NumBCs>1</NumBCs><FRegion><PrimType>0</PrimType>"
+        "<X>0</X><Y>0</Y><Z>0</Z><dX>0.25</dX><dY>1</dY><dZ>1</dZ><DofFixed>63</DofFixed>"
+        "<AngDisplaceX>0.25</AngDisplaceX><AngDisplaceY>-0.5</AngDisplaceY>"
+        "<AngDisplaceZ>1e-3</AngDisplaceZ></FRegion></Boundary_Conditions>"
+    )
+    with collected_warnings() as found:
+        robot = loads_vxa(vxa(["1111"], (4, 1, 1), environment=region))
+    assert not [message for message in found if "AngDisplace" in message]  # no longer ignored
+    (condition,) = robot.boundary_conditions
+    assert condition.rotation_rad == (0.25, -0.5, 1e-3)
+    far = region.replace("<AngDisplaceX>0.25", "<AngDisplaceX>7")  # beyond a full turn
+    with pytest.raises(RobotFileError, match="AngDisplaceX"):
+        quiet_load(vxa(["1111"], (4, 1, 1), environment=far))
 
 
 # --- cells ----------------------------------------------------------------------------------------
@@ -624,9 +636,10 @@ def any_robot(draw) -> RobotDescription:
         high = [draw(st.integers(lo + 1, n)) for lo, n in zip(low, shape, strict=True)]
         region = np.zeros(shape, dtype=bool)
         region[low[0] : high[0], low[1] : high[1], low[2] : high[2]] = True
-        # force (N), moment (N·m), displacement (m, within ±10)
+        # force (N), moment (N·m), displacement (m, within ±10), rotation (rad, within ±2π)
         vectors = [
-            tuple(draw(st.floats(-bound, bound)) for _ in range(3)) for bound in (1e3, 1e3, 10.0)
+            tuple(draw(st.floats(-bound, bound)) for _ in range(3))
+            for bound in (1e3, 1e3, 10.0, 6.28)
         ]
         conditions.append(BoundaryCondition(region, draw(st.integers(0, 63)), *vectors))
     environment = Environment(
