@@ -34,6 +34,7 @@ from sim.kernels.links import (
     link_forces_parallel,
     link_tables,
 )
+from sim.kernels.loads import apply_load_profiles
 from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD
 from sim.kernels.sensors import record_sample, total_momentum
 from sim.kernels.voxels import advance_voxels, advance_voxels_parallel
@@ -102,6 +103,8 @@ def _interval_kernel(link_stage, voxel_stage):
         row = min(first // every, rows) if every > 0 else 0
         for step in range(first, first + count):
             now = origin + step * dt
+            if model.loads_time_varying:
+                apply_load_profiles(model, now)
             update_rest_scale(
                 model, control, now - origin, now, buffers.cell_scale, state.voxel_rest_scale
             )
@@ -297,6 +300,11 @@ def _advance(
     if not (isinstance(per_call, int) and per_call >= 1):
         raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
     kernel = _substeps_parallel if parallel else _substeps_serial
+    if model.loads_time_varying:  # the profiled loads are written into copies (sim.loads)
+        model = model._replace(
+            voxel_external_force=model.voxel_external_force.copy(),
+            voxel_external_moment=model.voxel_external_moment.copy(),
+        )
     typed_control = kernel_control(control, cells)
     origin = float(state.time_s[0])
     momentum = np.array(total_momentum(model, state), dtype=np.float64)

@@ -10,6 +10,7 @@ Grid convention (VoxCAD's): voxel (i, j, k) of the grid sits with its centre at
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -152,6 +153,65 @@ class Material:
                 raise DescriptionError(f"material {self.name!r}: colour_rgba component {problem}")
 
 
+LOAD_PROFILE_RANGES: dict[str, Range] = {
+    "time_s": Range(0.0, 1e9, "s"),
+    "factor": Range(-1e6, 1e6),
+    "sine_amplitude": Range(-1e6, 1e6),
+    "sine_frequency_hz": Range(0.0, 1e9, "Hz"),
+    "sine_phase_rad": Range(-1e3, 1e3, "rad"),
+}
+"""The range of each number of a `LoadProfile`."""
+
+MAX_LOAD_PROFILE_POINTS = 10_000
+"""The most (time, factor) points of one load profile."""
+
+
+@dataclass(frozen=True)
+class LoadProfile:
+    """How a boundary condition's force and moment change during a run (a voxplore extension;
+    VoxCAD applies them constant). At simulated time t (s, from the run's start) the loads are
+    scaled by
+
+        factor(t) = table(t) + sine_amplitude · sin(2π · sine_frequency_hz · t + sine_phase_rad)
+
+    where table(t) interpolates linearly between the points (time_s[k], factor[k]), holds the
+    first factor before the first point and the last after the last, and is 0 without points.
+    A ramp to the full load over T: points (0, 0), (T, 1); a pure sine: no points, amplitude 1.
+
+    Attributes:
+        time_s: strictly increasing times of the table's points (s).
+        factor: the table's factor at each point.
+        sine_amplitude: amplitude of the added sine (a factor).
+        sine_frequency_hz: its frequency (Hz); 0 with amplitude a adds the constant a·sin(phase).
+        sine_phase_rad: its phase at t = 0 (rad).
+    """
+
+    time_s: tuple[float, ...] = ()
+    factor: tuple[float, ...] = ()
+    sine_amplitude: float = 0.0
+    sine_frequency_hz: float = 0.0
+    sine_phase_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.time_s) != len(self.factor):
+            raise DescriptionError(
+                f"load profile: {len(self.time_s)} times but {len(self.factor)} factors"
+            )
+        if len(self.time_s) > MAX_LOAD_PROFILE_POINTS:
+            raise DescriptionError(
+                f"load profile: {len(self.time_s)} points, over the limit of "
+                f"{MAX_LOAD_PROFILE_POINTS}"
+            )
+        for name, allowed in LOAD_PROFILE_RANGES.items():
+            values = getattr(self, name)
+            for value in values if isinstance(values, tuple) else (values,):
+                problem = allowed.problem(float(value))
+                if problem is not None:
+                    raise DescriptionError(f"load profile: {name} {problem}")
+        if any(later <= earlier for earlier, later in pairwise(self.time_s)):
+            raise DescriptionError(f"load profile: times must increase strictly, got {self.time_s}")
+
+
 @dataclass(frozen=True)
 class BoundaryCondition:
     """Fixed degrees of freedom and applied loads on a region of voxels.
@@ -167,6 +227,7 @@ class BoundaryCondition:
             `AngDisplaceX/Y/Z`): the region's voxels start turned by it; with all three
             rotations fixed they are held there, a fixed rotation alone only stops the voxel
             turning about that world axis (docs/physics.md, "Boundary conditions").
+        load_profile: how force and moment change with time; None = constant.
     """
 
     region: np.ndarray
@@ -175,6 +236,7 @@ class BoundaryCondition:
     moment_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     displacement_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rotation_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    load_profile: LoadProfile | None = None
 
     def __post_init__(self) -> None:
         for name, allowed in BOUNDARY_RANGES.items():

@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sim.description import FIX_ALL, RobotDescription
+from sim.loads import ProfiledLoad, load_profile_arrays
 
 STANDARD_GRAVITY_M_S2 = 9.80665
 
@@ -60,6 +61,9 @@ class VoxelModel(NamedTuple):
         voxel_prescribed_displacement (n, 3) m.
         voxel_prescribed_orientation (n, 4): unit quaternion (w, x, y, z) of the prescribed
             rotation (identity unless a boundary condition turns the voxel).
+        loads_time_varying: whether some boundary load has a `LoadProfile`; then the external
+            force and moment above hold the constant loads only, and the `load_*` arrays the
+            rest (`sim.loads.LoadProfileArrays`), applied by a separate pass in every substep.
     Link arrays:
         link_voxel_neg (k,), link_voxel_pos (k,) int: end voxels; link_axis (k,) int 0/1/2.
             Links are ordered by negative voxel, then axis.
@@ -100,6 +104,13 @@ class VoxelModel(NamedTuple):
     voxel_external_moment: np.ndarray
     voxel_prescribed_displacement: np.ndarray
     voxel_prescribed_orientation: np.ndarray
+    loads_time_varying: bool
+    load_profile_first_point: np.ndarray
+    load_profile_points: np.ndarray
+    load_profile_sine: np.ndarray
+    load_entry: np.ndarray
+    load_entry_share: np.ndarray
+    load_constant: np.ndarray
     link_voxel_neg: np.ndarray
     link_voxel_pos: np.ndarray
     link_axis: np.ndarray
@@ -230,6 +241,7 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
     moment = np.zeros((n, 3))
     displacement = np.zeros((n, 3))
     orientation = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    profiled: list[ProfiledLoad] = []
     for condition in description.boundary_conditions:
         region = np.asarray(condition.region, dtype=bool)
         if region.shape != grid.shape:
@@ -240,8 +252,14 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         if members.size == 0:
             continue
         voxel_fixed[members] |= condition.fixed_dof & FIX_ALL
-        force[members] += np.asarray(condition.force_n) / members.size
-        moment[members] += np.asarray(condition.moment_nm) / members.size
+        if condition.load_profile is not None:
+            load = ProfiledLoad(
+                members, condition.load_profile, condition.force_n, condition.moment_nm
+            )
+            profiled.append(load)
+        else:
+            force[members] += np.asarray(condition.force_n) / members.size
+            moment[members] += np.asarray(condition.moment_nm) / members.size
         displacement[members] = np.asarray(condition.displacement_m)
         orientation[members] = rotation_quaternion(condition.rotation_rad)
 
@@ -287,6 +305,8 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_external_moment=moment,
         voxel_prescribed_displacement=displacement,
         voxel_prescribed_orientation=orientation,
+        loads_time_varying=bool(profiled),
+        **load_profile_arrays(profiled, force, moment)._asdict(),
         link_voxel_neg=link_voxel_neg,
         link_voxel_pos=link_voxel_pos,
         link_axis=link_axis,

@@ -18,6 +18,7 @@ from sim.description import (
     MIN_TEMPERATURE_PERIOD_S,
     BoundaryCondition,
     Environment,
+    LoadProfile,
 )
 from sim.errors import DescriptionError, RobotFileError
 from sim.model import STANDARD_GRAVITY_M_S2
@@ -27,6 +28,7 @@ from sim.voxcad.format import (
     DEFAULT_TEMPERATURE_BASE_C,
     DEFAULT_TEMPERATURE_PERIOD_S,
     GRAVITY_G_TAG,
+    LOAD_PROFILE_TAG,
     box_region,
 )
 from sim.voxcad.values import (
@@ -164,4 +166,27 @@ def _read_region(element: ET.Element, shape: tuple[int, int, int], where: str) -
         moment_nm=vector(("TorqueX", "TorqueY", "TorqueZ"), "moment_nm"),
         displacement_m=vector(("DisplaceX", "DisplaceY", "DisplaceZ"), "displacement_m"),
         rotation_rad=vector(("AngDisplaceX", "AngDisplaceY", "AngDisplaceZ"), "rotation_rad"),
+        load_profile=_read_load_profile(element.find(LOAD_PROFILE_TAG), where),
     )
+
+
+def _read_load_profile(element: ET.Element | None, where: str) -> LoadProfile | None:
+    """voxplore's `<LoadProfile>` of a region (`sim.voxcad.format`), None when absent."""
+    if element is None:
+        return None
+    where = f"{where} <{LOAD_PROFILE_TAG}>"
+    points = element.findall("Point")
+    for index, point in enumerate(points, start=1):
+        for tag in ("Time", "Factor"):
+            if point.find(tag) is None:
+                raise RobotFileError(f"{where} <Point> {index}: no <{tag}>")
+    try:
+        return LoadProfile(
+            time_s=tuple(number(p, "Time", 0.0, where) for p in points),
+            factor=tuple(number(p, "Factor", 0.0, where) for p in points),
+            sine_amplitude=number(element, "SineAmplitude", 0.0, where),
+            sine_frequency_hz=number(element, "SineFrequency", 0.0, where),
+            sine_phase_rad=number(element, "SinePhase", 0.0, where),
+        )
+    except DescriptionError as error:
+        raise RobotFileError(f"{where}: {error}") from error

@@ -45,6 +45,10 @@ DEFAULT_MATERIAL_NAME = "Default"
 CELL_LAYER_TAG = "CellId"  # per-voxel cell index inside <Structure>; -1 or empty = passive
 CELLS_TAG = "Cells"  # <Cells><Cell><Name>…</Name></Cell>…</Cells> inside <Structure>
 GRAVITY_G_TAG = "GravityG"  # exact gravity in g inside <Gravity>, next to VoxCAD's GravAcc
+# A time profile of an <FRegion>'s force and torque (`sim.description.LoadProfile`):
+# <LoadProfile><Point><Time>s</Time><Factor>f</Factor></Point>… <SineAmplitude/>
+# <SineFrequency/> (Hz) <SinePhase/> (rad)</LoadProfile>; VoxCAD applies the loads constant.
+LOAD_PROFILE_TAG = "LoadProfile"
 # Per-material damping ratios inside <Mechanical>, overriding the global <Damping> block.
 BOND_DAMPING_TAG, COLLISION_DAMPING_TAG, GLOBAL_DAMPING_TAG = (
     "BondDampingZ",

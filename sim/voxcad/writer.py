@@ -4,10 +4,11 @@ What VoxCAD reads, it gets in its own tags: the palette (every material field), 
 (ZLIB, BASE64 or ASCII_READABLE), PhaseOffset, time step fraction, damping, gravity, floor,
 thermal actuation and box boundary conditions. What only voxplore has rides in tags VoxCAD
 ignores (names in `sim.voxcad.format`): the cells (`<CellId>` layer and `<Cells>` names), the exact
-gravity in g next to GravAcc, and per-material damping ratios where the materials differ from the
-global `<Damping>` block (VoxCAD uses the global block, taken from the first material). A `.vxc`
-holds no simulation settings, so every material carries its damping ratios and the environment and
-boundary conditions are left out.
+gravity in g next to GravAcc, a boundary condition's load profile (`<LoadProfile>` in its
+`<FRegion>`; VoxCAD applies the loads constant), and per-material damping ratios where the
+materials differ from the global `<Damping>` block (VoxCAD uses the global block, taken from the
+first material). A `.vxc` holds no simulation settings, so every material carries its damping
+ratios and the environment and boundary conditions are left out.
 
 Reading back what is written gives the same description: grids, materials, environment, cells
 and boundary conditions, every number exact (the shortest repr of each float). Boundary regions
@@ -36,6 +37,7 @@ from sim.voxcad.format import (
     DEFAULT_TEMPERATURE_BASE_C,
     GLOBAL_DAMPING_TAG,
     GRAVITY_G_TAG,
+    LOAD_PROFILE_TAG,
     MAX_MATERIAL_INDEX,
     Encoding,
     box_region,
@@ -194,6 +196,19 @@ def _region(condition: BoundaryCondition, material_grid: np.ndarray, index: int)
     ):
         _add_all(
             region, {f"{prefix}{axis}": float(v) for axis, v in zip("XYZ", values, strict=True)}
+        )
+    profile = condition.load_profile
+    if profile is not None:
+        element = _add(region, LOAD_PROFILE_TAG)
+        for time_s, factor in zip(profile.time_s, profile.factor, strict=True):
+            _add_all(_add(element, "Point"), {"Time": float(time_s), "Factor": float(factor)})
+        _add_all(
+            element,
+            {
+                "SineAmplitude": float(profile.sine_amplitude),
+                "SineFrequency": float(profile.sine_frequency_hz),
+                "SinePhase": float(profile.sine_phase_rad),
+            },
         )
     return region
 

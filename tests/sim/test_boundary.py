@@ -1,12 +1,14 @@
 """Boundary conditions against analytic truth: per-axis fixed rotations (a pinned bar turns about
 its free axis as a rigid body, α = F·L / I_pivot), prescribed rotations (a clamped root turned by
-θ carries the whole bar round)."""
+θ carries the whole bar round), time-varying loads (a free voxel under a force ramp or a sine
+force moves as Newton's law integrated in closed form)."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 
 from sim.advance import advance
 from sim.control import hold
@@ -17,9 +19,11 @@ from sim.description import (
     FIX_TRANSLATION,
     BoundaryCondition,
     Environment,
+    LoadProfile,
     Material,
     RobotDescription,
 )
+from sim.errors import DescriptionError
 from sim.model import build_model
 from sim.state import initial_state
 
@@ -131,3 +135,100 @@ def test_a_cantilever_whose_root_is_turned_carries_the_bar_round():
     np.testing.assert_allclose(state.voxel_orientation[0], root_orientation, rtol=0, atol=1e-15)
     for orientation in state.voxel_orientation:
         np.testing.assert_allclose(np.abs(orientation), root_orientation, rtol=0, atol=1e-7)
+
+
+def free_voxel(profile, force_n=1e-3):
+    """One voxel, no links, no gravity, no floor, no damping, pushed along x by `force_n` scaled
+    by `profile`."""
+    shape = (1, 1, 1)
+    condition = BoundaryCondition(
+        np.ones(shape, dtype=bool), force_n=(force_n, 0.0, 0.0), load_profile=profile
+    )
+    material = Material(youngs_modulus_pa=E, density_kg_m3=RHO)
+    return RobotDescription(
+        "voxel",
+        A,
+        (material,),
+        np.ones(shape, dtype=np.int64),
+        boundary_conditions=(condition,),
+        environment=NO_GRAVITY,
+    )
+
+
+def test_a_free_voxel_under_a_force_ramp_moves_as_f0_t3_over_6mt():
+    """F(t) = F₀·t/T (profile points (0, 0), (T, 1)) from rest: x = F₀t³/(6mT) for t ≤ T.
+    Semi-implicit Euler with the force of each substep's start sums to F₀dt³(N−1)N(N+1)/(6mT)
+    after N steps, a relative shortfall of exactly 1/N²: the tolerance."""
+    force, ramp = 1e-3, 0.2
+    model = build_model(free_voxel(LoadProfile(time_s=(0.0, ramp), factor=(0.0, 1.0)), force))
+    assert model.loads_time_varying
+    state = initial_state(model)
+    advance(model, state, hold(0), 0.15)
+    steps = round(state.time / model.dt_s)
+    t, mass = state.time, RHO * A**3
+    expected = force * t**3 / (6 * mass * ramp)
+    assert state.voxel_position[0, 0] == pytest.approx(expected, rel=1.0 / steps**2 + 1e-12)
+    assert state.voxel_position[0, 1] == state.voxel_position[0, 2] == 0.0
+    # Beyond the ramp the force holds at F₀: the momentum grows by F₀ per second.
+    before = state.voxel_linear_momentum[0, 0]
+    advance(model, state, hold(0), 0.2)  # now from t = 0.15 to 0.35: 0.05 s ramp, then F₀
+    ramp_left = ramp - t
+    gained = force * (ramp_left * (t + ramp) / (2 * ramp) + (state.time - ramp))
+    # A left sum of a rising force falls short by at most dt·(its rise), here F₀·dt.
+    assert abs(state.voxel_linear_momentum[0, 0] - before - gained) <= force * model.dt_s
+
+
+def test_a_free_voxel_under_a_sine_force_moves_as_its_double_integral():
+    """F(t) = F₀ sin ωt (no points, sine amplitude 1) from rest: x = F₀/(mω²)·(ωt − sin ωt).
+    Error bound of the integrator: the left sum of F for p is off by at most F₀ω·t·dt/2, the
+    right sum of p/m for x by at most F₀·t·dt/(2m), together (F₀dt/m)(ωt²/4 + t/2)."""
+    force, frequency = 1e-3, 5.0
+    profile = LoadProfile(sine_amplitude=1.0, sine_frequency_hz=frequency)
+    model = build_model(free_voxel(profile, force))
+    state = initial_state(model)
+    advance(model, state, hold(0), 0.43)
+    t, mass, omega, dt = state.time, RHO * A**3, 2 * math.pi * frequency, model.dt_s
+    expected = force / (mass * omega**2) * (omega * t - math.sin(omega * t))
+    bound = force * dt / mass * (omega * t**2 / 4 + t / 2)
+    assert abs(state.voxel_position[0, 0] - expected) <= bound
+    assert bound < 0.01 * expected  # a sharp test
+    velocity = state.voxel_linear_momentum[0, 0] / mass
+    expected_velocity = force / (mass * omega) * (1 - math.cos(omega * t))
+    assert abs(velocity - expected_velocity) <= force * omega * t * dt / (2 * mass) + 1e-12
+
+
+def test_a_profile_of_factor_one_is_the_constant_load_bit_for_bit():
+    """Table (0, 1): factor 1 at all times, so the same substeps as the constant force."""
+    runs = []
+    for profile in (None, LoadProfile(time_s=(0.0,), factor=(1.0,))):
+        robot = voxel_line(3, {0: {"fixed_dof": FIX_ALL}, 2: {"force_n": (1e-4, 2e-4, -1e-4)}})
+        condition = robot.boundary_conditions[1]
+        conditions = (
+            robot.boundary_conditions[0],
+            BoundaryCondition(
+                condition.region,
+                force_n=condition.force_n,
+                moment_nm=(1e-7, 0.0, 0.0),
+                load_profile=profile,
+            ),
+        )
+        model = build_model(robot.replace(boundary_conditions=conditions))
+        state = initial_state(model)
+        advance(model, state, hold(0), 0.05)
+        runs.append(state)
+    for mine, theirs in zip(*runs, strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        ({"time_s": (0.0, 1.0), "factor": (1.0,)}, "2 times but 1 factors"),
+        ({"time_s": (0.5, 0.5), "factor": (1.0, 2.0)}, "increase strictly"),
+        ({"time_s": (-1.0,), "factor": (1.0,)}, "time_s"),
+        ({"sine_frequency_hz": float("nan")}, "sine_frequency_hz"),
+    ],
+)
+def test_a_bad_load_profile_is_refused_with_a_reason(arguments, message):
+    with pytest.raises(DescriptionError, match=message):
+        LoadProfile(**arguments)

@@ -22,6 +22,7 @@ from sim.description import (
     PASSIVE,
     BoundaryCondition,
     Environment,
+    LoadProfile,
     Material,
     RobotDescription,
 )
@@ -147,6 +148,7 @@ def assert_same_robot(a: RobotDescription, b: RobotDescription) -> None:
         assert tuple(map(float, mine.moment_nm)) == theirs.moment_nm
         assert tuple(map(float, mine.displacement_m)) == theirs.displacement_m
         assert tuple(map(float, mine.rotation_rad)) == theirs.rotation_rad
+        assert mine.load_profile == theirs.load_profile
 
 
 # --- the reference files --------------------------------------------------------------------------
@@ -478,6 +480,60 @@ def test_region_force_and_torque_are_read():
     assert condition.moment_nm == (0.5, 0.0, 0.0)
 
 
+def test_region_load_profile_is_voxplores_extension_that_voxcad_reads_as_a_constant_load():
+    ramp = LoadProfile(
+        time_s=(0.0, 0.5, 2.0),
+        factor=(0.0, 1.0, -0.25),
+        sine_amplitude=0.5,
+        sine_frequency_hz=3.0,
+        sine_phase_rad=-1.25,
+    )
+    robot = benchmark_block((3, 1, 1))
+    region = np.zeros((3, 1, 1), dtype=bool)
+    region[2] = True
+    robot = robot.replace(
+        boundary_conditions=(
+            BoundaryCondition(region, force_n=(0.0, 0.0, -2.0), load_profile=ramp),
+        )
+    )
+    text = dump_vxa(robot)
+    (condition,) = quiet_load(text).boundary_conditions
+    assert condition.load_profile == ramp
+    assert condition.force_n == (0.0, 0.0, -2.0)
+    # VoxCAD's reader takes the region's ForceZ (the constant load) and skips the unknown tag.
+    element = ET.fromstring(text).find("Environment/Boundary_Conditions/FRegion")
+    assert float(element.findtext("ForceZ")) == -2.0
+    points = element.findall("LoadProfile/Point")
+    assert [(float(p.findtext("Time")), float(p.findtext("Factor"))) for p in points] == [
+        (0.0, 0.0),
+        (0.5, 1.0),
+        (2.0, -0.25),
+    ]
+    assert float(element.findtext("LoadProfile/SineFrequency")) == 3.0
+
+
+@pytest.mark.parametrize(
+    ("profile", "message"),
+    [
+        ("<Point><Time>0</Time></Point>", "no <Factor>"),
+        (
+            "<Point><Time>1</Time><Factor>0</Factor></Point>"
+            "<Point><Time>0</Time><Factor>1</Factor></Point>",
+            "increase strictly",
+        ),
+        ("<SineFrequency>-1</SineFrequency>", "sine_frequency_hz"),
+    ],
+)
+def test_a_bad_load_profile_names_its_element(profile, message):
+    region = (
+        "<Boundary_Conditions><NumBCs>1</NumBCs><FRegion><PrimType>0</PrimType>"
+        "<X>0</X><Y>0</Y><Z>0</Z><dX>1</dX><dY>1</dY><dZ>1</dZ><ForceX>1</ForceX>"
+        f"<LoadProfile>{profile}</LoadProfile></FRegion></Boundary_Conditions>"
+    )
+    with pytest.raises(RobotFileError, match=f"<LoadProfile>.*{message}"):
+        quiet_load(vxa(["1"], (1, 1, 1), environment=region))
+
+
 def test_region_prescribed_rotation_is_read_as_a_rotation_vector():
     region = (
         "<Boundary_Conditions><NumBCs>1</NumBCs><FRegion><PrimType>0</PrimType>"
@@ -641,7 +697,15 @@ def any_robot(draw) -> RobotDescription:
             tuple(draw(st.floats(-bound, bound)) for _ in range(3))
             for bound in (1e3, 1e3, 10.0, 6.28)
         ]
-        conditions.append(BoundaryCondition(region, draw(st.integers(0, 63)), *vectors))
+        profile = None
+        if draw(st.booleans()):
+            times = sorted(set(draw(st.lists(st.floats(0.0, 100.0), max_size=4))))
+            factors = tuple(draw(st.floats(-10.0, 10.0)) for _ in times)
+            sine = (draw(st.floats(-5.0, 5.0)), draw(st.floats(0.0, 50.0)), draw(st.floats(-7, 7)))
+            profile = LoadProfile(tuple(times), factors, *sine)
+        conditions.append(
+            BoundaryCondition(region, draw(st.integers(0, 63)), *vectors, load_profile=profile)
+        )
     environment = Environment(
         gravity_g=draw(st.floats(0.0, 10.0)),
         floor_enabled=draw(st.booleans()),
