@@ -164,6 +164,7 @@ def kernel_control(control: Control, cell_count: int) -> Control:
         float(control.wave_frequency_hz),
         float(control.temperature_amplitude_c),
         float(control.temperature_period_s),
+        bool(control.temperature_from_model),
     )
 
 

@@ -5,8 +5,11 @@ During an interval of `advance`, cell c's rest scale (voxel rest size / a) is
     start_c + (target_c − start_c) · min(1, (t − t₀) / ramp) + wave_c · sin(2π f t − phase_c)
 
 and every voxel's rest scale is additionally multiplied by 1 + CTE·T(t) with VoxCAD's thermal
-actuation T(t) = amplitude · sin(2π (t / period + voxel phase offset)). The ramp turns a step
-change of the motors into a smooth one, so the structure is not hit by an impulse.
+actuation: either one wave given here, T(t) = amplitude · sin(2π (t / period + voxel phase
+offset)), or (`temperature_from_model`) the robot's own, each voxel's T(t) − base = offset +
+amplitude · sin(2π (t / period + phase offset)) from the model's start time on, as its VoxCAD
+file states it (`sim.voxcad.thermal_control`). The ramp turns a step change of the motors into a
+smooth one, so the structure is not hit by an impulse.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ class Control(NamedTuple):
         wave_frequency_hz: its frequency (Hz).
         temperature_amplitude_c: VoxCAD thermal amplitude (°C).
         temperature_period_s: VoxCAD thermal period (s); 0 = off.
+        temperature_from_model: play the model's own per-voxel temperature waveform instead
+            (`sim.model.VoxelModel.voxel_temperature_amplitude_c` …).
     """
 
     cell_scale_start: np.ndarray
@@ -38,6 +43,7 @@ class Control(NamedTuple):
     wave_frequency_hz: float = 0.0
     temperature_amplitude_c: float = 0.0
     temperature_period_s: float = 0.0
+    temperature_from_model: bool = False
 
 
 def hold(cell_count: int, scale: float = 1.0) -> Control:

@@ -83,6 +83,9 @@ ENVIRONMENT_RANGES: dict[str, Range] = {
     "gravity_g": Range(0.0, 100.0, "g"),
     "temperature_amplitude_c": Range(-1000.0, 1000.0, "°C"),
     "temperature_period_s": Range(0.0, 1e6, "s"),
+    "temperature_base_c": Range(-1000.0, 1000.0, "°C"),
+    "temperature_offset_c": Range(-1000.0, 1000.0, "°C"),
+    "temperature_start_s": Range(0.0, 1e6, "s"),
 }
 """The range of each number of an `Environment` (`dt_fraction`: (0, 10], checked on its own)."""
 
@@ -255,7 +258,14 @@ class Environment:
         floor_enabled: a floor plane at z = −a/2 with contact and friction.
         dt_fraction: time step as a fraction of the recommended (stability) step.
         temperature_amplitude_c: VoxCAD thermal actuation amplitude (°C, relative).
-        temperature_period_s: VoxCAD thermal actuation period (s); 0 = no thermal actuation.
+        temperature_period_s: VoxCAD thermal actuation period (s); 0 = no temperature wave.
+        temperature_base_c: VoxCAD's `TempBase` (°C), the temperature at which voxels have
+            their rest size: the environment's temperature is T(t) = base + offset +
+            amplitude·sin(2π(t/period + φ)) and a voxel's rest size a·(1 + CTE·(T − base)).
+        temperature_offset_c: a constant part of T − base (°C): VoxCAD's constant temperature
+            (`TempEnabled` without `VaryTempEnabled`, T = TempBase + TempAmplitude).
+        temperature_start_s: time before which the thermal actuation is off (s; evosoro's
+            `InitCmTime`).
     """
 
     gravity_g: float = 1.0
@@ -263,6 +273,14 @@ class Environment:
     dt_fraction: float = 0.9
     temperature_amplitude_c: float = 0.0
     temperature_period_s: float = 0.0
+    temperature_base_c: float = 25.0  # VoxCAD's default TempBase
+    temperature_offset_c: float = 0.0
+    temperature_start_s: float = 0.0
+
+    @property
+    def temperature_wave(self) -> bool:
+        """Whether the environment's temperature oscillates (a period and an amplitude)."""
+        return self.temperature_period_s > 0.0 and self.temperature_amplitude_c != 0.0
 
     def __post_init__(self) -> None:
         if not (0.0 < self.dt_fraction <= 10.0 and np.isfinite(self.dt_fraction)):

@@ -51,6 +51,11 @@ class VoxelModel(NamedTuple):
         voxel_material (n,) int: 0-based palette index.
         voxel_cell (n,) int: actuated cell, -1 for passive.
         voxel_cte (n,) 1/°C; voxel_phase_offset (n,) cycles (VoxCAD thermal actuation).
+        voxel_temperature_amplitude_c (n,) °C, voxel_temperature_period_s (n,) s (0 = no wave),
+            voxel_temperature_offset_c (n,) °C: each voxel's temperature above the base,
+            T(t) − base = offset + amplitude·sin(2π(t/period + phase offset)), from
+            `temperature_start_s` (s) on, played when the control asks for the robot's own
+            thermal actuation (`sim.control.Control.temperature_from_model`).
         voxel_floor_stiffness (n,) N/m: 2·E·a.
         voxel_collision_damping (n,) N·s/m: 2ζ√(m·E·a).
         voxel_global_damping (n,) N·s/m; voxel_global_rotational_damping (n,) N·m·s.
@@ -92,6 +97,10 @@ class VoxelModel(NamedTuple):
     voxel_cell: np.ndarray
     voxel_cte: np.ndarray
     voxel_phase_offset: np.ndarray
+    voxel_temperature_amplitude_c: np.ndarray
+    voxel_temperature_period_s: np.ndarray
+    voxel_temperature_offset_c: np.ndarray
+    temperature_start_s: float
     voxel_floor_stiffness: np.ndarray
     voxel_collision_damping: np.ndarray
     voxel_global_damping: np.ndarray
@@ -291,6 +300,14 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_cell=cells[tuple(occupied.T)].astype(np.int64),
         voxel_cte=per_voxel("cte_per_c"),
         voxel_phase_offset=phase,
+        voxel_temperature_amplitude_c=np.full(
+            n, env.temperature_amplitude_c if env.temperature_wave else 0.0
+        ),
+        voxel_temperature_period_s=np.full(
+            n, env.temperature_period_s if env.temperature_wave else 0.0
+        ),
+        voxel_temperature_offset_c=np.full(n, float(env.temperature_offset_c)),
+        temperature_start_s=float(env.temperature_start_s),
         voxel_floor_stiffness=2.0 * stiffness_ea,
         voxel_collision_damping=2.0 * per_voxel("collision_damping_ratio") * sqrt_m_ea,
         voxel_global_damping=2.0 * per_voxel("global_damping_ratio") * sqrt_m_ea,

@@ -84,10 +84,8 @@ def save_robot_file(
 
 
 def thermal_control(description: RobotDescription) -> Control:
-    """The file's own actuation, as VoxCAD runs it: cells at rest size 1, the environment's
-    thermal wave T(t) = amplitude·sin(2π(t/period + phase offset)) on every voxel with CTE ≠ 0."""
+    """The file's own actuation, as VoxCAD runs it: cells at rest size 1, and every voxel with
+    CTE ≠ 0 at its temperature T(t) − base = offset + amplitude·sin(2π(t/period + phase
+    offset)) from the start time on, as the model holds it (`sim.model.VoxelModel`)."""
     ones = np.ones(description.cell_count)
-    env = description.environment
-    return Control(
-        ones, ones, 0.0, None, None, 0.0, env.temperature_amplitude_c, env.temperature_period_s
-    )
+    return Control(ones, ones, 0.0, None, None, 0.0, 0.0, 0.0, temperature_from_model=True)

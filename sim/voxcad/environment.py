@@ -29,6 +29,8 @@ from sim.voxcad.format import (
     DEFAULT_TEMPERATURE_PERIOD_S,
     GRAVITY_G_TAG,
     LOAD_PROFILE_TAG,
+    TEMPERATURE_OFFSET_TAG,
+    TEMPERATURE_START_PATH,
     box_region,
 )
 from sim.voxcad.values import (
@@ -39,7 +41,6 @@ from sim.voxcad.values import (
     integer,
     number,
     optional_number,
-    warn,
 )
 
 PRIMITIVE_NAMES = {1: "cylinder", 2: "sphere", 3: "mesh"}
@@ -52,14 +53,19 @@ handful)."""
 def read_environment(simulator: ET.Element | None, environment: ET.Element | None) -> Environment:
     """Time step fraction, gravity, floor and thermal actuation."""
     dt_fraction = number(simulator, "Integration/DtFrac", DEFAULT_DT_FRACTION, "<Simulator>")
-    amplitude_c, period_s = _read_thermal(find_element(environment, "Thermal"))
+    thermal = _read_thermal(find_element(environment, "Thermal"))
+    start_s = checked(
+        number(simulator, TEMPERATURE_START_PATH, 0.0, "<Simulator>"),
+        ENVIRONMENT_RANGES["temperature_start_s"],
+        "<Simulator> <StopCondition> <InitCmTime> (s)",
+    )
     try:
         return Environment(
             gravity_g=_read_gravity(find_element(environment, "Gravity")),
             floor_enabled=flag(environment, "Gravity/FloorEnabled", "<Environment>"),
             dt_fraction=dt_fraction,
-            temperature_amplitude_c=amplitude_c,
-            temperature_period_s=period_s,
+            temperature_start_s=start_s,
+            **thermal,
         )
     except DescriptionError as error:  # the other numbers are checked as they are read
         raise RobotFileError(f"<Simulator> <Integration> <DtFrac>: {error}") from error
@@ -89,9 +95,16 @@ def _read_gravity(gravity: ET.Element | None) -> float:
     return gravity_g
 
 
-def _read_thermal(thermal: ET.Element | None) -> tuple[float, float]:
+def _read_thermal(thermal: ET.Element | None) -> dict[str, float]:
+    """The `Environment` temperature fields of `<Thermal>`: VoxCAD's wave when `TempEnabled`
+    and `VaryTempEnabled` (plus voxplore's constant `TempOffset`), its constant temperature
+    TempBase + TempAmplitude when `TempEnabled` alone, else nothing."""
     where = "<Environment> <Thermal>"
-    base_c = number(thermal, "TempBase", DEFAULT_TEMPERATURE_BASE_C, where)
+    base_c = checked(
+        number(thermal, "TempBase", DEFAULT_TEMPERATURE_BASE_C, where),
+        ENVIRONMENT_RANGES["temperature_base_c"],
+        f"{where} <TempBase> (°C)",
+    )
     amplitude_c = optional_number(thermal, "TempAmplitude", where)
     amplitude_where = f"{where} <TempAmplitude> (°C)"
     if amplitude_c is None:
@@ -100,21 +113,29 @@ def _read_thermal(thermal: ET.Element | None) -> tuple[float, float]:
         amplitude_where = f"{where} <TempAmp> − <TempBase> (°C)"
     period_s = number(thermal, "TempPeriod", DEFAULT_TEMPERATURE_PERIOD_S, where)
     enabled = flag(thermal, "TempEnabled", where)
-    if enabled and flag(thermal, "VaryTempEnabled", where):
-        checked(amplitude_c, ENVIRONMENT_RANGES["temperature_amplitude_c"], amplitude_where)
-        checked(period_s, ENVIRONMENT_RANGES["temperature_period_s"], f"{where} <TempPeriod>")
-        if 0.0 < period_s < MIN_TEMPERATURE_PERIOD_S:
-            raise RobotFileError(
-                f"{where} <TempPeriod>: {period_s:g} s is neither 0 (off) nor at least "
-                f"{MIN_TEMPERATURE_PERIOD_S:g} s"
-            )
-        return amplitude_c, period_s
-    if enabled and amplitude_c != 0.0:
-        warn(
-            f"{where}: a constant temperature offset of {amplitude_c:g} °C (TempEnabled without "
-            "VaryTempEnabled) is not supported; ignored"
+    if not enabled:
+        return {"temperature_base_c": base_c}
+    if not flag(thermal, "VaryTempEnabled", where):
+        offset_c = checked(amplitude_c, ENVIRONMENT_RANGES["temperature_offset_c"], amplitude_where)
+        return {"temperature_base_c": base_c, "temperature_offset_c": offset_c}
+    checked(amplitude_c, ENVIRONMENT_RANGES["temperature_amplitude_c"], amplitude_where)
+    checked(period_s, ENVIRONMENT_RANGES["temperature_period_s"], f"{where} <TempPeriod>")
+    if 0.0 < period_s < MIN_TEMPERATURE_PERIOD_S:
+        raise RobotFileError(
+            f"{where} <TempPeriod>: {period_s:g} s is neither 0 (off) nor at least "
+            f"{MIN_TEMPERATURE_PERIOD_S:g} s"
         )
-    return 0.0, 0.0
+    offset_c = checked(
+        number(thermal, TEMPERATURE_OFFSET_TAG, 0.0, where),
+        ENVIRONMENT_RANGES["temperature_offset_c"],
+        f"{where} <{TEMPERATURE_OFFSET_TAG}> (°C)",
+    )
+    return {
+        "temperature_amplitude_c": amplitude_c,
+        "temperature_period_s": period_s,
+        "temperature_base_c": base_c,
+        "temperature_offset_c": offset_c,
+    }
 
 
 def read_boundary_conditions(

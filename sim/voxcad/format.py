@@ -49,6 +49,11 @@ GRAVITY_G_TAG = "GravityG"  # exact gravity in g inside <Gravity>, next to VoxCA
 # <LoadProfile><Point><Time>s</Time><Factor>f</Factor></Point>… <SineAmplitude/>
 # <SineFrequency/> (Hz) <SinePhase/> (rad)</LoadProfile>; VoxCAD applies the loads constant.
 LOAD_PROFILE_TAG = "LoadProfile"
+# A constant temperature above TempBase next to VoxCAD's wave, inside <Thermal> (°C); VoxCAD's
+# own constant temperature is TempEnabled without VaryTempEnabled.
+TEMPERATURE_OFFSET_TAG = "TempOffset"
+# evosoro's start of actuation (s), inside <Simulator><StopCondition>.
+TEMPERATURE_START_PATH = "StopCondition/InitCmTime"
 # Per-material damping ratios inside <Mechanical>, overriding the global <Damping> block.
 BOND_DAMPING_TAG, COLLISION_DAMPING_TAG, GLOBAL_DAMPING_TAG = (
     "BondDampingZ",

@@ -14,8 +14,10 @@ The rules of specs/physics.md §2, and what the reader does with each part of a 
   material's damping ratios, unless voxplore's per-material tags of the same names inside
   `<Mechanical>` override them.
 * Environment: gravity_g = −GravAcc / 9.80665 when `GravEnabled` (else 0), `FloorEnabled`,
-  dt_fraction = `DtFrac`; thermal actuation (amplitude = `TempAmplitude`, or legacy
-  `TempAmp − TempBase`; `TempPeriod`) only when both `TempEnabled` and `VaryTempEnabled`.
+  dt_fraction = `DtFrac`; thermal actuation when `TempEnabled`: with `VaryTempEnabled` the wave
+  (amplitude = `TempAmplitude`, or legacy `TempAmp − TempBase`; `TempPeriod`; voxplore's
+  constant `TempOffset` beside it), without it VoxCAD's constant temperature TempBase +
+  TempAmplitude; `TempBase`; evosoro's start of actuation `StopCondition/InitCmTime`.
 * Boundary conditions: each box `<FRegion>` (in `Boundary_Conditions`, or the older
   `Fixed_Regions` / `Forced_Regions`) selects the grid positions whose voxel cube overlaps it;
   `DofFixed` (or legacy `Fixed` = all six), `ForceX/Y/Z`, `TorqueX/Y/Z`, `DisplaceX/Y/Z`,
@@ -35,8 +37,8 @@ whether or not the enclosing block is present.
 Quirks are reported as `VoxcadWarning`: Poisson's ratio without `VolumeEffectsEnabled` (set to
 0, as VoxCAD simulates it), a kept Poisson's ratio (voxplore simulates ν = 0), evosoro's density
 of 10⁶ kg/m³, the default global damping of 1, and features voxplore does not simulate
-(self-collision, non-cubic lattices, compound materials, nonlinear material models, constant
-temperature, other per-voxel layers such as evosoro's `Stiffness`).
+(self-collision, non-cubic lattices, compound materials, nonlinear material models, other
+per-voxel layers such as evosoro's `Stiffness`).
 A malformed file raises `RobotFileError` naming the element and what is wrong.
 
 Limits, so that no file costs more than its size allows or holds a value the model cannot use:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.description import BoundaryCondition, Material, RobotDescription
+from sim.description import BoundaryCondition, Environment, Material, RobotDescription
 from sim.errors import RobotFileError
 from sim.model import STANDARD_GRAVITY_M_S2
 from sim.voxcad.format import (
@@ -34,11 +34,11 @@ from sim.voxcad.format import (
     CELLS_TAG,
     COLLISION_DAMPING_TAG,
     DEFAULT_GRAVITY_M_S2,
-    DEFAULT_TEMPERATURE_BASE_C,
     GLOBAL_DAMPING_TAG,
     GRAVITY_G_TAG,
     LOAD_PROFILE_TAG,
     MAX_MATERIAL_INDEX,
+    TEMPERATURE_OFFSET_TAG,
     Encoding,
     box_region,
     encode_material_layer,
@@ -139,6 +139,12 @@ def _simulator(description: RobotDescription) -> ET.Element:
     # Poisson's ratios other than 0 only survive a VoxCAD reader with volume effects on.
     volume_effects = any(m.poisson_ratio != 0.0 for m in description.materials)
     _add(_add(simulator, "Features"), "VolumeEffectsEnabled", volume_effects)
+    if description.environment.temperature_start_s != 0.0:  # evosoro's start of actuation
+        _add(
+            _add(simulator, "StopCondition"),
+            "InitCmTime",
+            description.environment.temperature_start_s,
+        )
     return simulator
 
 
@@ -158,22 +164,36 @@ def _environment(description: RobotDescription) -> ET.Element:
         _add(gravity, GRAVITY_G_TAG, env.gravity_g)
     _add(gravity, "FloorEnabled", env.floor_enabled)
 
-    # Enabled whenever either number is set, so that both read back as written. The amplitude
-    # goes twice: `TempAmplitude` (VoxCAD's current readers, voxcraft) and the legacy absolute
-    # `TempAmp` = base + amplitude (VoxCAD's own files, evosoro's engine), one wave either way.
-    thermal = env.temperature_amplitude_c != 0.0 or env.temperature_period_s != 0.0
+    environment.append(_thermal(env))
+    return environment
+
+
+def _thermal(env: Environment) -> ET.Element:
+    """VoxCAD's `<Thermal>`: its wave, or its constant temperature, or voxplore's both."""
+    # The wave is enabled whenever either of its numbers is set, so that both read back as
+    # written. The amplitude goes twice: `TempAmplitude` (VoxCAD's current readers, voxcraft)
+    # and the legacy absolute `TempAmp` = base + amplitude (VoxCAD's own files, evosoro's
+    # engine), one wave either way. Without a wave, a constant temperature is VoxCAD's own
+    # (TempEnabled alone, TempAmplitude above the base); next to a wave it goes in voxplore's
+    # `TempOffset`, which VoxCAD ignores.
+    wave = env.temperature_amplitude_c != 0.0 or env.temperature_period_s != 0.0
+    constant = env.temperature_offset_c != 0.0
+    amplitude = env.temperature_amplitude_c if wave else env.temperature_offset_c
+    thermal = ET.Element("Thermal")
     _add_all(
-        _add(environment, "Thermal"),
+        thermal,
         {
-            "TempEnabled": thermal,
-            "TempAmplitude": env.temperature_amplitude_c,
-            "TempAmp": DEFAULT_TEMPERATURE_BASE_C + env.temperature_amplitude_c,
-            "TempBase": DEFAULT_TEMPERATURE_BASE_C,
-            "VaryTempEnabled": thermal,
+            "TempEnabled": wave or constant,
+            "TempAmplitude": amplitude,
+            "TempAmp": env.temperature_base_c + amplitude,
+            "TempBase": env.temperature_base_c,
+            "VaryTempEnabled": wave,
             "TempPeriod": env.temperature_period_s,
         },
     )
-    return environment
+    if wave and constant:
+        _add(thermal, TEMPERATURE_OFFSET_TAG, env.temperature_offset_c)
+    return thermal
 
 
 def _region(condition: BoundaryCondition, material_grid: np.ndarray, index: int) -> ET.Element:

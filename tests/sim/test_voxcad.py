@@ -199,9 +199,11 @@ def test_evosoro_file_replays_its_thermal_wave(reference_dir):
     assert robot.environment.temperature_amplitude_c == 14.0
     assert robot.environment.temperature_period_s == 0.025
     control = thermal_control(robot)
-    assert control.temperature_amplitude_c == 14.0
-    assert control.temperature_period_s == 0.025
+    assert control.temperature_from_model
     np.testing.assert_array_equal(control.cell_scale_start, np.ones(robot.cell_count))
+    model = build_model(robot)
+    np.testing.assert_array_equal(model.voxel_temperature_amplitude_c, 14.0)
+    np.testing.assert_array_equal(model.voxel_temperature_period_s, 0.025)
 
 
 # --- the format's rules ---------------------------------------------------------------------------
@@ -361,11 +363,19 @@ def test_disabled_thermal_actuation_reads_as_off():
     assert (env.temperature_amplitude_c, env.temperature_period_s) == (0.0, 0.0)
 
 
-def test_constant_temperature_is_reported_and_ignored():
-    environment = "<Thermal><TempEnabled>1</TempEnabled><TempAmplitude>5</TempAmplitude></Thermal>"
-    with pytest.warns(VoxcadWarning, match="constant temperature"):
-        env = loads_vxa(vxa(["1"], (1, 1, 1), environment=environment)).environment
-    assert env.temperature_amplitude_c == 0.0
+def test_constant_temperature_is_tempbase_plus_tempamplitude():
+    """VoxCAD's TempEnabled without VaryTempEnabled: T = TempBase + TempAmplitude, held."""
+    environment = (
+        "<Thermal><TempEnabled>1</TempEnabled><TempAmplitude>5</TempAmplitude>"
+        "<TempBase>20</TempBase><TempPeriod>0.5</TempPeriod></Thermal>"
+    )
+    env = quiet_load(vxa(["1"], (1, 1, 1), environment=environment)).environment
+    assert (env.temperature_offset_c, env.temperature_base_c) == (5.0, 20.0)
+    assert not env.temperature_wave
+    legacy = environment.replace("<TempAmplitude>5</TempAmplitude>", "<TempAmp>27</TempAmp>")
+    assert quiet_load(vxa(["1"], (1, 1, 1), environment=legacy)).environment == env.__class__(
+        **{**env.__dict__, "temperature_offset_c": 7.0}
+    )
 
 
 def test_absent_tags_take_the_documented_defaults(reference_dir):
@@ -712,6 +722,9 @@ def any_robot(draw) -> RobotDescription:
         dt_fraction=draw(st.floats(0.01, 10.0)),
         temperature_amplitude_c=draw(st.floats(-50.0, 50.0)),
         temperature_period_s=draw(st.just(0.0) | st.floats(1e-3, 2.0)),
+        temperature_base_c=draw(st.floats(-50.0, 100.0)),
+        temperature_offset_c=draw(st.just(0.0) | st.floats(-50.0, 50.0)),
+        temperature_start_s=draw(st.just(0.0) | st.floats(0.0, 5.0)),
     )
     return RobotDescription(
         name="random",
