@@ -309,6 +309,8 @@ class RobotDescription:
             Cells are numbered 0..n_cells-1; cell c is motor channel c.
         phase_offset_grid: float array (nx, ny, nz) of VoxCAD per-voxel phase offsets (cycles),
             or None.
+        temperature_amplitude_grid: float array (nx, ny, nz), each voxel's factor on the
+            environment's temperature amplitude (evosoro's `TempAmpDamp` layer), or None (1).
         boundary_conditions: fixed DOFs and loads.
         environment: gravity, floor, time step settings.
         cell_names: optional display name per cell.
@@ -320,6 +322,7 @@ class RobotDescription:
     material_grid: np.ndarray
     cell_grid: np.ndarray | None = None
     phase_offset_grid: np.ndarray | None = None
+    temperature_amplitude_grid: np.ndarray | None = None
     boundary_conditions: tuple[BoundaryCondition, ...] = ()
     environment: Environment = field(default_factory=Environment)
     cell_names: tuple[str, ...] = ()
@@ -340,7 +343,7 @@ class RobotDescription:
             )
         if not np.any(grid > 0):
             raise DescriptionError(f"robot {self.name!r} has no voxels")
-        for name in ("cell_grid", "phase_offset_grid"):
+        for name in ("cell_grid", "phase_offset_grid", "temperature_amplitude_grid"):
             other = getattr(self, name)
             if other is not None and np.shape(other) != grid.shape:
                 raise DescriptionError(

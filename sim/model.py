@@ -277,6 +277,11 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         if description.phase_offset_grid is None
         else np.asarray(description.phase_offset_grid, dtype=np.float64)[tuple(occupied.T)]
     )
+    amplitude_factor = (
+        np.ones(n)
+        if description.temperature_amplitude_grid is None
+        else np.asarray(description.temperature_amplitude_grid, dtype=np.float64)[tuple(occupied.T)]
+    )
     position = occupied.astype(np.float64) * a
     centroid = np.average(position, axis=0, weights=mass)
     sensor_voxel = int(np.argmin(np.sum((position - centroid) ** 2, axis=1)))
@@ -300,9 +305,8 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_cell=cells[tuple(occupied.T)].astype(np.int64),
         voxel_cte=per_voxel("cte_per_c"),
         voxel_phase_offset=phase,
-        voxel_temperature_amplitude_c=np.full(
-            n, env.temperature_amplitude_c if env.temperature_wave else 0.0
-        ),
+        voxel_temperature_amplitude_c=(env.temperature_amplitude_c if env.temperature_wave else 0.0)
+        * amplitude_factor,
         voxel_temperature_period_s=np.full(
             n, env.temperature_period_s if env.temperature_wave else 0.0
         ),

@@ -49,6 +49,8 @@ GRAVITY_G_TAG = "GravityG"  # exact gravity in g inside <Gravity>, next to VoxCA
 # <LoadProfile><Point><Time>s</Time><Factor>f</Factor></Point>… <SineAmplitude/>
 # <SineFrequency/> (Hz) <SinePhase/> (rad)</LoadProfile>; VoxCAD applies the loads constant.
 LOAD_PROFILE_TAG = "LoadProfile"
+# evosoro's per-voxel factor on the temperature amplitude, a float layer inside <Structure>.
+TEMPERATURE_AMPLITUDE_LAYER_TAG = "TempAmpDamp"
 # A constant temperature above TempBase next to VoxCAD's wave, inside <Thermal> (°C); VoxCAD's
 # own constant temperature is TempEnabled without VaryTempEnabled.
 TEMPERATURE_OFFSET_TAG = "TempOffset"

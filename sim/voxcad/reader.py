@@ -9,7 +9,9 @@ The rules of specs/physics.md §2, and what the reader does with each part of a 
   says (ASCII_READABLE, BASE64, ZLIB, QT_ZLIB, RAW_DATA; absent = BASE64, as VoxCAD reads it);
   VXC 0.92's single `<Data>` text is read as raw characters, line breaks ignored.
 * Per-voxel `PhaseOffset` layers (cycles) become `phase_offset_grid`; a material's
-  `MaterialTempPhase` (radians) is added to it as θ/2π for that material's voxels.
+  `MaterialTempPhase` (radians) is added to it as θ/2π for that material's voxels. evosoro's
+  `TempAmpDamp` layers (a factor on each voxel's temperature amplitude) become
+  `temperature_amplitude_grid`.
 * Damping: `BondDampingZ`, `ColDampingZ`, `SlowDampingZ` (global in VoxCAD) become every
   material's damping ratios, unless voxplore's per-material tags of the same names inside
   `<Mechanical>` override them.
@@ -72,6 +74,7 @@ from sim.voxcad.structure import (
     read_material_grid,
     read_phase,
     read_shape,
+    read_temperature_amplitude,
 )
 from sim.voxcad.values import checked, find_element, flag, number, tag_path, warn
 
@@ -86,9 +89,9 @@ ELEMENTS_BESIDES_POSITIONS = 10_000
 def element_limit(max_positions: int) -> int:
     """The most XML elements a document of a grid of at most `max_positions` may have.
 
-    Per z a grid needs at most three `<Layer>`s (materials, phase offsets, cells), and a
-    `<Cells>` list two elements per cell; the palette, the settings and the boundary conditions
-    need a few thousand. A document of more is refused before it is parsed into a tree (tiny
+    Per z a grid needs at most four `<Layer>`s (materials, phase offsets, amplitude factors,
+    cells), and a `<Cells>` list two elements per cell; the palette, the settings and the
+    boundary conditions need a few thousand. A document of more is refused before it is parsed into a tree (tiny
     elements cost about 90 bytes of memory each, 20 times their size in the file).
     """
     return ELEMENTS_PER_POSITION * max_positions + ELEMENTS_BESIDES_POSITIONS
@@ -221,6 +224,7 @@ def _read(
             material_grid=grid,
             cell_grid=cell_grid,
             phase_offset_grid=read_phase(structure, shape, grid, phases),
+            temperature_amplitude_grid=read_temperature_amplitude(structure, shape),
             boundary_conditions=read_boundary_conditions(environment, shape),
             environment=read_environment(simulator, environment),
             cell_names=cell_names,

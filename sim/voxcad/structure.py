@@ -19,13 +19,22 @@ from sim.voxcad.format import (
     CELLS_TAG,
     MAX_GRID_POSITIONS,
     READ_ENCODINGS,
+    TEMPERATURE_AMPLITUDE_LAYER_TAG,
     decode_material_layer,
     decode_value_layer,
     grid_of,
 )
 from sim.voxcad.values import find_elements, integer
 
-STRUCTURE_TAGS = {"X_Voxels", "Y_Voxels", "Z_Voxels", "Data", "PhaseOffset", CELL_LAYER_TAG}
+STRUCTURE_TAGS = {
+    "X_Voxels",
+    "Y_Voxels",
+    "Z_Voxels",
+    "Data",
+    "PhaseOffset",
+    TEMPERATURE_AMPLITUDE_LAYER_TAG,
+    CELL_LAYER_TAG,
+}
 """The children of `<Structure>` that the reader reads."""
 
 
@@ -152,6 +161,23 @@ def read_phase(
     if np.any(material_phase != 0.0):
         phase = (np.zeros(shape) if phase is None else phase) + material_phase[grid]
     return phase
+
+
+MAX_TEMPERATURE_AMPLITUDE_FACTOR = 1e3
+"""The largest magnitude of a `TempAmpDamp` factor (evosoro's lie in 0..1)."""
+
+
+def read_temperature_amplitude(
+    structure: ET.Element, shape: tuple[int, int, int]
+) -> np.ndarray | None:
+    """evosoro's `TempAmpDamp` layers: each voxel's factor on the temperature amplitude."""
+    factors = _read_value_grid(structure, TEMPERATURE_AMPLITUDE_LAYER_TAG, shape)
+    if factors is not None and np.abs(factors).max() > MAX_TEMPERATURE_AMPLITUDE_FACTOR:
+        raise RobotFileError(
+            f"<{TEMPERATURE_AMPLITUDE_LAYER_TAG}>: a factor of {np.abs(factors).max():g} is beyond "
+            f"±{MAX_TEMPERATURE_AMPLITUDE_FACTOR:g}"
+        )
+    return factors
 
 
 def read_cells(

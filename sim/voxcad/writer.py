@@ -38,6 +38,7 @@ from sim.voxcad.format import (
     GRAVITY_G_TAG,
     LOAD_PROFILE_TAG,
     MAX_MATERIAL_INDEX,
+    TEMPERATURE_AMPLITUDE_LAYER_TAG,
     TEMPERATURE_OFFSET_TAG,
     Encoding,
     box_region,
@@ -326,6 +327,9 @@ def _structure(description: RobotDescription, encoding: Encoding) -> ET.Element:
         _add(data, "Layer").text = encode_material_layer(layer, encoding)
     if description.phase_offset_grid is not None:
         _value_layers(structure, "PhaseOffset", np.asarray(description.phase_offset_grid, float))
+    if description.temperature_amplitude_grid is not None:
+        factors = np.asarray(description.temperature_amplitude_grid, float)
+        _value_layers(structure, TEMPERATURE_AMPLITUDE_LAYER_TAG, factors)
     if description.cell_grid is not None:
         _value_layers(structure, CELL_LAYER_TAG, np.asarray(description.cell_grid, np.int64))
     cells = _add(structure, CELLS_TAG)

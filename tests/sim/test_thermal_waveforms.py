@@ -174,3 +174,35 @@ def test_each_walker_file_reads_into_the_waveform_its_tags_state(reference_dir, 
         expected = 1 + cte[material] * amplitude * wave
         np.testing.assert_allclose(rest_scale, expected, rtol=1e-12)
     assert np.ptp(rest_scale) > 0.01  # the active voxels do swell and shrink
+
+
+def test_evosoros_amplitude_layer_scales_each_voxels_amplitude():
+    """`TempAmpDamp` 1, 0.5, 0 on a line of three voxels: the amplitude
+    (TempAmp 39 − TempBase 25 = 14 °C) times each voxel's factor."""
+    document = """<?xml version="1.0" encoding="ISO-8859-1"?>
+<VXA Version="1.1">
+  <Environment>
+    <Thermal><TempEnabled>1</TempEnabled><TempAmp>39</TempAmp><TempBase>25</TempBase>
+      <VaryTempEnabled>1</VaryTempEnabled><TempPeriod>0.5</TempPeriod></Thermal>
+  </Environment>
+  <VXC Version="0.94">
+    <Lattice><Lattice_Dim>0.01</Lattice_Dim></Lattice>
+    <Palette><Material ID="1"><Name>muscle</Name><Mechanical><Elastic_Mod>1e6</Elastic_Mod>
+      <Density>1000</Density><CTE>0.01</CTE></Mechanical></Material></Palette>
+    <Structure Compression="ASCII_READABLE">
+      <X_Voxels>3</X_Voxels><Y_Voxels>1</Y_Voxels><Z_Voxels>1</Z_Voxels>
+      <Data><Layer><![CDATA[111]]></Layer></Data>
+      <TempAmpDamp><Layer><![CDATA[1, 0.5, 0,]]></Layer></TempAmpDamp>
+    </Structure>
+  </VXC>
+</VXA>
+"""
+    with collected_warnings() as found:
+        robot = loads_vxa(document)
+    assert not [message for message in found if "TempAmpDamp" in message]
+    model = build_model(robot)
+    np.testing.assert_array_equal(model.voxel_temperature_amplitude_c, [14.0, 7.0, 0.0])
+    control = kernel_control(thermal_control(robot), robot.cell_count)
+    rest_scale = np.ones(3)
+    update_rest_scale(model, control, 0.125, 0.125, np.ones(robot.cell_count), rest_scale)
+    np.testing.assert_allclose(rest_scale, [1.14, 1.07, 1.0], rtol=1e-12)  # sin(π/2) = 1

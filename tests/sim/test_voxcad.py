@@ -135,7 +135,7 @@ def assert_same_robot(a: RobotDescription, b: RobotDescription) -> None:
     assert a.environment == b.environment
     assert a.cell_names == b.cell_names
     np.testing.assert_array_equal(a.material_grid, b.material_grid)
-    for field in ("cell_grid", "phase_offset_grid"):
+    for field in ("cell_grid", "phase_offset_grid", "temperature_amplitude_grid"):
         mine, theirs = getattr(a, field), getattr(b, field)
         assert (mine is None) == (theirs is None), field
         if mine is not None:
@@ -696,6 +696,7 @@ def any_robot(draw) -> RobotDescription:
         for number, cell in enumerate(used):
             cells[(grid > 0) & (raw == cell)] = number
     phase = draw(st.none() | arrays(np.float64, shape, elements=st.floats(-2.0, 2.0)))
+    amplitude = draw(st.none() | arrays(np.float64, shape, elements=st.floats(0.0, 1.0)))
     conditions = []
     for _ in range(draw(st.integers(0, 2))):
         low = [draw(st.integers(0, n - 1)) for n in shape]
@@ -733,6 +734,7 @@ def any_robot(draw) -> RobotDescription:
         material_grid=grid,
         cell_grid=cells,
         phase_offset_grid=phase,
+        temperature_amplitude_grid=amplitude,
         boundary_conditions=tuple(conditions),
         environment=environment,
         cell_names=tuple(draw(st.lists(latin_names, max_size=3))),
