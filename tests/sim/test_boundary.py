@@ -232,3 +232,56 @@ def test_a_profile_of_factor_one_is_the_constant_load_bit_for_bit():
 def test_a_bad_load_profile_is_refused_with_a_reason(arguments, message):
     with pytest.raises(DescriptionError, match=message):
         LoadProfile(**arguments)
+
+
+def pinned_plate_under_a_ramped_sine():
+    """A 6×3×1 plate, its x = 0 column pinned about z, the far column under a ramped sine force
+    and moment: every new feature of the boundary conditions at once."""
+    shape = (6, 3, 1)
+    root = np.zeros(shape, dtype=bool)
+    root[0] = True
+    tip = np.zeros(shape, dtype=bool)
+    tip[-1] = True
+    profile = LoadProfile((0.0, 0.02), (0.0, 1.0), 0.5, 40.0, 0.3)
+    conditions = (
+        BoundaryCondition(root, FIX_TRANSLATION | FIX_RX | FIX_RY, rotation_rad=(0, 0, 0.1)),
+        BoundaryCondition(
+            tip, force_n=(0, 3e-4, 1e-4), moment_nm=(0, 1e-6, 0), load_profile=profile
+        ),
+    )
+    material = Material(youngs_modulus_pa=E, density_kg_m3=RHO)
+    return RobotDescription(
+        "plate",
+        A,
+        (material,),
+        np.ones(shape, dtype=np.int64),
+        boundary_conditions=conditions,
+        environment=NO_GRAVITY,
+    )
+
+
+def test_boundary_features_give_the_same_run_in_chunks_and_in_parallel():
+    """Chunked: bit for bit the state of one call (the profile is evaluated at each substep's
+    own time). Parallel: the serial run to rounding, as for every robot (test_parallel.py)."""
+    model = build_model(pinned_plate_under_a_ramped_sine())
+    runs = {}
+    for name, arguments in {
+        "one": {},
+        "chunks": {"chunk": 7},
+        "parallel": {"parallel": True},
+    }.items():
+        state = initial_state(model)
+        advance(model, state, hold(0), 0.04, **arguments)
+        runs[name] = state
+    for mine, theirs in zip(runs["one"], runs["chunks"], strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+    moved = np.abs(runs["one"].voxel_position - model.voxel_initial_position).max()
+    assert moved > 1e-6
+    np.testing.assert_allclose(
+        runs["parallel"].voxel_position, runs["one"].voxel_position, rtol=0, atol=1e-9 * moved
+    )
+    np.testing.assert_allclose(
+        runs["parallel"].voxel_orientation, runs["one"].voxel_orientation, rtol=0, atol=1e-9
+    )
+    # The model itself is never written: its constant loads are what the description gives.
+    np.testing.assert_array_equal(model.voxel_external_force, 0.0)
