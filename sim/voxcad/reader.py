@@ -91,8 +91,9 @@ def element_limit(max_positions: int) -> int:
 
     Per z a grid needs at most four `<Layer>`s (materials, phase offsets, amplitude factors,
     cells), and a `<Cells>` list two elements per cell; the palette, the settings and the
-    boundary conditions need a few thousand. A document of more is refused before it is parsed into a tree (tiny
-    elements cost about 90 bytes of memory each, 20 times their size in the file).
+    boundary conditions need a few thousand. A document of more is refused before it is parsed
+    into a tree (tiny elements cost about 90 bytes of memory each, 20 times their size in the
+    file).
     """
     return ELEMENTS_PER_POSITION * max_positions + ELEMENTS_BESIDES_POSITIONS
 
