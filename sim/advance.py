@@ -36,6 +36,7 @@ from sim.kernels.links import (
     link_forces_parallel,
     link_tables,
 )
+from sim.kernels.loads import apply_load_profiles
 from sim.kernels.materials import material_stage
 from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD
 from sim.kernels.sensors import record_sample, total_momentum
@@ -109,6 +110,8 @@ def _interval_kernel(link_stage, voxel_stage, collision_stage):
         pairs = buffers.collision.pairs  # the collision pass may grow its pair list
         for step in range(first, first + count):
             now = origin + step * dt
+            if model.loads_time_varying:
+                apply_load_profiles(model, now)
             update_rest_scale(
                 model, control, now - origin, now, buffers.cell_scale, state.voxel_rest_scale
             )
@@ -177,6 +180,7 @@ def kernel_control(control: Control, cell_count: int) -> Control:
         float(control.wave_frequency_hz),
         float(control.temperature_amplitude_c),
         float(control.temperature_period_s),
+        bool(control.temperature_from_model),
     )
 
 
@@ -318,6 +322,11 @@ def _advance(
         kernel = _substeps_colliding_parallel if parallel else _substeps_colliding
     else:
         kernel = _substeps_parallel if parallel else _substeps_serial
+    if model.loads_time_varying:  # the profiled loads are written into copies (sim.loads)
+        model = model._replace(
+            voxel_external_force=model.voxel_external_force.copy(),
+            voxel_external_moment=model.voxel_external_moment.copy(),
+        )
     typed_control = kernel_control(control, cells)
     origin = float(state.time_s[0])
     momentum = np.array(total_momentum(model, state), dtype=np.float64)

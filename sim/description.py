@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field, replace
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -83,6 +84,9 @@ ENVIRONMENT_RANGES: dict[str, Range] = {
     "gravity_g": Range(0.0, 100.0, "g"),
     "temperature_amplitude_c": Range(-1000.0, 1000.0, "°C"),
     "temperature_period_s": Range(0.0, 1e6, "s"),
+    "temperature_base_c": Range(-1000.0, 1000.0, "°C"),
+    "temperature_offset_c": Range(-1000.0, 1000.0, "°C"),
+    "temperature_start_s": Range(0.0, 1e6, "s"),
 }
 """The range of each number of an `Environment` (`dt_fraction`: (0, 10], checked on its own)."""
 
@@ -90,9 +94,11 @@ BOUNDARY_RANGES: dict[str, Range] = {
     "force_n": Range(-1e6, 1e6, "N"),
     "moment_nm": Range(-1e6, 1e6, "N·m"),
     "displacement_m": Range(-10.0, 10.0, "m"),
+    "rotation_rad": Range(-2.0 * np.pi, 2.0 * np.pi, "rad"),
 }
 """The range of each component of a `BoundaryCondition`'s loads and prescribed displacement
-(a meganewton on a voxel robot, or ten metres, the largest lattice pitch, is far beyond use)."""
+(a meganewton on a voxel robot, or ten metres, the largest lattice pitch, is far beyond use;
+a rotation of more than a full turn means nothing more than its remainder)."""
 
 MIN_TEMPERATURE_PERIOD_S = 1e-6
 """The shortest thermal period (s) other than 0 (off): shorter ones have no meaning at any time
@@ -270,6 +276,65 @@ def _data_curve_problem(material: Material) -> str | None:
     return None
 
 
+LOAD_PROFILE_RANGES: dict[str, Range] = {
+    "time_s": Range(0.0, 1e9, "s"),
+    "factor": Range(-1e6, 1e6),
+    "sine_amplitude": Range(-1e6, 1e6),
+    "sine_frequency_hz": Range(0.0, 1e9, "Hz"),
+    "sine_phase_rad": Range(-1e3, 1e3, "rad"),
+}
+"""The range of each number of a `LoadProfile`."""
+
+MAX_LOAD_PROFILE_POINTS = 10_000
+"""The most (time, factor) points of one load profile."""
+
+
+@dataclass(frozen=True)
+class LoadProfile:
+    """How a boundary condition's force and moment change during a run (a voxplore extension;
+    VoxCAD applies them constant). At simulated time t (s, from the run's start) the loads are
+    scaled by
+
+        factor(t) = table(t) + sine_amplitude · sin(2π · sine_frequency_hz · t + sine_phase_rad)
+
+    where table(t) interpolates linearly between the points (time_s[k], factor[k]), holds the
+    first factor before the first point and the last after the last, and is 0 without points.
+    A ramp to the full load over T: points (0, 0), (T, 1); a pure sine: no points, amplitude 1.
+
+    Attributes:
+        time_s: strictly increasing times of the table's points (s).
+        factor: the table's factor at each point.
+        sine_amplitude: amplitude of the added sine (a factor).
+        sine_frequency_hz: its frequency (Hz); 0 with amplitude a adds the constant a·sin(phase).
+        sine_phase_rad: its phase at t = 0 (rad).
+    """
+
+    time_s: tuple[float, ...] = ()
+    factor: tuple[float, ...] = ()
+    sine_amplitude: float = 0.0
+    sine_frequency_hz: float = 0.0
+    sine_phase_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.time_s) != len(self.factor):
+            raise DescriptionError(
+                f"load profile: {len(self.time_s)} times but {len(self.factor)} factors"
+            )
+        if len(self.time_s) > MAX_LOAD_PROFILE_POINTS:
+            raise DescriptionError(
+                f"load profile: {len(self.time_s)} points, over the limit of "
+                f"{MAX_LOAD_PROFILE_POINTS}"
+            )
+        for name, allowed in LOAD_PROFILE_RANGES.items():
+            values = getattr(self, name)
+            for value in values if isinstance(values, tuple) else (values,):
+                problem = allowed.problem(float(value))
+                if problem is not None:
+                    raise DescriptionError(f"load profile: {name} {problem}")
+        if any(later <= earlier for earlier, later in pairwise(self.time_s)):
+            raise DescriptionError(f"load profile: times must increase strictly, got {self.time_s}")
+
+
 @dataclass(frozen=True)
 class BoundaryCondition:
     """Fixed degrees of freedom and applied loads on a region of voxels.
@@ -281,6 +346,11 @@ class BoundaryCondition:
         force_n: total force (N) spread evenly over the region's voxels.
         moment_nm: total moment (N·m) spread evenly over the region's voxels.
         displacement_m: prescribed displacement of the fixed translational DOFs (m).
+        rotation_rad: prescribed rotation (a rotation vector, world axes, rad: VoxCAD's
+            `AngDisplaceX/Y/Z`): the region's voxels start turned by it; with all three
+            rotations fixed they are held there, a fixed rotation alone only stops the voxel
+            turning about that world axis (docs/physics.md, "Boundary conditions").
+        load_profile: how force and moment change with time; None = constant.
     """
 
     region: np.ndarray
@@ -288,6 +358,8 @@ class BoundaryCondition:
     force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
     moment_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     displacement_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    load_profile: LoadProfile | None = None
 
     def __post_init__(self) -> None:
         for name, allowed in BOUNDARY_RANGES.items():
@@ -311,6 +383,14 @@ class Environment:
             `VolumeEffectsEnabled`); off, every ν is simulated as 0.
         self_collision_enabled: surface voxels repel one another on contact (VoxCAD
             `SelfColEnabled`, specs/physics.md §1.8; `sim.kernels.collision`). Off by default.
+        temperature_period_s: VoxCAD thermal actuation period (s); 0 = no temperature wave.
+        temperature_base_c: VoxCAD's `TempBase` (°C), the temperature at which voxels have
+            their rest size: the environment's temperature is T(t) = base + offset +
+            amplitude·sin(2π(t/period + φ)) and a voxel's rest size a·(1 + CTE·(T − base)).
+        temperature_offset_c: a constant part of T − base (°C): VoxCAD's constant temperature
+            (`TempEnabled` without `VaryTempEnabled`, T = TempBase + TempAmplitude).
+        temperature_start_s: time before which the thermal actuation is off (s; evosoro's
+            `InitCmTime`).
     """
 
     gravity_g: float = 1.0
@@ -320,6 +400,14 @@ class Environment:
     temperature_period_s: float = 0.0
     volume_effects_enabled: bool = False
     self_collision_enabled: bool = False
+    temperature_base_c: float = 25.0  # VoxCAD's default TempBase
+    temperature_offset_c: float = 0.0
+    temperature_start_s: float = 0.0
+
+    @property
+    def temperature_wave(self) -> bool:
+        """Whether the environment's temperature oscillates (a period and an amplitude)."""
+        return self.temperature_period_s > 0.0 and self.temperature_amplitude_c != 0.0
 
     def __post_init__(self) -> None:
         if not (0.0 < self.dt_fraction <= 10.0 and np.isfinite(self.dt_fraction)):
@@ -348,6 +436,8 @@ class RobotDescription:
             Cells are numbered 0..n_cells-1; cell c is motor channel c.
         phase_offset_grid: float array (nx, ny, nz) of VoxCAD per-voxel phase offsets (cycles),
             or None.
+        temperature_amplitude_grid: float array (nx, ny, nz), each voxel's factor on the
+            environment's temperature amplitude (evosoro's `TempAmpDamp` layer), or None (1).
         boundary_conditions: fixed DOFs and loads.
         environment: gravity, floor, time step settings.
         cell_names: optional display name per cell.
@@ -359,6 +449,7 @@ class RobotDescription:
     material_grid: np.ndarray
     cell_grid: np.ndarray | None = None
     phase_offset_grid: np.ndarray | None = None
+    temperature_amplitude_grid: np.ndarray | None = None
     boundary_conditions: tuple[BoundaryCondition, ...] = ()
     environment: Environment = field(default_factory=Environment)
     cell_names: tuple[str, ...] = ()
@@ -379,7 +470,7 @@ class RobotDescription:
             )
         if not np.any(grid > 0):
             raise DescriptionError(f"robot {self.name!r} has no voxels")
-        for name in ("cell_grid", "phase_offset_grid"):
+        for name in ("cell_grid", "phase_offset_grid", "temperature_amplitude_grid"):
             other = getattr(self, name)
             if other is not None and np.shape(other) != grid.shape:
                 raise DescriptionError(

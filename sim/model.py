@@ -26,6 +26,7 @@ import numpy as np
 
 from sim.constitutive import link_materials
 from sim.description import FIX_ALL, RobotDescription
+from sim.loads import ProfiledLoad, load_profile_arrays
 
 STANDARD_GRAVITY_M_S2 = 9.80665
 
@@ -57,6 +58,11 @@ class VoxelModel(NamedTuple):
         voxel_world (n,) int: voxels interact (collide) only with voxels of the same world; a
             batch of independent robots puts each in its own world.
         voxel_cte (n,) 1/°C; voxel_phase_offset (n,) cycles (VoxCAD thermal actuation).
+        voxel_temperature_amplitude_c (n,) °C, voxel_temperature_period_s (n,) s (0 = no wave),
+            voxel_temperature_offset_c (n,) °C: each voxel's temperature above the base,
+            T(t) − base = offset + amplitude·sin(2π(t/period + phase offset)), from
+            `temperature_start_s` (s) on, played when the control asks for the robot's own
+            thermal actuation (`sim.control.Control.temperature_from_model`).
         voxel_floor_stiffness (n,) N/m: 2·E·a.
         voxel_collision_damping (n,) N·s/m: 2ζ√(m·E·a) (floor and voxel–voxel contact).
         voxel_global_damping (n,) N·s/m; voxel_global_rotational_damping (n,) N·m·s.
@@ -65,6 +71,11 @@ class VoxelModel(NamedTuple):
         voxel_fixed_dof (n,) int: `FIX_*` bitmask.
         voxel_external_force (n, 3) N; voxel_external_moment (n, 3) N·m.
         voxel_prescribed_displacement (n, 3) m.
+        voxel_prescribed_orientation (n, 4): unit quaternion (w, x, y, z) of the prescribed
+            rotation (identity unless a boundary condition turns the voxel).
+        loads_time_varying: whether some boundary load has a `LoadProfile`; then the external
+            force and moment above hold the constant loads only, and the `load_*` arrays the
+            rest (`sim.loads.LoadProfileArrays`), applied by a separate pass in every substep.
     Link arrays:
         link_voxel_neg (k,), link_voxel_pos (k,) int: end voxels; link_axis (k,) int 0/1/2.
             Links are ordered by negative voxel, then axis.
@@ -100,6 +111,10 @@ class VoxelModel(NamedTuple):
     voxel_world: np.ndarray
     voxel_cte: np.ndarray
     voxel_phase_offset: np.ndarray
+    voxel_temperature_amplitude_c: np.ndarray
+    voxel_temperature_period_s: np.ndarray
+    voxel_temperature_offset_c: np.ndarray
+    temperature_start_s: float
     voxel_floor_stiffness: np.ndarray
     voxel_collision_damping: np.ndarray
     voxel_global_damping: np.ndarray
@@ -111,6 +126,14 @@ class VoxelModel(NamedTuple):
     voxel_external_force: np.ndarray
     voxel_external_moment: np.ndarray
     voxel_prescribed_displacement: np.ndarray
+    voxel_prescribed_orientation: np.ndarray
+    loads_time_varying: bool
+    load_profile_first_point: np.ndarray
+    load_profile_points: np.ndarray
+    load_profile_sine: np.ndarray
+    load_entry: np.ndarray
+    load_entry_share: np.ndarray
+    load_constant: np.ndarray
     link_voxel_neg: np.ndarray
     link_voxel_pos: np.ndarray
     link_axis: np.ndarray
@@ -141,6 +164,15 @@ class VoxelModel(NamedTuple):
     def link_count(self) -> int:
         """Number of links k."""
         return int(self.link_voxel_neg.shape[0])
+
+
+def rotation_quaternion(rotation_vector_rad: tuple[float, float, float]) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a rotation vector (axis × angle, rad)."""
+    vector = np.asarray(rotation_vector_rad, dtype=np.float64)
+    angle = float(np.linalg.norm(vector))
+    if angle == 0.0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate(([math.cos(0.5 * angle)], math.sin(0.5 * angle) * vector / angle))
 
 
 def series_modulus(youngs_a: np.ndarray, youngs_b: np.ndarray) -> np.ndarray:
@@ -259,6 +291,8 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
     force = np.zeros((n, 3))
     moment = np.zeros((n, 3))
     displacement = np.zeros((n, 3))
+    orientation = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    profiled: list[ProfiledLoad] = []
     for condition in description.boundary_conditions:
         region = np.asarray(condition.region, dtype=bool)
         if region.shape != grid.shape:
@@ -269,14 +303,26 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         if members.size == 0:
             continue
         voxel_fixed[members] |= condition.fixed_dof & FIX_ALL
-        force[members] += np.asarray(condition.force_n) / members.size
-        moment[members] += np.asarray(condition.moment_nm) / members.size
+        if condition.load_profile is not None:
+            load = ProfiledLoad(
+                members, condition.load_profile, condition.force_n, condition.moment_nm
+            )
+            profiled.append(load)
+        else:
+            force[members] += np.asarray(condition.force_n) / members.size
+            moment[members] += np.asarray(condition.moment_nm) / members.size
         displacement[members] = np.asarray(condition.displacement_m)
+        orientation[members] = rotation_quaternion(condition.rotation_rad)
 
     phase = (
         np.zeros(n)
         if description.phase_offset_grid is None
         else np.asarray(description.phase_offset_grid, dtype=np.float64)[tuple(occupied.T)]
+    )
+    amplitude_factor = (
+        np.ones(n)
+        if description.temperature_amplitude_grid is None
+        else np.asarray(description.temperature_amplitude_grid, dtype=np.float64)[tuple(occupied.T)]
     )
     position = occupied.astype(np.float64) * a
     centroid = np.average(position, axis=0, weights=mass)
@@ -303,6 +349,13 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_world=np.zeros(n, dtype=np.int64),
         voxel_cte=per_voxel("cte_per_c"),
         voxel_phase_offset=phase,
+        voxel_temperature_amplitude_c=(env.temperature_amplitude_c if env.temperature_wave else 0.0)
+        * amplitude_factor,
+        voxel_temperature_period_s=np.full(
+            n, env.temperature_period_s if env.temperature_wave else 0.0
+        ),
+        voxel_temperature_offset_c=np.full(n, float(env.temperature_offset_c)),
+        temperature_start_s=float(env.temperature_start_s),
         voxel_floor_stiffness=2.0 * stiffness_ea,
         voxel_collision_damping=2.0 * per_voxel("collision_damping_ratio") * sqrt_m_ea,
         voxel_global_damping=2.0 * per_voxel("global_damping_ratio") * sqrt_m_ea,
@@ -316,6 +369,9 @@ def build_model(description: RobotDescription, dt_fraction: float | None = None)
         voxel_external_force=force,
         voxel_external_moment=moment,
         voxel_prescribed_displacement=displacement,
+        voxel_prescribed_orientation=orientation,
+        loads_time_varying=bool(profiled),
+        **load_profile_arrays(profiled, force, moment)._asdict(),
         link_voxel_neg=link_voxel_neg,
         link_voxel_pos=link_voxel_pos,
         link_axis=link_axis,

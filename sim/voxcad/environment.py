@@ -18,6 +18,7 @@ from sim.description import (
     MIN_TEMPERATURE_PERIOD_S,
     BoundaryCondition,
     Environment,
+    LoadProfile,
 )
 from sim.errors import DescriptionError, RobotFileError
 from sim.model import STANDARD_GRAVITY_M_S2
@@ -27,6 +28,9 @@ from sim.voxcad.format import (
     DEFAULT_TEMPERATURE_BASE_C,
     DEFAULT_TEMPERATURE_PERIOD_S,
     GRAVITY_G_TAG,
+    LOAD_PROFILE_TAG,
+    TEMPERATURE_OFFSET_TAG,
+    TEMPERATURE_START_PATH,
     box_region,
 )
 from sim.voxcad.values import (
@@ -37,7 +41,6 @@ from sim.voxcad.values import (
     integer,
     number,
     optional_number,
-    warn,
 )
 
 PRIMITIVE_NAMES = {1: "cylinder", 2: "sphere", 3: "mesh"}
@@ -51,16 +54,21 @@ def read_environment(simulator: ET.Element | None, environment: ET.Element | Non
     """Time step fraction, self-collision, gravity, floor, thermal actuation and volume effects."""
     dt_fraction = number(simulator, "Integration/DtFrac", DEFAULT_DT_FRACTION, "<Simulator>")
     self_collision = flag(simulator, "Collisions/SelfColEnabled", "<Simulator>")
-    amplitude_c, period_s = _read_thermal(find_element(environment, "Thermal"))
+    thermal = _read_thermal(find_element(environment, "Thermal"))
+    start_s = checked(
+        number(simulator, TEMPERATURE_START_PATH, 0.0, "<Simulator>"),
+        ENVIRONMENT_RANGES["temperature_start_s"],
+        "<Simulator> <StopCondition> <InitCmTime> (s)",
+    )
     try:
         return Environment(
             gravity_g=_read_gravity(find_element(environment, "Gravity")),
             floor_enabled=flag(environment, "Gravity/FloorEnabled", "<Environment>"),
             dt_fraction=dt_fraction,
-            temperature_amplitude_c=amplitude_c,
-            temperature_period_s=period_s,
             volume_effects_enabled=flag(simulator, "Features/VolumeEffectsEnabled", "<Simulator>"),
             self_collision_enabled=self_collision,
+            temperature_start_s=start_s,
+            **thermal,
         )
     except DescriptionError as error:  # the other numbers are checked as they are read
         raise RobotFileError(f"<Simulator> <Integration> <DtFrac>: {error}") from error
@@ -90,9 +98,16 @@ def _read_gravity(gravity: ET.Element | None) -> float:
     return gravity_g
 
 
-def _read_thermal(thermal: ET.Element | None) -> tuple[float, float]:
+def _read_thermal(thermal: ET.Element | None) -> dict[str, float]:
+    """The `Environment` temperature fields of `<Thermal>`: VoxCAD's wave when `TempEnabled`
+    and `VaryTempEnabled` (plus voxplore's constant `TempOffset`), its constant temperature
+    TempBase + TempAmplitude when `TempEnabled` alone, else nothing."""
     where = "<Environment> <Thermal>"
-    base_c = number(thermal, "TempBase", DEFAULT_TEMPERATURE_BASE_C, where)
+    base_c = checked(
+        number(thermal, "TempBase", DEFAULT_TEMPERATURE_BASE_C, where),
+        ENVIRONMENT_RANGES["temperature_base_c"],
+        f"{where} <TempBase> (°C)",
+    )
     amplitude_c = optional_number(thermal, "TempAmplitude", where)
     amplitude_where = f"{where} <TempAmplitude> (°C)"
     if amplitude_c is None:
@@ -101,21 +116,29 @@ def _read_thermal(thermal: ET.Element | None) -> tuple[float, float]:
         amplitude_where = f"{where} <TempAmp> − <TempBase> (°C)"
     period_s = number(thermal, "TempPeriod", DEFAULT_TEMPERATURE_PERIOD_S, where)
     enabled = flag(thermal, "TempEnabled", where)
-    if enabled and flag(thermal, "VaryTempEnabled", where):
-        checked(amplitude_c, ENVIRONMENT_RANGES["temperature_amplitude_c"], amplitude_where)
-        checked(period_s, ENVIRONMENT_RANGES["temperature_period_s"], f"{where} <TempPeriod>")
-        if 0.0 < period_s < MIN_TEMPERATURE_PERIOD_S:
-            raise RobotFileError(
-                f"{where} <TempPeriod>: {period_s:g} s is neither 0 (off) nor at least "
-                f"{MIN_TEMPERATURE_PERIOD_S:g} s"
-            )
-        return amplitude_c, period_s
-    if enabled and amplitude_c != 0.0:
-        warn(
-            f"{where}: a constant temperature offset of {amplitude_c:g} °C (TempEnabled without "
-            "VaryTempEnabled) is not supported; ignored"
+    if not enabled:
+        return {"temperature_base_c": base_c}
+    if not flag(thermal, "VaryTempEnabled", where):
+        offset_c = checked(amplitude_c, ENVIRONMENT_RANGES["temperature_offset_c"], amplitude_where)
+        return {"temperature_base_c": base_c, "temperature_offset_c": offset_c}
+    checked(amplitude_c, ENVIRONMENT_RANGES["temperature_amplitude_c"], amplitude_where)
+    checked(period_s, ENVIRONMENT_RANGES["temperature_period_s"], f"{where} <TempPeriod>")
+    if 0.0 < period_s < MIN_TEMPERATURE_PERIOD_S:
+        raise RobotFileError(
+            f"{where} <TempPeriod>: {period_s:g} s is neither 0 (off) nor at least "
+            f"{MIN_TEMPERATURE_PERIOD_S:g} s"
         )
-    return 0.0, 0.0
+    offset_c = checked(
+        number(thermal, TEMPERATURE_OFFSET_TAG, 0.0, where),
+        ENVIRONMENT_RANGES["temperature_offset_c"],
+        f"{where} <{TEMPERATURE_OFFSET_TAG}> (°C)",
+    )
+    return {
+        "temperature_amplitude_c": amplitude_c,
+        "temperature_period_s": period_s,
+        "temperature_base_c": base_c,
+        "temperature_offset_c": offset_c,
+    }
 
 
 def read_boundary_conditions(
@@ -160,12 +183,34 @@ def _read_region(element: ET.Element, shape: tuple[int, int, int], where: str) -
         fixed = FIX_ALL if flag(element, "Fixed", where) else 0
     if not 0 <= fixed <= FIX_ALL:
         raise RobotFileError(f"{where} <DofFixed>: {fixed} is not a 6-bit mask (0..{FIX_ALL})")
-    if any(vector(("AngDisplaceX", "AngDisplaceY", "AngDisplaceZ"))):
-        warn(f"{where}: prescribed rotations (AngDisplaceX/Y/Z) are not supported; ignored")
     return BoundaryCondition(
         region=box_region(corner, size, shape),
         fixed_dof=fixed,
         force_n=vector(("ForceX", "ForceY", "ForceZ"), "force_n"),
         moment_nm=vector(("TorqueX", "TorqueY", "TorqueZ"), "moment_nm"),
         displacement_m=vector(("DisplaceX", "DisplaceY", "DisplaceZ"), "displacement_m"),
+        rotation_rad=vector(("AngDisplaceX", "AngDisplaceY", "AngDisplaceZ"), "rotation_rad"),
+        load_profile=_read_load_profile(element.find(LOAD_PROFILE_TAG), where),
     )
+
+
+def _read_load_profile(element: ET.Element | None, where: str) -> LoadProfile | None:
+    """voxplore's `<LoadProfile>` of a region (`sim.voxcad.format`), None when absent."""
+    if element is None:
+        return None
+    where = f"{where} <{LOAD_PROFILE_TAG}>"
+    points = element.findall("Point")
+    for index, point in enumerate(points, start=1):
+        for tag in ("Time", "Factor"):
+            if point.find(tag) is None:
+                raise RobotFileError(f"{where} <Point> {index}: no <{tag}>")
+    try:
+        return LoadProfile(
+            time_s=tuple(number(p, "Time", 0.0, where) for p in points),
+            factor=tuple(number(p, "Factor", 0.0, where) for p in points),
+            sine_amplitude=number(element, "SineAmplitude", 0.0, where),
+            sine_frequency_hz=number(element, "SineFrequency", 0.0, where),
+            sine_phase_rad=number(element, "SinePhase", 0.0, where),
+        )
+    except DescriptionError as error:
+        raise RobotFileError(f"{where}: {error}") from error

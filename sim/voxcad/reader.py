@@ -9,18 +9,23 @@ The rules of specs/physics.md §2, and what the reader does with each part of a 
   says (ASCII_READABLE, BASE64, ZLIB, QT_ZLIB, RAW_DATA; absent = BASE64, as VoxCAD reads it);
   VXC 0.92's single `<Data>` text is read as raw characters, line breaks ignored.
 * Per-voxel `PhaseOffset` layers (cycles) become `phase_offset_grid`; a material's
-  `MaterialTempPhase` (radians) is added to it as θ/2π for that material's voxels.
+  `MaterialTempPhase` (radians) is added to it as θ/2π for that material's voxels. evosoro's
+  `TempAmpDamp` layers (a factor on each voxel's temperature amplitude) become
+  `temperature_amplitude_grid`.
 * Damping: `BondDampingZ`, `ColDampingZ`, `SlowDampingZ` (global in VoxCAD) become every
   material's damping ratios, unless voxplore's per-material tags of the same names inside
   `<Mechanical>` override them.
 * Environment: gravity_g = −GravAcc / 9.80665 when `GravEnabled` (else 0), `FloorEnabled`,
-  dt_fraction = `DtFrac`, self-collision = `SelfColEnabled` (`ColSystem` and
-  `CollisionHorizon`, VoxCAD's choice of collision algorithm, are not read); thermal
-  actuation (amplitude = `TempAmplitude`, or legacy `TempAmp − TempBase`; `TempPeriod`) only
-  when both `TempEnabled` and `VaryTempEnabled`.
+  dt_fraction = `DtFrac`; self-collision = `SelfColEnabled` (`ColSystem` and
+  `CollisionHorizon`, VoxCAD's choice of collision algorithm, are not read); thermal actuation
+  when `TempEnabled`: with `VaryTempEnabled` the wave (amplitude = `TempAmplitude`, or legacy
+  `TempAmp − TempBase`; `TempPeriod`; voxplore's constant `TempOffset` beside it), without it
+  VoxCAD's constant temperature TempBase + TempAmplitude; `TempBase`; evosoro's start of
+  actuation `StopCondition/InitCmTime`.
 * Boundary conditions: each box `<FRegion>` (in `Boundary_Conditions`, or the older
   `Fixed_Regions` / `Forced_Regions`) selects the grid positions whose voxel cube overlaps it;
-  `DofFixed` (or legacy `Fixed` = all six), `ForceX/Y/Z`, `TorqueX/Y/Z`, `DisplaceX/Y/Z`.
+  `DofFixed` (or legacy `Fixed` = all six), `ForceX/Y/Z`, `TorqueX/Y/Z`, `DisplaceX/Y/Z`,
+  `AngDisplaceX/Y/Z` (a rotation vector, rad, as Voxelyze reads it).
 * Cells (voxplore's motor channels; VoxCAD robots have none, they actuate by temperature): a
   voxplore `<CellId>` layer inside `<Structure>` gives them explicitly (-1 or empty = passive)
   with names from `<Cells><Cell><Name>`; a `<Cells>` list without a layer means "no cells".
@@ -36,8 +41,7 @@ absent, they apply whether or not the enclosing block is present.
 Quirks are reported as `VoxcadWarning`: Poisson's ratio without `VolumeEffectsEnabled` (kept in
 the description, simulated as 0 as VoxCAD does), evosoro's density
 of 10⁶ kg/m³, the default global damping of 1, and features voxplore does not simulate
-(non-cubic lattices, compound materials, constant
-temperature, angular displacements, other per-voxel layers such as evosoro's `Stiffness`).
+(non-cubic lattices, compound materials, other per-voxel layers such as evosoro's `Stiffness`).
 A malformed file raises `RobotFileError` naming the element and what is wrong.
 
 Limits, so that no file costs more than its size allows or holds a value the model cannot use:
@@ -71,6 +75,7 @@ from sim.voxcad.structure import (
     read_material_grid,
     read_phase,
     read_shape,
+    read_temperature_amplitude,
 )
 from sim.voxcad.values import checked, find_element, flag, number, tag_path, warn
 
@@ -85,10 +90,11 @@ ELEMENTS_BESIDES_POSITIONS = 10_000
 def element_limit(max_positions: int) -> int:
     """The most XML elements a document of a grid of at most `max_positions` may have.
 
-    Per z a grid needs at most three `<Layer>`s (materials, phase offsets, cells), and a
-    `<Cells>` list two elements per cell; the palette, the settings and the boundary conditions
-    need a few thousand. A document of more is refused before it is parsed into a tree (tiny
-    elements cost about 90 bytes of memory each, 20 times their size in the file).
+    Per z a grid needs at most four `<Layer>`s (materials, phase offsets, amplitude factors,
+    cells), and a `<Cells>` list two elements per cell; the palette, the settings and the
+    boundary conditions need a few thousand. A document of more is refused before it is parsed
+    into a tree (tiny elements cost about 90 bytes of memory each, 20 times their size in the
+    file).
     """
     return ELEMENTS_PER_POSITION * max_positions + ELEMENTS_BESIDES_POSITIONS
 
@@ -219,6 +225,7 @@ def _read(
             material_grid=grid,
             cell_grid=cell_grid,
             phase_offset_grid=read_phase(structure, shape, grid, phases),
+            temperature_amplitude_grid=read_temperature_amplitude(structure, shape),
             boundary_conditions=read_boundary_conditions(environment, shape),
             environment=read_environment(simulator, environment),
             cell_names=cell_names,

@@ -4,10 +4,11 @@ What VoxCAD reads, it gets in its own tags: the palette (every material field), 
 (ZLIB, BASE64 or ASCII_READABLE), PhaseOffset, time step fraction, damping, gravity, floor,
 thermal actuation and box boundary conditions. What only voxplore has rides in tags VoxCAD
 ignores (names in `sim.voxcad.format`): the cells (`<CellId>` layer and `<Cells>` names), the exact
-gravity in g next to GravAcc, and per-material damping ratios where the materials differ from the
-global `<Damping>` block (VoxCAD uses the global block, taken from the first material). A `.vxc`
-holds no simulation settings, so every material carries its damping ratios and the environment and
-boundary conditions are left out.
+gravity in g next to GravAcc, a boundary condition's load profile (`<LoadProfile>` in its
+`<FRegion>`; VoxCAD applies the loads constant), and per-material damping ratios where the
+materials differ from the global `<Damping>` block (VoxCAD uses the global block, taken from the
+first material). A `.vxc` holds no simulation settings, so every material carries its damping
+ratios and the environment and boundary conditions are left out.
 
 Reading back what is written gives the same description: grids, materials, environment, cells
 and boundary conditions, every number exact (the shortest repr of each float). Boundary regions
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.description import BoundaryCondition, Material, RobotDescription
+from sim.description import BoundaryCondition, Environment, Material, RobotDescription
 from sim.errors import RobotFileError
 from sim.model import STANDARD_GRAVITY_M_S2
 from sim.voxcad.format import (
@@ -33,10 +34,12 @@ from sim.voxcad.format import (
     CELLS_TAG,
     COLLISION_DAMPING_TAG,
     DEFAULT_GRAVITY_M_S2,
-    DEFAULT_TEMPERATURE_BASE_C,
     GLOBAL_DAMPING_TAG,
     GRAVITY_G_TAG,
+    LOAD_PROFILE_TAG,
     MAX_MATERIAL_INDEX,
+    TEMPERATURE_AMPLITUDE_LAYER_TAG,
+    TEMPERATURE_OFFSET_TAG,
     Encoding,
     box_region,
     encode_material_layer,
@@ -137,6 +140,12 @@ def _simulator(description: RobotDescription) -> ET.Element:
     _add(collisions, "SelfColEnabled", description.environment.self_collision_enabled)
     volume_effects = description.environment.volume_effects_enabled
     _add(_add(simulator, "Features"), "VolumeEffectsEnabled", volume_effects)
+    if description.environment.temperature_start_s != 0.0:  # evosoro's start of actuation
+        _add(
+            _add(simulator, "StopCondition"),
+            "InitCmTime",
+            description.environment.temperature_start_s,
+        )
     return simulator
 
 
@@ -156,22 +165,36 @@ def _environment(description: RobotDescription) -> ET.Element:
         _add(gravity, GRAVITY_G_TAG, env.gravity_g)
     _add(gravity, "FloorEnabled", env.floor_enabled)
 
-    # Enabled whenever either number is set, so that both read back as written. The amplitude
-    # goes twice: `TempAmplitude` (VoxCAD's current readers, voxcraft) and the legacy absolute
-    # `TempAmp` = base + amplitude (VoxCAD's own files, evosoro's engine), one wave either way.
-    thermal = env.temperature_amplitude_c != 0.0 or env.temperature_period_s != 0.0
+    environment.append(_thermal(env))
+    return environment
+
+
+def _thermal(env: Environment) -> ET.Element:
+    """VoxCAD's `<Thermal>`: its wave, or its constant temperature, or voxplore's both."""
+    # The wave is enabled whenever either of its numbers is set, so that both read back as
+    # written. The amplitude goes twice: `TempAmplitude` (VoxCAD's current readers, voxcraft)
+    # and the legacy absolute `TempAmp` = base + amplitude (VoxCAD's own files, evosoro's
+    # engine), one wave either way. Without a wave, a constant temperature is VoxCAD's own
+    # (TempEnabled alone, TempAmplitude above the base); next to a wave it goes in voxplore's
+    # `TempOffset`, which VoxCAD ignores.
+    wave = env.temperature_amplitude_c != 0.0 or env.temperature_period_s != 0.0
+    constant = env.temperature_offset_c != 0.0
+    amplitude = env.temperature_amplitude_c if wave else env.temperature_offset_c
+    thermal = ET.Element("Thermal")
     _add_all(
-        _add(environment, "Thermal"),
+        thermal,
         {
-            "TempEnabled": thermal,
-            "TempAmplitude": env.temperature_amplitude_c,
-            "TempAmp": DEFAULT_TEMPERATURE_BASE_C + env.temperature_amplitude_c,
-            "TempBase": DEFAULT_TEMPERATURE_BASE_C,
-            "VaryTempEnabled": thermal,
+            "TempEnabled": wave or constant,
+            "TempAmplitude": amplitude,
+            "TempAmp": env.temperature_base_c + amplitude,
+            "TempBase": env.temperature_base_c,
+            "VaryTempEnabled": wave,
             "TempPeriod": env.temperature_period_s,
         },
     )
-    return environment
+    if wave and constant:
+        _add(thermal, TEMPERATURE_OFFSET_TAG, env.temperature_offset_c)
+    return thermal
 
 
 def _region(condition: BoundaryCondition, material_grid: np.ndarray, index: int) -> ET.Element:
@@ -190,10 +213,23 @@ def _region(condition: BoundaryCondition, material_grid: np.ndarray, index: int)
         ("Force", condition.force_n),
         ("Torque", condition.moment_nm),
         ("Displace", condition.displacement_m),
-        ("AngDisplace", (0.0, 0.0, 0.0)),
+        ("AngDisplace", condition.rotation_rad),
     ):
         _add_all(
             region, {f"{prefix}{axis}": float(v) for axis, v in zip("XYZ", values, strict=True)}
+        )
+    profile = condition.load_profile
+    if profile is not None:
+        element = _add(region, LOAD_PROFILE_TAG)
+        for time_s, factor in zip(profile.time_s, profile.factor, strict=True):
+            _add_all(_add(element, "Point"), {"Time": float(time_s), "Factor": float(factor)})
+        _add_all(
+            element,
+            {
+                "SineAmplitude": float(profile.sine_amplitude),
+                "SineFrequency": float(profile.sine_frequency_hz),
+                "SinePhase": float(profile.sine_phase_rad),
+            },
         )
     return region
 
@@ -310,6 +346,9 @@ def _structure(description: RobotDescription, encoding: Encoding) -> ET.Element:
         _add(data, "Layer").text = encode_material_layer(layer, encoding)
     if description.phase_offset_grid is not None:
         _value_layers(structure, "PhaseOffset", np.asarray(description.phase_offset_grid, float))
+    if description.temperature_amplitude_grid is not None:
+        factors = np.asarray(description.temperature_amplitude_grid, float)
+        _value_layers(structure, TEMPERATURE_AMPLITUDE_LAYER_TAG, factors)
     if description.cell_grid is not None:
         _value_layers(structure, CELL_LAYER_TAG, np.asarray(description.cell_grid, np.int64))
     cells = _add(structure, CELLS_TAG)

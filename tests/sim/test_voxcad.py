@@ -22,6 +22,7 @@ from sim.description import (
     PASSIVE,
     BoundaryCondition,
     Environment,
+    LoadProfile,
     Material,
     RobotDescription,
 )
@@ -134,7 +135,7 @@ def assert_same_robot(a: RobotDescription, b: RobotDescription) -> None:
     assert a.environment == b.environment
     assert a.cell_names == b.cell_names
     np.testing.assert_array_equal(a.material_grid, b.material_grid)
-    for field in ("cell_grid", "phase_offset_grid"):
+    for field in ("cell_grid", "phase_offset_grid", "temperature_amplitude_grid"):
         mine, theirs = getattr(a, field), getattr(b, field)
         assert (mine is None) == (theirs is None), field
         if mine is not None:
@@ -146,6 +147,8 @@ def assert_same_robot(a: RobotDescription, b: RobotDescription) -> None:
         assert tuple(map(float, mine.force_n)) == theirs.force_n
         assert tuple(map(float, mine.moment_nm)) == theirs.moment_nm
         assert tuple(map(float, mine.displacement_m)) == theirs.displacement_m
+        assert tuple(map(float, mine.rotation_rad)) == theirs.rotation_rad
+        assert mine.load_profile == theirs.load_profile
 
 
 # --- the reference files --------------------------------------------------------------------------
@@ -196,9 +199,11 @@ def test_evosoro_file_replays_its_thermal_wave(reference_dir):
     assert robot.environment.temperature_amplitude_c == 14.0
     assert robot.environment.temperature_period_s == 0.025
     control = thermal_control(robot)
-    assert control.temperature_amplitude_c == 14.0
-    assert control.temperature_period_s == 0.025
+    assert control.temperature_from_model
     np.testing.assert_array_equal(control.cell_scale_start, np.ones(robot.cell_count))
+    model = build_model(robot)
+    np.testing.assert_array_equal(model.voxel_temperature_amplitude_c, 14.0)
+    np.testing.assert_array_equal(model.voxel_temperature_period_s, 0.025)
 
 
 # --- the format's rules ---------------------------------------------------------------------------
@@ -358,11 +363,19 @@ def test_disabled_thermal_actuation_reads_as_off():
     assert (env.temperature_amplitude_c, env.temperature_period_s) == (0.0, 0.0)
 
 
-def test_constant_temperature_is_reported_and_ignored():
-    environment = "<Thermal><TempEnabled>1</TempEnabled><TempAmplitude>5</TempAmplitude></Thermal>"
-    with pytest.warns(VoxcadWarning, match="constant temperature"):
-        env = loads_vxa(vxa(["1"], (1, 1, 1), environment=environment)).environment
-    assert env.temperature_amplitude_c == 0.0
+def test_constant_temperature_is_tempbase_plus_tempamplitude():
+    """VoxCAD's TempEnabled without VaryTempEnabled: T = TempBase + TempAmplitude, held."""
+    environment = (
+        "<Thermal><TempEnabled>1</TempEnabled><TempAmplitude>5</TempAmplitude>"
+        "<TempBase>20</TempBase><TempPeriod>0.5</TempPeriod></Thermal>"
+    )
+    env = quiet_load(vxa(["1"], (1, 1, 1), environment=environment)).environment
+    assert (env.temperature_offset_c, env.temperature_base_c) == (5.0, 20.0)
+    assert not env.temperature_wave
+    legacy = environment.replace("<TempAmplitude>5</TempAmplitude>", "<TempAmp>27</TempAmp>")
+    assert quiet_load(vxa(["1"], (1, 1, 1), environment=legacy)).environment == env.__class__(
+        **{**env.__dict__, "temperature_offset_c": 7.0}
+    )
 
 
 def test_absent_tags_take_the_documented_defaults(reference_dir):
@@ -418,13 +431,6 @@ def test_poisson_ratio_with_volume_effects_is_kept_and_simulated():
         ),
         ({"extra": "<Stiffness><Layer>5e6</Layer></Stiffness>"}, "<Stiffness>"),
         ({"mat_type": 3}, "MatType 3"),
-        (
-            {
-                "environment": "<Boundary_Conditions><FRegion><AngDisplaceZ>0.1</AngDisplaceZ>"
-                "</FRegion></Boundary_Conditions>"
-            },
-            "AngDisplace",
-        ),
     ],
 )
 def test_unsupported_features_and_quirks_are_reported(change, message):
@@ -481,6 +487,77 @@ def test_region_force_and_torque_are_read():
     assert condition.fixed_dof == FIX_Z
     assert condition.force_n == (0.0, 0.0, -2.0)
     assert condition.moment_nm == (0.5, 0.0, 0.0)
+
+
+def test_region_load_profile_is_voxplores_extension_that_voxcad_reads_as_a_constant_load():
+    ramp = LoadProfile(
+        time_s=(0.0, 0.5, 2.0),
+        factor=(0.0, 1.0, -0.25),
+        sine_amplitude=0.5,
+        sine_frequency_hz=3.0,
+        sine_phase_rad=-1.25,
+    )
+    robot = benchmark_block((3, 1, 1))
+    region = np.zeros((3, 1, 1), dtype=bool)
+    region[2] = True
+    robot = robot.replace(
+        boundary_conditions=(
+            BoundaryCondition(region, force_n=(0.0, 0.0, -2.0), load_profile=ramp),
+        )
+    )
+    text = dump_vxa(robot)
+    (condition,) = quiet_load(text).boundary_conditions
+    assert condition.load_profile == ramp
+    assert condition.force_n == (0.0, 0.0, -2.0)
+    # VoxCAD's reader takes the region's ForceZ (the constant load) and skips the unknown tag.
+    element = ET.fromstring(text).find("Environment/Boundary_Conditions/FRegion")
+    assert float(element.findtext("ForceZ")) == -2.0
+    points = element.findall("LoadProfile/Point")
+    assert [(float(p.findtext("Time")), float(p.findtext("Factor"))) for p in points] == [
+        (0.0, 0.0),
+        (0.5, 1.0),
+        (2.0, -0.25),
+    ]
+    assert float(element.findtext("LoadProfile/SineFrequency")) == 3.0
+
+
+@pytest.mark.parametrize(
+    ("profile", "message"),
+    [
+        ("<Point><Time>0</Time></Point>", "no <Factor>"),
+        (
+            "<Point><Time>1</Time><Factor>0</Factor></Point>"
+            "<Point><Time>0</Time><Factor>1</Factor></Point>",
+            "increase strictly",
+        ),
+        ("<SineFrequency>-1</SineFrequency>", "sine_frequency_hz"),
+    ],
+)
+def test_a_bad_load_profile_names_its_element(profile, message):
+    region = (
+        "<Boundary_Conditions><NumBCs>1</NumBCs><FRegion><PrimType>0</PrimType>"
+        "<X>0</X><Y>0</Y><Z>0</Z><dX>1</dX><dY>1</dY><dZ>1</dZ><ForceX>1</ForceX>"
+        f"<LoadProfile>{profile}</LoadProfile></FRegion></Boundary_Conditions>"
+    )
+    with pytest.raises(RobotFileError, match=f"<LoadProfile>.*{message}"):
+        quiet_load(vxa(["1"], (1, 1, 1), environment=region))
+
+
+def test_region_prescribed_rotation_is_read_as_a_rotation_vector():
+    region = (
+        "<Boundary_Conditions><NumBCs>1</NumBCs><FRegion><PrimType>0</PrimType>"
+        "<X>0</X><Y>0</Y><Z>0</Z><dX>0.25</dX><dY>1</dY><dZ>1</dZ><DofFixed>63</DofFixed>"
+        "<AngDisplaceX>0.25</AngDisplaceX><AngDisplaceY>-0.5</AngDisplaceY>"
+        "<AngDisplaceZ>1e-3</AngDisplaceZ></FRegion></Boundary_Conditions>"
+    )
+    with collected_warnings() as found:
+        robot = loads_vxa(vxa(["1111"], (4, 1, 1), environment=region))
+    assert not [message for message in found if "AngDisplace" in message]  # no longer ignored
+    (condition,) = robot.boundary_conditions
+    assert condition.rotation_rad == (0.25, -0.5, 1e-3)
+    far = region.replace("<AngDisplaceX>0.25", "<AngDisplaceX>7")  # beyond a full turn
+    with pytest.raises(RobotFileError, match="AngDisplaceX"):
+        quiet_load(vxa(["1111"], (4, 1, 1), environment=far))
 
 
 # --- cells ----------------------------------------------------------------------------------------
@@ -648,17 +725,27 @@ def any_robot(draw) -> RobotDescription:
         for number, cell in enumerate(used):
             cells[(grid > 0) & (raw == cell)] = number
     phase = draw(st.none() | arrays(np.float64, shape, elements=st.floats(-2.0, 2.0)))
+    amplitude = draw(st.none() | arrays(np.float64, shape, elements=st.floats(0.0, 1.0)))
     conditions = []
     for _ in range(draw(st.integers(0, 2))):
         low = [draw(st.integers(0, n - 1)) for n in shape]
         high = [draw(st.integers(lo + 1, n)) for lo, n in zip(low, shape, strict=True)]
         region = np.zeros(shape, dtype=bool)
         region[low[0] : high[0], low[1] : high[1], low[2] : high[2]] = True
-        # force (N), moment (N·m), displacement (m, within ±10)
+        # force (N), moment (N·m), displacement (m, within ±10), rotation (rad, within ±2π)
         vectors = [
-            tuple(draw(st.floats(-bound, bound)) for _ in range(3)) for bound in (1e3, 1e3, 10.0)
+            tuple(draw(st.floats(-bound, bound)) for _ in range(3))
+            for bound in (1e3, 1e3, 10.0, 6.28)
         ]
-        conditions.append(BoundaryCondition(region, draw(st.integers(0, 63)), *vectors))
+        profile = None
+        if draw(st.booleans()):
+            times = sorted(set(draw(st.lists(st.floats(0.0, 100.0), max_size=4))))
+            factors = tuple(draw(st.floats(-10.0, 10.0)) for _ in times)
+            sine = (draw(st.floats(-5.0, 5.0)), draw(st.floats(0.0, 50.0)), draw(st.floats(-7, 7)))
+            profile = LoadProfile(tuple(times), factors, *sine)
+        conditions.append(
+            BoundaryCondition(region, draw(st.integers(0, 63)), *vectors, load_profile=profile)
+        )
     environment = Environment(
         gravity_g=draw(st.floats(0.0, 10.0)),
         floor_enabled=draw(st.booleans()),
@@ -667,6 +754,9 @@ def any_robot(draw) -> RobotDescription:
         temperature_period_s=draw(st.just(0.0) | st.floats(1e-3, 2.0)),
         volume_effects_enabled=draw(st.booleans()),
         self_collision_enabled=draw(st.booleans()),
+        temperature_base_c=draw(st.floats(-50.0, 100.0)),
+        temperature_offset_c=draw(st.just(0.0) | st.floats(-50.0, 50.0)),
+        temperature_start_s=draw(st.just(0.0) | st.floats(0.0, 5.0)),
     )
     return RobotDescription(
         name="random",
@@ -675,6 +765,7 @@ def any_robot(draw) -> RobotDescription:
         material_grid=grid,
         cell_grid=cells,
         phase_offset_grid=phase,
+        temperature_amplitude_grid=amplitude,
         boundary_conditions=tuple(conditions),
         environment=environment,
         cell_names=tuple(draw(st.lists(latin_names, max_size=3))),
