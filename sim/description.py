@@ -436,11 +436,11 @@ class RobotDescription:
             Cells are numbered 0..n_cells-1; cell c is motor channel c.
         phase_offset_grid: float array (nx, ny, nz) of VoxCAD per-voxel phase offsets (cycles),
             or None.
-        temperature_amplitude_grid: float array (nx, ny, nz), each voxel's factor on the
-            environment's temperature amplitude (evosoro's `TempAmpDamp` layer), or None (1).
         boundary_conditions: fixed DOFs and loads.
         environment: gravity, floor, time step settings.
         cell_names: optional display name per cell.
+        temperature_amplitude_grid: float array (nx, ny, nz), each voxel's factor on the
+            environment's temperature amplitude (evosoro's `TempAmpDamp` layer), or None (1).
     """
 
     name: str
@@ -449,10 +449,10 @@ class RobotDescription:
     material_grid: np.ndarray
     cell_grid: np.ndarray | None = None
     phase_offset_grid: np.ndarray | None = None
-    temperature_amplitude_grid: np.ndarray | None = None
     boundary_conditions: tuple[BoundaryCondition, ...] = ()
     environment: Environment = field(default_factory=Environment)
     cell_names: tuple[str, ...] = ()
+    temperature_amplitude_grid: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         grid = np.asarray(self.material_grid)
