@@ -12,7 +12,14 @@ Description → model → state, plus a separate control::
 
 from sim.advance import Samples, advance
 from sim.control import Control, hold, step_to, travelling_wave
-from sim.description import BoundaryCondition, Environment, Material, RobotDescription, block
+from sim.description import (
+    BoundaryCondition,
+    Environment,
+    LoadProfile,
+    Material,
+    RobotDescription,
+    block,
+)
 from sim.errors import (
     DescriptionError,
     RobotFileError,
@@ -29,6 +36,7 @@ __all__ = [
     "Control",
     "DescriptionError",
     "Environment",
+    "LoadProfile",
     "Material",
     "RobotDescription",
     "RobotFileError",
