@@ -15,22 +15,31 @@ from server.rig_cli import add_commands as add_rig_commands
 
 
 def simulate(args: argparse.Namespace) -> int:
-    """Run the benchmark block for a while and print what it did."""
+    """Run the benchmark block (or a VoxCAD file with its own thermal actuation, as written)
+    for a while and print what it did."""
     from sim import advance, build_model, centre_of_mass, initial_state
-    from sim.errors import SimulationDiverged
+    from sim.errors import RobotFileError, SimulationDiverged
     from sim.scenes import benchmark_block, benchmark_wave
+    from sim.voxcad import load_robot_file, thermal_control
 
-    model = build_model(benchmark_block(tuple(args.shape)))
+    if args.robot is None:
+        robot, control = benchmark_block(tuple(args.shape)), benchmark_wave()
+        name = f"benchmark block {args.shape[0]}x{args.shape[1]}x{args.shape[2]}"
+    else:
+        try:
+            robot = load_robot_file(args.robot)
+        except (RobotFileError, OSError) as error:
+            print(f"error: {args.robot}: {error}", file=sys.stderr)
+            return 1
+        control, name = thermal_control(robot), f"{robot.name} (its own thermal actuation)"
+    model = build_model(robot)
     state = initial_state(model)
-    print(
-        f"benchmark block {args.shape[0]}x{args.shape[1]}x{args.shape[2]}: "
-        f"{model.voxel_count} voxels, {model.link_count} links, dt = {model.dt_s:.4g} s"
-    )
+    print(f"{name}: {model.voxel_count} voxels, {model.link_count} links, dt = {model.dt_s:.4g} s")
     start = centre_of_mass(model, state)
     started = time.perf_counter()
     try:
         for second in range(1, int(args.seconds) + 1):
-            advance(model, state, benchmark_wave(), 1.0)
+            advance(model, state, control, 1.0)
             com = centre_of_mass(model, state)
             print(f"  t = {second:3d} s   centre of mass x = {com[0] * 100:+7.3f} cm")
     except SimulationDiverged as error:
@@ -39,7 +48,7 @@ def simulate(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - started
     travel = centre_of_mass(model, state)[0] - start[0]
     print(
-        f"crawled {travel * 100:+.2f} cm along x in {int(args.seconds)} simulated s "
+        f"moved {travel * 100:+.2f} cm along x in {int(args.seconds)} simulated s "
         f"({wall:.2f} s wall, including compilation on a first run)"
     )
     return 0
@@ -106,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim_cmd.add_argument("--seconds", type=_positive_int, default=5, help="simulated seconds")
     sim_cmd.add_argument(
         "--shape", type=_positive_int, nargs=3, default=[12, 3, 2], metavar=("NX", "NY", "NZ")
+    )
+    sim_cmd.add_argument(
+        "--robot", default=None, help="a VoxCAD .vxa/.vxc file, run with its own actuation"
     )
     sim_cmd.set_defaults(run=simulate)
     add_analysis_commands(commands)
