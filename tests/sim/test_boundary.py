@@ -24,6 +24,7 @@ from sim.description import (
     RobotDescription,
 )
 from sim.errors import DescriptionError
+from sim.kernels.loads import profile_factor
 from sim.model import build_model
 from sim.state import initial_state
 
@@ -285,3 +286,29 @@ def test_boundary_features_give_the_same_run_in_chunks_and_in_parallel():
     )
     # The model itself is never written: its constant loads are what the description gives.
     np.testing.assert_array_equal(model.voxel_external_force, 0.0)
+
+
+def test_the_profile_kernel_equals_numpys_interpolation_on_random_tables():
+    """`profile_factor` against its obvious NumPy form: np.interp (which holds the end values
+    beyond the ends) plus the sine, at random times inside, before and after random tables."""
+    rng = np.random.default_rng(3)
+    profiles = []
+    for points in (0, 1, 2, 5, 40):
+        times = np.sort(rng.choice(np.linspace(0.0, 2.0, 2001), points, replace=False))
+        factors = rng.normal(size=points)
+        sine = (rng.normal(), rng.uniform(0.0, 20.0), rng.uniform(-3.0, 3.0)) if points % 2 else ()
+        profiles.append(LoadProfile(tuple(times), tuple(factors), *sine))
+    shape = (len(profiles), 1, 1)
+    conditions = []
+    for index, profile in enumerate(profiles):
+        region = np.zeros(shape, dtype=bool)
+        region[index] = True
+        conditions.append(BoundaryCondition(region, force_n=(1.0, 0, 0), load_profile=profile))
+    robot = voxel_line(len(profiles), {}).replace(boundary_conditions=tuple(conditions))
+    model = build_model(robot)
+    for index, profile in enumerate(profiles):
+        for t in rng.uniform(-0.5, 2.5, 200):
+            table = np.interp(t, profile.time_s, profile.factor) if profile.time_s else 0.0
+            angle = 2 * np.pi * profile.sine_frequency_hz * t + profile.sine_phase_rad
+            expected = table + profile.sine_amplitude * np.sin(angle)
+            assert profile_factor(model, index, t) == pytest.approx(expected, rel=1e-12, abs=1e-14)
