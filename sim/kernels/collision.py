@@ -50,6 +50,23 @@ MAX_WITHIN_EXCLUSION = 231
 """Lattice points within `EXCLUDED_LINKS` = 5 steps of a point, itself included
 (1 + 6 + 18 + 38 + 66 + 102): the most voxels one exclusion search can reach."""
 
+EXCLUSION_OFFSETS = np.array(
+    [
+        (dx, dy, dz)
+        for dx in range(-EXCLUDED_LINKS, EXCLUDED_LINKS + 1)
+        for dy in range(-EXCLUDED_LINKS, EXCLUDED_LINKS + 1)
+        for dz in range(-EXCLUDED_LINKS, EXCLUDED_LINKS + 1)
+        if abs(dx) + abs(dy) + abs(dz) <= EXCLUDED_LINKS
+    ],
+    dtype=np.int64,
+)
+"""(MAX_WITHIN_EXCLUSION, 3) lattice offsets within `EXCLUDED_LINKS` steps."""
+
+_SPAN = 2 * EXCLUDED_LINKS + 1
+OFFSET_INDEX = -np.ones((_SPAN, _SPAN, _SPAN), dtype=np.int64)
+"""Row of `EXCLUSION_OFFSETS` of each offset + `EXCLUDED_LINKS` (-1 beyond the range)."""
+OFFSET_INDEX[tuple((EXCLUSION_OFFSETS + EXCLUDED_LINKS).T)] = np.arange(len(EXCLUSION_OFFSETS))
+
 MARGIN_VOXELS = 1.0
 """The Verlet margin as a fraction of the lattice pitch a: a larger one lists more pairs, a
 smaller one rebuilds more often."""
@@ -66,9 +83,9 @@ class CollisionScratch(NamedTuple):
 
     Attributes:
         surface (s,) int: voxel index of each surface voxel.
-        excluded (s, MAX_WITHIN_EXCLUSION) int: surface indices of the other surface voxels at
-            most `EXCLUDED_LINKS` links away, sorted, in the first `excluded_count` columns.
-        excluded_count (s,) int.
+        excluded (s, MAX_WITHIN_EXCLUSION) bool: whether the surface voxel at each lattice
+            offset of `EXCLUSION_OFFSETS` is at most `EXCLUDED_LINKS` links away (a pair is
+            excluded in one look-up).
         built_position (s, 3) m: positions at the last build of the pair list.
         built_radius (s,) m: contact radii at the last build.
         cell (s, 3) int: hash grid cell of each surface voxel at the last build.
@@ -85,7 +102,6 @@ class CollisionScratch(NamedTuple):
 
     surface: np.ndarray
     excluded: np.ndarray
-    excluded_count: np.ndarray
     built_position: np.ndarray
     built_radius: np.ndarray
     cell: np.ndarray
@@ -110,24 +126,22 @@ def collision_scratch(model: VoxelModel) -> CollisionScratch:
     surface = surface_voxels(model) if model.self_collision_enabled else np.zeros(0, np.int64)
     count = surface.size
     buckets = 1 << max(1, 2 * count - 1).bit_length()  # a power of two ≥ 2·s
-    excluded = np.zeros((count, MAX_WITHIN_EXCLUSION), dtype=np.int64)
-    excluded_count = np.zeros(count, dtype=np.int64)
+    excluded = np.zeros((count, MAX_WITHIN_EXCLUSION), dtype=np.bool_)
     if count:
-        surface_of = -np.ones(model.voxel_count, dtype=np.int64)
-        surface_of[surface] = np.arange(count)
+        is_surface = np.zeros(model.voxel_count, dtype=np.bool_)
+        is_surface[surface] = True
         exclusion_lists(
             model.voxel_link,
             model.link_voxel_neg,
             model.link_voxel_pos,
+            model.voxel_grid_index,
             surface,
-            surface_of,
+            is_surface,
             excluded,
-            excluded_count,
         )
     return CollisionScratch(
         surface=surface,
         excluded=excluded,
-        excluded_count=excluded_count,
         built_position=np.zeros((count, 3)),
         built_radius=np.zeros(count),
         cell=np.zeros((count, 3), dtype=np.int64),
@@ -145,10 +159,11 @@ def collision_scratch(model: VoxelModel) -> CollisionScratch:
 
 @kernel
 def exclusion_lists(
-    voxel_link, link_voxel_neg, link_voxel_pos, surface, surface_of, excluded, excluded_count
+    voxel_link, link_voxel_neg, link_voxel_pos, grid_index, surface, is_surface, excluded
 ):
-    """For each surface voxel, the sorted surface indices of the other surface voxels at most
-    `EXCLUDED_LINKS` links away (a breadth-first search through the links)."""
+    """For each surface voxel, mark the lattice offsets of the other surface voxels at most
+    `EXCLUDED_LINKS` links away (a breadth-first search through the links; a voxel that few
+    links away is that few lattice steps away, so its offset is in `EXCLUSION_OFFSETS`)."""
     voxels = voxel_link.shape[0]
     stamp = np.full(voxels, -1, dtype=np.int64)  # the search that last reached each voxel
     depth = np.zeros(voxels, dtype=np.int64)
@@ -158,13 +173,15 @@ def exclusion_lists(
         stamp[origin] = s
         depth[origin] = 0
         queue[0] = origin
-        head, tail, found = 0, 1, 0
+        head, tail = 0, 1
         while head < tail:
             voxel = queue[head]
             head += 1
-            if voxel != origin and surface_of[voxel] >= 0:
-                excluded[s, found] = surface_of[voxel]
-                found += 1
+            if voxel != origin and is_surface[voxel]:
+                dx = grid_index[voxel, 0] - grid_index[origin, 0] + EXCLUDED_LINKS
+                dy = grid_index[voxel, 1] - grid_index[origin, 1] + EXCLUDED_LINKS
+                dz = grid_index[voxel, 2] - grid_index[origin, 2] + EXCLUDED_LINKS
+                excluded[s, OFFSET_INDEX[dx, dy, dz]] = True
             if depth[voxel] == EXCLUDED_LINKS:
                 continue
             for slot in range(voxel_link.shape[1]):
@@ -178,24 +195,6 @@ def exclusion_lists(
                     depth[other] = depth[voxel] + 1
                     queue[tail] = other
                     tail += 1
-        excluded[s, :found].sort()
-        excluded_count[s] = found
-
-
-@kernel
-def _is_excluded(excluded, excluded_count, i, j):
-    """Whether surface voxel j is in i's sorted exclusion row (binary search)."""
-    low, high = 0, excluded_count[i]
-    while low < high:
-        middle = (low + high) // 2
-        value = excluded[i, middle]
-        if value == j:
-            return True
-        if value < j:
-            low = middle + 1
-        else:
-            high = middle
-    return False
 
 
 @kernel
@@ -207,21 +206,19 @@ def _bucket(cx, cy, cz, world, mask):
 def _needs_rebuild(model, state, scratch):
     """Whether some surface voxel moved plus grew in radius by more than half the margin since
     the last build (then a pair outside the list may touch)."""
-    half_margin = 0.5 * scratch.margin_m[0]
     reach = COLLISION_RADIUS * model.voxel_size_m
     x = state.voxel_position
     built = scratch.built_position
+    # Branch-free (the loop vectorises): the largest move plus growth of any surface voxel.
+    largest = 0.0
     for s in range(scratch.surface.shape[0]):
         voxel = scratch.surface[s]
-        allowed = half_margin - max(
-            0.0, reach * state.voxel_rest_scale[voxel] - scratch.built_radius[s]
-        )
+        growth = max(0.0, reach * state.voxel_rest_scale[voxel] - scratch.built_radius[s])
         dx = x[voxel, 0] - built[s, 0]
         dy = x[voxel, 1] - built[s, 1]
         dz = x[voxel, 2] - built[s, 2]
-        if allowed < 0.0 or dx * dx + dy * dy + dz * dz > allowed * allowed:
-            return True
-    return False
+        largest = max(largest, math.sqrt(dx * dx + dy * dy + dz * dz) + growth)
+    return largest > 0.5 * scratch.margin_m[0]
 
 
 @kernel
@@ -304,13 +301,18 @@ def build_pairs(model, state, scratch, pairs):
                         dz = x[vi, 2] - x[vj, 2]
                         if dx * dx + dy * dy + dz * dz >= within * within:
                             continue
-                        lattice = (
-                            abs(grid[vi, 0] - grid[vj, 0])
-                            + abs(grid[vi, 1] - grid[vj, 1])
-                            + abs(grid[vi, 2] - grid[vj, 2])
-                        )
-                        if lattice <= EXCLUDED_LINKS and _is_excluded(
-                            scratch.excluded, scratch.excluded_count, i, j
+                        # The lattice offset of j from i (not the cell offset ox, oy, oz).
+                        lx = grid[vj, 0] - grid[vi, 0]
+                        ly = grid[vj, 1] - grid[vi, 1]
+                        lz = grid[vj, 2] - grid[vi, 2]
+                        if (
+                            abs(lx) + abs(ly) + abs(lz) <= EXCLUDED_LINKS
+                            and scratch.excluded[
+                                i,
+                                OFFSET_INDEX[
+                                    lx + EXCLUDED_LINKS, ly + EXCLUDED_LINKS, lz + EXCLUDED_LINKS
+                                ],
+                            ]
                         ):
                             continue
                         candidates[found] = j

@@ -16,6 +16,7 @@ from sim.description import Environment, Material, RobotDescription
 from sim.kernels.collision import (
     COLLISION_RADIUS,
     EXCLUDED_LINKS,
+    EXCLUSION_OFFSETS,
     collision_scratch,
     surface_voxels,
 )
@@ -237,8 +238,49 @@ def test_excluded_partners_are_the_surface_voxels_within_five_links():
     model = build_model(description)
     scratch = collision_scratch(model)
     distances = lattice_graph_distances(model)
+    index = {tuple(cell): v for v, cell in enumerate(model.voxel_grid_index.tolist())}
     surface = scratch.surface
     for s, voxel in enumerate(surface):
-        listed = surface[scratch.excluded[s, : scratch.excluded_count[s]]]
+        offsets = EXCLUSION_OFFSETS[scratch.excluded[s]]
+        listed = [index[tuple(model.voxel_grid_index[voxel] + offset)] for offset in offsets]
         expected = [v for v in surface if v != voxel and 0 < distances[voxel, v] <= EXCLUDED_LINKS]
         assert sorted(listed) == sorted(expected)
+
+
+def test_the_exclusion_offsets_are_the_lattice_points_within_five_steps():
+    # 1 + 6 + 18 + 38 + 66 + 102: the lattice points at 0..5 steps (2·(2d² + 1) on each shell).
+    assert len(EXCLUSION_OFFSETS) == 1 + sum(4 * d * d + 2 for d in range(1, 6)) == 231
+    assert np.abs(EXCLUSION_OFFSETS).sum(axis=1).max() == EXCLUDED_LINKS
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_hash_grid_lists_exactly_the_pairs_a_brute_force_search_finds(seed):
+    """Voxels scattered at random in a 6a × 2a × 2a box (two worlds, swollen and shrunk rest
+    sizes, so that many pairs are in reach and many excluded): the candidate
+    list is every same-world surface pair closer than r_i + r_j + margin that is more than
+    `EXCLUDED_LINKS` links apart, each once, sorted — checked against all pairs one by one."""
+    model = build_model(hairpin(True))
+    rng = np.random.default_rng(seed)
+    world = rng.integers(0, 2, model.voxel_count)
+    model = model._replace(voxel_world=world)
+    state = initial_state(model)
+    state.voxel_position[:] = rng.uniform(0.0, 1.0, (model.voxel_count, 3)) * [6 * A, 2 * A, 2 * A]
+    state.voxel_rest_scale[:] = rng.uniform(0.8, 1.3, model.voxel_count)
+    scratch = collision_scratch(model)
+    pairs = COLLISION_MODULE.build_pairs(model, state, scratch, scratch.pairs)
+    listed = pairs[: scratch.pair_count[0]].tolist()
+
+    surface = scratch.surface.tolist()
+    distances = lattice_graph_distances(model)
+    margin = COLLISION_MODULE.MARGIN_VOXELS * A
+    expected = []
+    for i, vi in enumerate(surface):
+        for j in range(i + 1, len(surface)):
+            vj = surface[j]
+            reach = COLLISION_RADIUS * A * (state.voxel_rest_scale[vi] + state.voxel_rest_scale[vj])
+            close = np.linalg.norm(state.voxel_position[vi] - state.voxel_position[vj])
+            linked = 0 <= distances[vi, vj] <= EXCLUDED_LINKS
+            if world[vi] == world[vj] and close < reach + margin and not linked:
+                expected.append([i, j])
+    assert len(expected) > 20
+    assert listed == expected
