@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from sim.advance import advance, advance_with_poses
-from sim.control import hold
+from sim.control import hold, step_to
 from sim.description import Environment, Material, RobotDescription
 from sim.kernels.collision import (
     COLLISION_RADIUS,
@@ -284,3 +284,29 @@ def test_the_hash_grid_lists_exactly_the_pairs_a_brute_force_search_finds(seed):
                 expected.append([i, j])
     assert len(expected) > 20
     assert listed == expected
+
+
+def swelling_pair() -> RobotDescription:
+    """Two loose voxels 3·a apart, one cell: beyond the first pair list's reach (1.25·a plus
+    the margin a), until they swell."""
+    grid = np.zeros((4, 1, 1), dtype=np.int64)
+    grid[0] = grid[3] = 1
+    cells = np.where(grid > 0, 0, -1)
+    return RobotDescription(
+        "two voxels", A, (Material(),), grid, cell_grid=cells, environment=COLLIDING
+    )
+
+
+@pytest.mark.parametrize("margin_voxels", [1.0, 0.0])
+def test_voxels_that_swell_into_contact_push_each_other_apart(monkeypatch, margin_voxels):
+    """Nothing moves until they touch: only the radius growth can trigger the rebuild that
+    lists the pair (at rest size 2.4 the spheres reach 2·0.625·2.4·a = 3·a)."""
+    monkeypatch.setattr(COLLISION_MODULE, "MARGIN_VOXELS", margin_voxels)
+    model = build_model(swelling_pair())
+    state = initial_state(model)
+    swell = step_to(np.array([1.0]), np.array([2.6]), ramp_duration_s=0.05)
+    advance(model, state, swell, 0.1)
+    p = state.voxel_linear_momentum[:, 0]
+    assert p[0] < 0.0 < p[1]  # pushed apart along x, nothing else
+    assert abs(p[0] + p[1]) <= 1e-15 * abs(p[0])
+    np.testing.assert_array_equal(state.voxel_linear_momentum[:, 1:], 0.0)
