@@ -199,7 +199,11 @@ def test_collision_results_do_not_depend_on_when_the_pair_list_is_rebuilt(monkey
 
 
 def test_a_colliding_run_is_the_same_in_parallel():
-    np.testing.assert_array_equal(fold(hairpin(True), 0.3, parallel=True), fold(hairpin(True), 0.3))
+    """The collision pass is serial in both; the other stages agree to rounding (as in
+    tests/sim/test_parallel.py: the compiler may contract multiply-adds differently)."""
+    serial = fold(hairpin(True), 0.3)
+    parallel = fold(hairpin(True), 0.3, parallel=True)
+    np.testing.assert_allclose(parallel, serial, rtol=0, atol=1e-9 * A)
 
 
 # --- nothing touching: the same run as without self-collision ------------------------------------
