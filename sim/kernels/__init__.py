@@ -14,6 +14,7 @@ numba cache.
 """
 
 import hashlib
+import re
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import Any, Literal, TypedDict
 
 import llvmlite.binding
 from numba import njit
+from numba.core import cgutils
 from numba.core.caching import FunctionCache
 from numba.core.codegen import JITCodeLibrary
 from numba.core.registry import cpu_target
@@ -31,6 +33,31 @@ from numba.core.serialize import dumps
 # not per link); LLVM's default limit of 128 would leave the loop scalar, 2-3× slower. The option
 # is process-wide: it lets any numba loop vectorise with more checks, and changes nothing else.
 llvmlite.binding.set_option("voxplore", "-vectorize-memory-check-threshold=1024")
+
+
+def _preferred_vector_width_bits() -> int:
+    """512 where the CPU has AVX-512 (F and VL) and 0 (LLVM's own choice) elsewhere.
+
+    LLVM's tuning for Intel's AVX-512 cores prefers 256-bit vectors, against the frequency drop
+    that 512-bit ones cost some of them; the link and voxel loops do enough arithmetic per load
+    that 512-bit vectors pay on this code (bench/bench_kernels_ab.py measures it).
+    """
+    features = cpu_target.target_context.codegen()._tm_features
+    return 512 if {"+avx512f", "+avx512vl"} <= set(features.split(",")) else 0
+
+
+def _with_vector_width(ir_text: str) -> str:
+    """The IR with a `prefer-vector-width` attribute on each function of this package."""
+    attribute = f'"prefer-vector-width"="{VECTOR_WIDTH_BITS}"'
+    return _KERNEL_DEFINITION.sub(lambda match: f"{match[1]} {attribute} {{", ir_text)
+
+
+# A function definition of this package: numba mangles a function's name with its module's.
+_PACKAGE = __name__.split(".")[0]
+_KERNEL_DEFINITION = re.compile(
+    rf'^(define [^\n]*@"(?:cfunc\.)?_ZN{len(_PACKAGE)}{_PACKAGE}[^\n]*\)[^\n{{]*)\n?\{{$',
+    re.MULTILINE,
+)
 
 
 class SelfContainedLibrary(JITCodeLibrary):
@@ -54,6 +81,18 @@ class SelfContainedLibrary(JITCodeLibrary):
         super().__init__(codegen, name)
         self._own_functions: set[str] = set()
 
+    def add_ir_module(self, ir_module):
+        if VECTOR_WIDTH_BITS:
+            # numba's IR builder knows no string attributes: add the width to the IR text.
+            self._raise_if_finalized()
+            text = cgutils.normalize_ir_text(str(ir_module))
+            ll_module = llvmlite.binding.parse_assembly(_with_vector_width(text))
+            ll_module.name = ir_module.name
+            ll_module.verify()
+            self.add_llvm_module(ll_module)
+            return
+        super().add_ir_module(ir_module)
+
     def add_llvm_module(self, ll_module):
         self._own_functions.update(f.name for f in ll_module.functions if not f.is_declaration)
         super().add_llvm_module(ll_module)
@@ -76,6 +115,8 @@ class SelfContainedLibrary(JITCodeLibrary):
 # lazily, after this line). Other numba code in the process (the controller's) gets the same:
 # its calls too run the caller's own copy; what an IEEE kernel computes does not change.
 cpu_target.target_context.codegen()._library_class = SelfContainedLibrary
+VECTOR_WIDTH_BITS = _preferred_vector_width_bits()
+"""The vector width (bits) the kernels ask LLVM to prefer; 0: the target's default."""
 
 
 class KernelOptions(TypedDict):
@@ -120,12 +161,13 @@ class KernelCache(FunctionCache):
     numba checks a cached function against its own source file only, but a kernel holds its own
     copies of the kernels it calls from other modules (`SelfContainedLibrary`): after an edit of
     a callee, the cached caller would still run the old callee, and a warm cache would give other
-    bits than a cold one (or old physics).
+    bits than a cold one (or old physics). It is keyed by `VECTOR_WIDTH_BITS` too (numba keys
+    it by the CPU's name and features, from which that width follows, but not by the attribute).
     """
 
     def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
         signature, magic, hashes = super()._index_key(sig, codegen)
-        return signature, magic, (*hashes, kernel_sources_digest())
+        return signature, magic, (*hashes, kernel_sources_digest(), VECTOR_WIDTH_BITS)
 
 
 class ClosureCache(KernelCache):
@@ -139,9 +181,9 @@ class ClosureCache(KernelCache):
     """
 
     def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
-        signature, magic, (code_hash, _, sources_hash) = super()._index_key(sig, codegen)
+        signature, magic, (code_hash, _, *kernel_keys) = super()._index_key(sig, codegen)
         cells = b"".join(_cell_identity(cell.cell_contents) for cell in self._py_func.__closure__)
-        return signature, magic, (code_hash, hashlib.sha256(cells).hexdigest(), sources_hash)
+        return signature, magic, (code_hash, hashlib.sha256(cells).hexdigest(), *kernel_keys)
 
 
 def _cell_identity(value: Any) -> bytes:

@@ -61,3 +61,22 @@ def test_a_closure_kernel_computes_with_the_kernel_it_closes_over() -> None:
     apply_triple = kernel(_applying(numba.njit(_triple)))
     assert isinstance(apply_triple._cache, ClosureCache)
     assert apply_triple(np.float64(2.0)) == 7.0
+
+
+def test_the_vector_width_is_part_of_every_kernel_key(monkeypatch: pytest.MonkeyPatch) -> None:
+    before = _key(KernelCache, _double)
+    other_width = 0 if sim.kernels.VECTOR_WIDTH_BITS else 512
+    monkeypatch.setattr(sim.kernels, "VECTOR_WIDTH_BITS", other_width)
+    assert _key(KernelCache, _double) != before
+
+
+def test_the_vector_width_is_asked_of_this_packages_functions_only(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(sim.kernels, "VECTOR_WIDTH_BITS", 512)
+    ours = 'define i32 @"_ZN3sim7kernels5links3fooB2v1"(i8* %".1") noinline\n{'
+    wrapper = 'define i8* @"cfunc._ZN3sim7advance3barB2v2"(i8* %".1")\n{'
+    foreign = 'define i32 @"_ZN5numba7cpython3maxB2v3"(i8* %".1")\n{'
+    marked = sim.kernels._with_vector_width("\n".join((ours, wrapper, foreign)))
+    assert marked.count('"prefer-vector-width"="512" {') == 2
+    assert marked.endswith(foreign)
