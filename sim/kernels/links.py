@@ -66,13 +66,20 @@ LOAD_STRAIN = 9  # (length − rest length) / rest length
 LOAD_ROWS = 10
 
 
+# The link tables have a multiple of this many columns, so that the vectorised loop of
+# `evaluate_links` (8 links per 512-bit step) runs no scalar remainder, which takes 5-10 times
+# as long a link (a quarter of the link time of a 72-voxel robot).
+LINK_PADDING = 16
+
+
 class LinkTables(NamedTuple):
-    """The link kernel's tables, built from a model once per `advance` call. k links.
+    """The link kernel's tables, built from a model once per `advance` call. k links, K
+    columns (`padded_link_count`): column j < k is link j.
 
     Attributes:
-        parameters (`PARAMETER_ROWS`, k): the link constants, one contiguous row each.
-        inputs (`INPUT_ROWS`, k): scratch, filled by `gather_link_inputs` each substep.
-        loads (`LOAD_ROWS`, k): the output of `evaluate_links`.
+        parameters (`PARAMETER_ROWS`, K): the link constants, one contiguous row each.
+        inputs (`INPUT_ROWS`, K): scratch, filled by `gather_link_inputs` each substep.
+        loads (`LOAD_ROWS`, K): the output of `evaluate_links`.
     """
 
     parameters: np.ndarray
@@ -80,17 +87,29 @@ class LinkTables(NamedTuple):
     loads: np.ndarray
 
 
+def padded_link_count(links: int) -> int:
+    """The columns of the link tables: `links` rounded up to a whole number of `LINK_PADDING`."""
+    return -(-links // LINK_PADDING) * LINK_PADDING
+
+
 def link_tables(model: VoxelModel) -> LinkTables:
-    """New tables for `link_forces` on `model`."""
-    parameters = np.empty((PARAMETER_ROWS, model.link_count))
-    parameters[PARAMETER_AXIAL_STIFFNESS] = model.link_youngs_modulus * model.link_area
-    parameters[PARAMETER_AXIAL_DAMPING] = model.link_axial_damping
-    parameters[PARAMETER_BENDING_STIFFNESS] = model.link_bending_stiffness
-    parameters[PARAMETER_BENDING_DAMPING] = model.link_bending_damping
-    parameters[PARAMETER_TORSION_STIFFNESS] = model.link_torsion_stiffness
-    parameters[PARAMETER_TORSION_DAMPING] = model.link_torsion_damping
-    k = model.link_count
-    return LinkTables(parameters, np.zeros((INPUT_ROWS, k)), np.zeros((LOAD_ROWS, k)))
+    """New tables for `link_forces` on `model`, of `padded_link_count` columns: the columns
+    after the model's links hold a link at rest with no stiffness, which `evaluate_links` runs
+    through with the others and no voxel reads."""
+    k, columns = model.link_count, padded_link_count(model.link_count)
+    parameters = np.zeros((PARAMETER_ROWS, columns))
+    parameters[PARAMETER_AXIAL_STIFFNESS, :k] = model.link_youngs_modulus * model.link_area
+    parameters[PARAMETER_AXIAL_DAMPING, :k] = model.link_axial_damping
+    parameters[PARAMETER_BENDING_STIFFNESS, :k] = model.link_bending_stiffness
+    parameters[PARAMETER_BENDING_DAMPING, :k] = model.link_bending_damping
+    parameters[PARAMETER_TORSION_STIFFNESS, :k] = model.link_torsion_stiffness
+    parameters[PARAMETER_TORSION_DAMPING, :k] = model.link_torsion_damping
+    inputs = np.zeros((INPUT_ROWS, columns))
+    inputs[INPUT_OFFSET, k:] = model.voxel_size_m
+    inputs[INPUT_ORIENTATION_NEG, k:] = 1.0
+    inputs[INPUT_ORIENTATION_POS, k:] = 1.0
+    inputs[INPUT_REST_LENGTH, k:] = model.voxel_size_m
+    return LinkTables(parameters, inputs, np.zeros((LOAD_ROWS, columns)))
 
 
 @kernel
@@ -159,25 +178,30 @@ def evaluate_links(inputs, parameters, loads, start, stop):
         py = inputs[INPUT_ORIENTATION_POS + 2, link]
         pz = inputs[INPUT_ORIENTATION_POS + 3, link]
 
-        # Positive voxel's centre seen from the negative voxel's frame; one division gives both
-        # 1 / length and 1 / rest length.
+        # Positive voxel's centre seen from the negative voxel's frame.
         ux, uy, uz = rotate(nw, -nx, -ny, -nz, rx, ry, rz)
         length = math.sqrt(ux * ux + uy * uy + uz * uz)
         rest_length = inputs[INPUT_REST_LENGTH, link]
-        inverse_product = 1.0 / (length * rest_length)
-        inverse_length = rest_length * inverse_product
-        strain = length * length * inverse_product - 1.0
 
         # The smallest rotation e_x → u is the quaternion (|u| + u_x, 0, −u_z, u_y) / √D with
         # D = 2|u|(|u| + u_x). For its angle φ, t = tan(φ/4) = |u_yz| / (√D + |u| + u_x) lies in
         # [0, 1), and φ / |u_yz| = 4·atan_ratio(t²) / (√D + |u| + u_x). The negative voxel's
-        # rotation relative to the chord is minus the chord's rotation vector. (Written so that
-        # no division waits on another: this is the loop's longest dependency chain.)
+        # rotation relative to the chord is minus the chord's rotation vector.
         along = length + ux
         root = math.sqrt(2.0 * length * along)
-        inverse_root = 1.0 / root
+        # One division gives 1 / (length · rest length), 1 / √D and 1 / (√D + |u| + u_x): the
+        # divider (shared with the square roots) is what bounds the loop's speed.
+        root_sum = root + along
+        length_product = length * rest_length
+        root_product = root * root_sum
+        inverse_all = 1.0 / (length_product * root_product)
+        inverse_product = root_product * inverse_all
+        inverse_root_product = length_product * inverse_all
+        inverse_length = rest_length * inverse_product
+        strain = length * length * inverse_product - 1.0
+        inverse_root = root_sum * inverse_root_product
         cw, cy, cz = along * inverse_root, -uz * inverse_root, uy * inverse_root
-        quarter = 1.0 / (root + along)
+        quarter = root * inverse_root_product
         # Exploded: overstretched, folded back on itself (root 0) or non-finite (NaN fails both).
         exploded += 0 if abs(strain) < STRAIN_LIMIT and root > 0.0 else 1
         chord_factor = 4.0 * atan_ratio((uy * uy + uz * uz) * quarter * quarter) * quarter
@@ -250,9 +274,9 @@ def evaluate_links(inputs, parameters, loads, start, stop):
 @kernel
 def link_forces(model, state, tables):
     """Both passes over all links, on `tables` (`LinkTables`); return how many exploded."""
-    links = model.link_voxel_neg.shape[0]
-    gather_link_inputs(model, state, tables.inputs, 0, links)
-    return evaluate_links(tables.inputs, tables.parameters, tables.loads, 0, links)
+    gather_link_inputs(model, state, tables.inputs, 0, model.link_voxel_neg.shape[0])
+    columns = tables.inputs.shape[1]
+    return evaluate_links(tables.inputs, tables.parameters, tables.loads, 0, columns)
 
 
 @parallel_kernel
@@ -261,10 +285,11 @@ def link_forces_parallel(model, state, tables):
     a step opens one parallel region for its links, not two (each costs several µs). Every link
     writes only its own column: deterministic."""
     links = model.link_voxel_neg.shape[0]
+    columns = tables.inputs.shape[1]
     exploded = 0
-    for block in prange((links + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
+    for block in prange((columns + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
         start = block * PARALLEL_BLOCK
-        stop = min(start + PARALLEL_BLOCK, links)
-        gather_link_inputs(model, state, tables.inputs, start, stop)
+        stop = min(start + PARALLEL_BLOCK, columns)
+        gather_link_inputs(model, state, tables.inputs, start, min(stop, links))
         exploded += evaluate_links(tables.inputs, tables.parameters, tables.loads, start, stop)
     return exploded

@@ -59,7 +59,7 @@ def kernel_loads(model, state, parallel=False):
         to_world(LOAD_FORCE_NEG),
         to_world(LOAD_MOMENT_NEG),
         to_world(LOAD_MOMENT_POS),
-        loads[LOAD_STRAIN],
+        loads[LOAD_STRAIN, :k],
     )
 
 
