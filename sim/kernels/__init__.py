@@ -25,13 +25,16 @@ from numba import njit
 from numba.core import cgutils
 from numba.core.caching import FunctionCache
 from numba.core.codegen import JITCodeLibrary
+from numba.core.cpu import CPUTargetOptions
+from numba.core.options import TargetOptions
 from numba.core.registry import cpu_target
 from numba.core.serialize import dumps
 
-# The link kernel's vectorised loop reads and writes ~40 table rows whose separation LLVM only
-# knows at run time, so it needs a few hundred overlap checks before the loop (done once per call,
-# not per link); LLVM's default limit of 128 would leave the loop scalar, 2-3× slower. The option
-# is process-wide: it lets any numba loop vectorise with more checks, and changes nothing else.
+# A loop that reads and writes many arrays whose separation LLVM only knows at run time needs
+# many overlap checks before it vectorises (done once per call, not per iteration); LLVM's
+# default limit of 128 leaves such a loop scalar. The link kernel no longer needs it (it is a
+# `noalias_kernel`), but the option is process-wide and other loops, the controller's too, were
+# tuned and recorded with it: it stays, so that they compile as before.
 llvmlite.binding.set_option("voxplore", "-vectorize-memory-check-threshold=1024")
 
 
@@ -204,6 +207,19 @@ def _cached(dispatcher: Any) -> Any:
 def kernel(function: Callable[..., Any]) -> Any:
     """Decorator of a serial kernel (`KERNEL_OPTIONS`, cached with `KernelCache`)."""
     return _cached(njit(**KERNEL_OPTIONS)(function))
+
+
+# numba has a `noalias` compiler flag (its parfors set it on the kernels of a prange) but no
+# decorator option for it: this maps the option onto the flag.
+CPUTargetOptions.noalias = TargetOptions.Mapping("noalias")
+
+
+def noalias_kernel(function: Callable[..., Any]) -> Any:
+    """Decorator of a serial kernel whose array arguments LLVM may take as disjoint (`noalias`):
+    a loop that reads arrays at computed indices then vectorises (with vector gathers) with no
+    run-time overlap checks. A promise of the caller: no array the kernel writes overlaps any
+    other array it is given (reading overlapping arrays is fine)."""
+    return _cached(njit(noalias=True, **KERNEL_OPTIONS)(function))
 
 
 def parallel_kernel(function: Callable[..., Any]) -> Any:

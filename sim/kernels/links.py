@@ -8,16 +8,13 @@ geometrically exact large-rotation form (specs/physics.md §1.3) used at every a
 small-angle form to first order and needs no mode switch. Transverse forces follow from moment
 balance, so a link conserves linear and angular momentum exactly.
 
-A substep evaluates the links in two passes, because the arithmetic (about 300 flops a link)
-only runs at SIMD width over contiguous rows:
-1. `gather_link_inputs` copies what each link needs from its two voxels into the rows of one
-   table, `link_inputs` (`INPUT_ROWS`, k), already in the link's permuted axes;
-2. `evaluate_links` runs branch-free over those rows and `link_parameters`, writing the
-   rows of `link_loads` (`LOAD_ROWS`, k). One table in and one out keeps the overlap checks the
-   compiler needs before vectorising the loop to a few hundred, done once per call.
-Loads stay in the link's permuted axes: the voxel stage, which knows the axis of each of its six
-link slots, turns them back to world axes as it sums them. Both passes take a range of links, so
-`link_forces_parallel` runs them block by block on all threads.
+`evaluate_links` runs branch-free over the links, reading each link's two voxels straight from
+the state (`noalias_kernel`: the loop vectorises, its reads of the voxels become vector
+gathers) and the link constants from `LinkTables.parameters`, and writes the rows of
+`LinkTables.loads` (`LOAD_ROWS`, K). Loads stay in the link's permuted axes: the voxel stage,
+which knows the axis of each of its six link slots, turns them back to world axes as it sums
+them. It takes a range of links, so `link_forces_parallel` runs it block by block on all
+threads.
 """
 
 from __future__ import annotations
@@ -28,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
-from sim.kernels import PARALLEL_BLOCK, kernel, parallel_kernel
+from sim.kernels import PARALLEL_BLOCK, kernel, noalias_kernel, parallel_kernel
 from sim.kernels.quaternion import atan_ratio, multiply, rotate, to_matrix, to_rotation_vector
 from sim.model import VoxelModel
 
@@ -39,15 +36,9 @@ STRAIN_LIMIT = 100.0
 # unsigned indices skip its negative-index wrap-around.
 ZERO, ONE, TWO = np.uint64(0), np.uint64(1), np.uint64(2)
 
-# Rows of `link_inputs` (the link's permuted axes: its rest axis first).
-INPUT_OFFSET = 0  # 3 rows: x_pos − x_neg (m)
-INPUT_ORIENTATION_NEG = 3  # 4 rows: quaternion (w, x, y, z) of the negative voxel
-INPUT_ORIENTATION_POS = 7  # 4 rows: quaternion of the positive voxel
-INPUT_VELOCITY = 11  # 3 rows: v_pos − v_neg (m/s)
-INPUT_SPIN_NEG = 14  # 3 rows: angular velocity of the negative voxel (rad/s)
-INPUT_SPIN_POS = 17  # 3 rows: angular velocity of the positive voxel (rad/s)
-INPUT_REST_LENGTH = 20  # rest length (m)
-INPUT_ROWS = 21
+# Rows of `LinkTables.ends`.
+END_NEG, END_POS, END_AXIS = 0, 1, 2  # negative voxel, positive voxel, axis (0, 1, 2)
+END_ROWS = 3
 
 # Rows of `link_parameters`, the link constants packed as one table (world-independent).
 PARAMETER_AXIAL_STIFFNESS = 0  # E·A (N)
@@ -74,16 +65,17 @@ LINK_PADDING = 16
 
 class LinkTables(NamedTuple):
     """The link kernel's tables, built from a model once per `advance` call. k links, K
-    columns (`padded_link_count`): column j < k is link j.
+    columns (`padded_link_count`): column j < k is link j, the columns after repeat link k − 1
+    (their loads are never read).
 
     Attributes:
+        ends (`END_ROWS`, K) int: each column's voxels and axis, one contiguous row each.
         parameters (`PARAMETER_ROWS`, K): the link constants, one contiguous row each.
-        inputs (`INPUT_ROWS`, K): scratch, filled by `gather_link_inputs` each substep.
         loads (`LOAD_ROWS`, K): the output of `evaluate_links`.
     """
 
+    ends: np.ndarray
     parameters: np.ndarray
-    inputs: np.ndarray
     loads: np.ndarray
 
 
@@ -93,95 +85,58 @@ def padded_link_count(links: int) -> int:
 
 
 def link_tables(model: VoxelModel) -> LinkTables:
-    """New tables for `link_forces` on `model`, of `padded_link_count` columns: the columns
-    after the model's links hold a link at rest with no stiffness, which `evaluate_links` runs
-    through with the others and no voxel reads."""
+    """New tables for `link_forces` on `model`."""
     k, columns = model.link_count, padded_link_count(model.link_count)
-    parameters = np.zeros((PARAMETER_ROWS, columns))
-    parameters[PARAMETER_AXIAL_STIFFNESS, :k] = model.link_youngs_modulus * model.link_area
-    parameters[PARAMETER_AXIAL_DAMPING, :k] = model.link_axial_damping
-    parameters[PARAMETER_BENDING_STIFFNESS, :k] = model.link_bending_stiffness
-    parameters[PARAMETER_BENDING_DAMPING, :k] = model.link_bending_damping
-    parameters[PARAMETER_TORSION_STIFFNESS, :k] = model.link_torsion_stiffness
-    parameters[PARAMETER_TORSION_DAMPING, :k] = model.link_torsion_damping
-    inputs = np.zeros((INPUT_ROWS, columns))
-    inputs[INPUT_OFFSET, k:] = model.voxel_size_m
-    inputs[INPUT_ORIENTATION_NEG, k:] = 1.0
-    inputs[INPUT_ORIENTATION_POS, k:] = 1.0
-    inputs[INPUT_REST_LENGTH, k:] = model.voxel_size_m
-    return LinkTables(parameters, inputs, np.zeros((LOAD_ROWS, columns)))
+    link_of_column = np.minimum(np.arange(columns), k - 1)
+    ends = np.empty((END_ROWS, columns), dtype=np.int64)
+    ends[END_NEG] = model.link_voxel_neg[link_of_column]
+    ends[END_POS] = model.link_voxel_pos[link_of_column]
+    ends[END_AXIS] = model.link_axis[link_of_column]
+    parameters = np.empty((PARAMETER_ROWS, columns))
+    parameters[PARAMETER_AXIAL_STIFFNESS] = (model.link_youngs_modulus * model.link_area)[
+        link_of_column
+    ]
+    parameters[PARAMETER_AXIAL_DAMPING] = model.link_axial_damping[link_of_column]
+    parameters[PARAMETER_BENDING_STIFFNESS] = model.link_bending_stiffness[link_of_column]
+    parameters[PARAMETER_BENDING_DAMPING] = model.link_bending_damping[link_of_column]
+    parameters[PARAMETER_TORSION_STIFFNESS] = model.link_torsion_stiffness[link_of_column]
+    parameters[PARAMETER_TORSION_DAMPING] = model.link_torsion_damping[link_of_column]
+    return LinkTables(ends, parameters, np.zeros((LOAD_ROWS, columns)))
 
 
-@kernel
-def gather_link_inputs(model, state, inputs, start, stop):
-    """Fill columns start..stop of `inputs` (`INPUT_ROWS`, k) from the voxels at the two ends
-    of those links."""
+@noalias_kernel
+def evaluate_links(model, state, ends, parameters, loads, start, stop):
+    """Write the loads of the links in columns start..stop of the tables (`LinkTables`: `ends`,
+    `parameters`, `loads`) into `loads`; return how many of them exploded.
+
+    Branch-free, so that it vectorises: `loads`, the only array written, must overlap no other
+    argument (`noalias_kernel`). Unsigned indices spare numba's negative-index wrap-around.
+    """
     a = model.voxel_size_m
     x, q = state.voxel_position, state.voxel_orientation
     mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
-    for link in range(np.uint64(start), np.uint64(stop)):
-        # Unsigned indices (here and in the loop) spare numba's negative-index wrap-around on
-        # each of the 35 loads.
-        n = np.uint64(model.link_voxel_neg[link])
-        p = np.uint64(model.link_voxel_pos[link])
-        mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
-        jn, jp = model.voxel_inverse_inertia[n], model.voxel_inverse_inertia[p]
-        # World axes of the link's permuted axes (a cyclic shift of x, y, z).
-        i0 = np.uint64(model.link_axis[link])
-        i1 = i0 + ONE if i0 < TWO else ZERO
-        i2 = i0 - ONE if i0 > ZERO else TWO
-        j0, j1, j2 = i0 + ONE, i1 + ONE, i2 + ONE  # the same in quaternion (w, x, y, z) rows
-        inputs[INPUT_OFFSET, link] = x[p, i0] - x[n, i0]
-        inputs[INPUT_OFFSET + 1, link] = x[p, i1] - x[n, i1]
-        inputs[INPUT_OFFSET + 2, link] = x[p, i2] - x[n, i2]
-        inputs[INPUT_ORIENTATION_NEG, link] = q[n, 0]
-        inputs[INPUT_ORIENTATION_NEG + 1, link] = q[n, j0]
-        inputs[INPUT_ORIENTATION_NEG + 2, link] = q[n, j1]
-        inputs[INPUT_ORIENTATION_NEG + 3, link] = q[n, j2]
-        inputs[INPUT_ORIENTATION_POS, link] = q[p, 0]
-        inputs[INPUT_ORIENTATION_POS + 1, link] = q[p, j0]
-        inputs[INPUT_ORIENTATION_POS + 2, link] = q[p, j1]
-        inputs[INPUT_ORIENTATION_POS + 3, link] = q[p, j2]
-        inputs[INPUT_VELOCITY, link] = mom[p, i0] * mp - mom[n, i0] * mn
-        inputs[INPUT_VELOCITY + 1, link] = mom[p, i1] * mp - mom[n, i1] * mn
-        inputs[INPUT_VELOCITY + 2, link] = mom[p, i2] * mp - mom[n, i2] * mn
-        inputs[INPUT_SPIN_NEG, link] = ang[n, i0] * jn
-        inputs[INPUT_SPIN_NEG + 1, link] = ang[n, i1] * jn
-        inputs[INPUT_SPIN_NEG + 2, link] = ang[n, i2] * jn
-        inputs[INPUT_SPIN_POS, link] = ang[p, i0] * jp
-        inputs[INPUT_SPIN_POS + 1, link] = ang[p, i1] * jp
-        inputs[INPUT_SPIN_POS + 2, link] = ang[p, i2] * jp
-        inputs[INPUT_REST_LENGTH, link] = (
-            0.5 * a * (state.voxel_rest_scale[n] + state.voxel_rest_scale[p])
-        )
-
-
-@kernel
-def evaluate_links(inputs, parameters, loads, start, stop):
-    """Write the loads of links start..stop into `loads` (`LOAD_ROWS`, k); return how many of
-    them exploded.
-
-    `parameters` is the table of `link_tables`. Branch-free, so that it vectorises; the unsigned
-    loop index lets LLVM see every access as contiguous.
-    """
     exploded = 0
     for link in range(np.uint64(start), np.uint64(stop)):
-        rx = inputs[INPUT_OFFSET, link]
-        ry = inputs[INPUT_OFFSET + 1, link]
-        rz = inputs[INPUT_OFFSET + 2, link]
-        nw = inputs[INPUT_ORIENTATION_NEG, link]
-        nx = inputs[INPUT_ORIENTATION_NEG + 1, link]
-        ny = inputs[INPUT_ORIENTATION_NEG + 2, link]
-        nz = inputs[INPUT_ORIENTATION_NEG + 3, link]
-        pw = inputs[INPUT_ORIENTATION_POS, link]
-        px = inputs[INPUT_ORIENTATION_POS + 1, link]
-        py = inputs[INPUT_ORIENTATION_POS + 2, link]
-        pz = inputs[INPUT_ORIENTATION_POS + 3, link]
+        n = np.uint64(ends[END_NEG, link])
+        p = np.uint64(ends[END_POS, link])
+        mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
+        jn, jp = model.voxel_inverse_inertia[n], model.voxel_inverse_inertia[p]
+        # World axes of the link's permuted axes (a cyclic shift of x, y, z), and the same in
+        # the quaternion's (w, x, y, z) rows.
+        i0 = np.uint64(ends[END_AXIS, link])
+        i1 = i0 + ONE if i0 < TWO else ZERO
+        i2 = i0 - ONE if i0 > ZERO else TWO
+        j0, j1, j2 = i0 + ONE, i1 + ONE, i2 + ONE
+        rx = x[p, i0] - x[n, i0]
+        ry = x[p, i1] - x[n, i1]
+        rz = x[p, i2] - x[n, i2]
+        nw, nx, ny, nz = q[n, ZERO], q[n, j0], q[n, j1], q[n, j2]
+        pw, px, py, pz = q[p, ZERO], q[p, j0], q[p, j1], q[p, j2]
 
         # Positive voxel's centre seen from the negative voxel's frame.
         ux, uy, uz = rotate(nw, -nx, -ny, -nz, rx, ry, rz)
         length = math.sqrt(ux * ux + uy * uy + uz * uz)
-        rest_length = inputs[INPUT_REST_LENGTH, link]
+        rest_length = 0.5 * a * (state.voxel_rest_scale[n] + state.voxel_rest_scale[p])
 
         # The smallest rotation e_x → u is the quaternion (|u| + u_x, 0, −u_z, u_y) / √D with
         # D = 2|u|(|u| + u_x). For its angle φ, t = tan(φ/4) = |u_yz| / (√D + |u| + u_x) lies in
@@ -214,19 +169,19 @@ def evaluate_links(inputs, parameters, loads, start, stop):
 
         # Deformation rates in the link frame (its matrix transposed).
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = to_matrix(lw, lx, ly, lz)
-        dvx = inputs[INPUT_VELOCITY, link]
-        dvy = inputs[INPUT_VELOCITY + 1, link]
-        dvz = inputs[INPUT_VELOCITY + 2, link]
+        dvx = mom[p, i0] * mp - mom[n, i0] * mn
+        dvy = mom[p, i1] * mp - mom[n, i1] * mn
+        dvz = mom[p, i2] * mp - mom[n, i2] * mn
         vx = r00 * dvx + r10 * dvy + r20 * dvz
         vy = r01 * dvx + r11 * dvy + r21 * dvz
         vz = r02 * dvx + r12 * dvy + r22 * dvz
         # Only the twist rate needs the spins' x components, and only as a difference.
-        wnx0 = inputs[INPUT_SPIN_NEG, link]
-        wny0 = inputs[INPUT_SPIN_NEG + 1, link]
-        wnz0 = inputs[INPUT_SPIN_NEG + 2, link]
-        wpx0 = inputs[INPUT_SPIN_POS, link]
-        wpy0 = inputs[INPUT_SPIN_POS + 1, link]
-        wpz0 = inputs[INPUT_SPIN_POS + 2, link]
+        wnx0 = ang[n, i0] * jn
+        wny0 = ang[n, i1] * jn
+        wnz0 = ang[n, i2] * jn
+        wpx0 = ang[p, i0] * jp
+        wpy0 = ang[p, i1] * jp
+        wpz0 = ang[p, i2] * jp
         twist_rate = r00 * (wpx0 - wnx0) + r10 * (wpy0 - wny0) + r20 * (wpz0 - wnz0)
         wny = r01 * wnx0 + r11 * wny0 + r21 * wnz0
         wnz = r02 * wnx0 + r12 * wny0 + r22 * wnz0
@@ -273,23 +228,22 @@ def evaluate_links(inputs, parameters, loads, start, stop):
 
 @kernel
 def link_forces(model, state, tables):
-    """Both passes over all links, on `tables` (`LinkTables`); return how many exploded."""
-    gather_link_inputs(model, state, tables.inputs, 0, model.link_voxel_neg.shape[0])
-    columns = tables.inputs.shape[1]
-    return evaluate_links(tables.inputs, tables.parameters, tables.loads, 0, columns)
+    """All links, on `tables` (`LinkTables`); return how many exploded."""
+    columns = tables.loads.shape[1]
+    return evaluate_links(model, state, tables.ends, tables.parameters, tables.loads, 0, columns)
 
 
 @parallel_kernel
 def link_forces_parallel(model, state, tables):
-    """Both passes on all numba threads, a block of `PARALLEL_BLOCK` links at a time, so that
-    a step opens one parallel region for its links, not two (each costs several µs). Every link
-    writes only its own column: deterministic."""
-    links = model.link_voxel_neg.shape[0]
-    columns = tables.inputs.shape[1]
+    """All links on all numba threads, a block of `PARALLEL_BLOCK` links at a time (one
+    parallel region a step for the links). Every link writes only its own column:
+    deterministic."""
+    columns = tables.loads.shape[1]
     exploded = 0
     for block in prange((columns + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
         start = block * PARALLEL_BLOCK
         stop = min(start + PARALLEL_BLOCK, columns)
-        gather_link_inputs(model, state, tables.inputs, start, min(stop, links))
-        exploded += evaluate_links(tables.inputs, tables.parameters, tables.loads, start, stop)
+        exploded += evaluate_links(
+            model, state, tables.ends, tables.parameters, tables.loads, start, stop
+        )
     return exploded
