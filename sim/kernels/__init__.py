@@ -219,7 +219,8 @@ def noalias_kernel(function: Callable[..., Any]) -> Any:
     a loop that reads arrays at computed indices then vectorises (with vector gathers) with no
     run-time overlap checks. A promise of the caller: no array the kernel writes overlaps any
     other array it is given (reading overlapping arrays is fine)."""
-    return _cached(njit(noalias=True, **KERNEL_OPTIONS)(function))
+    options: dict[str, Any] = {**KERNEL_OPTIONS, "noalias": True}  # not in numba's stubs
+    return _cached(njit(**options)(function))
 
 
 def parallel_kernel(function: Callable[..., Any]) -> Any:

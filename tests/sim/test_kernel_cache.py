@@ -80,3 +80,19 @@ def test_the_vector_width_is_asked_of_this_packages_functions_only(
     marked = sim.kernels._with_vector_width("\n".join((ours, wrapper, foreign)))
     assert marked.count('"prefer-vector-width"="512" {') == 2
     assert marked.endswith(foreign)
+
+
+def _scatter_add(values, indices, out):
+    for i in range(indices.shape[0]):
+        out[i] = values[indices[i]] + 1.0
+
+
+def test_a_noalias_kernel_vectorises_reads_at_computed_indices_and_computes_the_same() -> None:
+    plain, noalias = kernel(_scatter_add), sim.kernels.noalias_kernel(_scatter_add)
+    assert noalias.targetoptions["noalias"] is True
+    rng = np.random.default_rng(0)
+    values, indices = rng.normal(size=100), rng.integers(0, 100, 1000)
+    want, got = np.zeros(1000), np.zeros(1000)
+    plain(values, indices, want)
+    noalias(values, indices, got)
+    assert np.array_equal(got, values[indices] + 1.0) and np.array_equal(got, want)
