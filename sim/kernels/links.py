@@ -25,7 +25,13 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
-from sim.kernels import PARALLEL_BLOCK, kernel, noalias_kernel, parallel_kernel
+from sim.kernels import (
+    PARALLEL_BLOCK,
+    VECTOR_WIDTH_BITS,
+    kernel,
+    noalias_kernel,
+    parallel_kernel,
+)
 from sim.kernels.quaternion import atan_ratio, multiply, rotate, to_matrix, to_rotation_vector
 from sim.model import VoxelModel
 
@@ -35,6 +41,23 @@ STRAIN_LIMIT = 100.0
 # Unsigned index constants: numba types uint64 ± an int literal as (signed) int64, and only
 # unsigned indices skip its negative-index wrap-around.
 ZERO, ONE, TWO = np.uint64(0), np.uint64(1), np.uint64(2)
+
+# Rows of `LinkTables.inputs` (the link's permuted axes: its rest axis first).
+INPUT_OFFSET = 0  # 3 rows: x_pos − x_neg (m)
+INPUT_ORIENTATION_NEG = 3  # 4 rows: quaternion (w, x, y, z) of the negative voxel
+INPUT_ORIENTATION_POS = 7  # 4 rows: quaternion of the positive voxel
+INPUT_VELOCITY = 11  # 3 rows: v_pos − v_neg (m/s)
+INPUT_SPIN_NEG = 14  # 3 rows: angular velocity of the negative voxel (rad/s)
+INPUT_SPIN_POS = 17  # 3 rows: angular velocity of the positive voxel (rad/s)
+INPUT_REST_LENGTH = 20  # rest length (m)
+INPUT_ROWS = 21
+
+# Whether the link loop reads the voxels straight from the state (vector gathers), or a first
+# pass copies them into `LinkTables.inputs`. Measured (bench/bench_kernels_ab.py, docs/
+# benchmarks.md): with AVX-512 the gathers pay (1.2-1.4× a step); compiled for AVX2 alone
+# (`NUMBA_CPU_NAME=skylake`) they cost 10-15 % at 72 and 1,000 voxels. A compile-time constant:
+# the cache key holds the CPU and `VECTOR_WIDTH_BITS`, from which it follows.
+STATE_READING_LINKS = VECTOR_WIDTH_BITS == 512
 
 # Rows of `LinkTables.ends`.
 END_NEG, END_POS, END_AXIS = 0, 1, 2  # negative voxel, positive voxel, axis (0, 1, 2)
@@ -58,9 +81,9 @@ LOAD_ROWS = 10
 
 
 # The link tables have a multiple of this many columns, so that the vectorised loop of
-# `evaluate_links` (8 links per 512-bit step) runs no scalar remainder, which takes 5-10 times
-# as long a link (a quarter of the link time of a 72-voxel robot).
-LINK_PADDING = 16
+# `evaluate_links` (8 links per 512-bit step, 4 per 256-bit one) runs no scalar remainder,
+# which takes 5-10 times as long a link (a fifth of the link time of a 72-voxel robot).
+LINK_PADDING = 8
 
 
 class LinkTables(NamedTuple):
@@ -72,11 +95,14 @@ class LinkTables(NamedTuple):
         ends (`END_ROWS`, K) int: each column's voxels and axis, one contiguous row each.
         parameters (`PARAMETER_ROWS`, K): the link constants, one contiguous row each.
         loads (`LOAD_ROWS`, K): the output of `evaluate_links`.
+        inputs (`INPUT_ROWS`, K): scratch of `gather_link_inputs` (no columns where
+            `STATE_READING_LINKS`).
     """
 
     ends: np.ndarray
     parameters: np.ndarray
     loads: np.ndarray
+    inputs: np.ndarray
 
 
 def padded_link_count(links: int) -> int:
@@ -101,62 +127,122 @@ def link_tables(model: VoxelModel) -> LinkTables:
     parameters[PARAMETER_BENDING_DAMPING] = model.link_bending_damping[link_of_column]
     parameters[PARAMETER_TORSION_STIFFNESS] = model.link_torsion_stiffness[link_of_column]
     parameters[PARAMETER_TORSION_DAMPING] = model.link_torsion_damping[link_of_column]
-    return LinkTables(ends, parameters, np.zeros((LOAD_ROWS, columns)))
+    inputs = np.zeros((INPUT_ROWS, 0 if STATE_READING_LINKS else columns))
+    return LinkTables(ends, parameters, np.zeros((LOAD_ROWS, columns)), inputs)
 
 
-@noalias_kernel
-def evaluate_links(model, state, ends, parameters, loads, start, stop):
-    """Write the loads of the links in columns start..stop of the tables (`LinkTables`: `ends`,
-    `parameters`, `loads`) into `loads`; return how many of them exploded.
-
-    Branch-free, so that it vectorises: `loads`, the only array written, must overlap no other
-    argument (`noalias_kernel`). Unsigned indices spare numba's negative-index wrap-around.
-    """
-    a = model.voxel_size_m
+@kernel
+def gather_link_inputs(model, state, tables, start, stop):
+    """Fill columns start..stop of `tables.inputs` (`INPUT_ROWS`, K) from the voxels at the
+    two ends of those columns' links, in each link's permuted axes (where not
+    `STATE_READING_LINKS`)."""
+    ends, inputs = tables.ends, tables.inputs
+    half_size = 0.5 * model.voxel_size_m
     x, q = state.voxel_position, state.voxel_orientation
     mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
-    exploded = 0
     for link in range(np.uint64(start), np.uint64(stop)):
         n = np.uint64(ends[END_NEG, link])
         p = np.uint64(ends[END_POS, link])
         mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
         jn, jp = model.voxel_inverse_inertia[n], model.voxel_inverse_inertia[p]
-        # World axes of the link's permuted axes (a cyclic shift of x, y, z), and the same in
-        # the quaternion's (w, x, y, z) rows.
         i0 = np.uint64(ends[END_AXIS, link])
         i1 = i0 + ONE if i0 < TWO else ZERO
         i2 = i0 - ONE if i0 > ZERO else TWO
         j0, j1, j2 = i0 + ONE, i1 + ONE, i2 + ONE
-        rx = x[p, i0] - x[n, i0]
-        ry = x[p, i1] - x[n, i1]
-        rz = x[p, i2] - x[n, i2]
-        nw, nx, ny, nz = q[n, ZERO], q[n, j0], q[n, j1], q[n, j2]
-        pw, px, py, pz = q[p, ZERO], q[p, j0], q[p, j1], q[p, j2]
+        inputs[INPUT_OFFSET, link] = x[p, i0] - x[n, i0]
+        inputs[INPUT_OFFSET + 1, link] = x[p, i1] - x[n, i1]
+        inputs[INPUT_OFFSET + 2, link] = x[p, i2] - x[n, i2]
+        inputs[INPUT_ORIENTATION_NEG, link] = q[n, ZERO]
+        inputs[INPUT_ORIENTATION_NEG + 1, link] = q[n, j0]
+        inputs[INPUT_ORIENTATION_NEG + 2, link] = q[n, j1]
+        inputs[INPUT_ORIENTATION_NEG + 3, link] = q[n, j2]
+        inputs[INPUT_ORIENTATION_POS, link] = q[p, ZERO]
+        inputs[INPUT_ORIENTATION_POS + 1, link] = q[p, j0]
+        inputs[INPUT_ORIENTATION_POS + 2, link] = q[p, j1]
+        inputs[INPUT_ORIENTATION_POS + 3, link] = q[p, j2]
+        inputs[INPUT_VELOCITY, link] = mom[p, i0] * mp - mom[n, i0] * mn
+        inputs[INPUT_VELOCITY + 1, link] = mom[p, i1] * mp - mom[n, i1] * mn
+        inputs[INPUT_VELOCITY + 2, link] = mom[p, i2] * mp - mom[n, i2] * mn
+        inputs[INPUT_SPIN_NEG, link] = ang[n, i0] * jn
+        inputs[INPUT_SPIN_NEG + 1, link] = ang[n, i1] * jn
+        inputs[INPUT_SPIN_NEG + 2, link] = ang[n, i2] * jn
+        inputs[INPUT_SPIN_POS, link] = ang[p, i0] * jp
+        inputs[INPUT_SPIN_POS + 1, link] = ang[p, i1] * jp
+        inputs[INPUT_SPIN_POS + 2, link] = ang[p, i2] * jp
+        inputs[INPUT_REST_LENGTH, link] = half_size * (
+            state.voxel_rest_scale[n] + state.voxel_rest_scale[p]
+        )
+
+
+@noalias_kernel
+def evaluate_links(model, state, tables, start, stop):
+    """Write the loads of the links in columns start..stop of `tables` (`LinkTables`) into
+    `tables.loads`; return how many of them exploded. Where `STATE_READING_LINKS`, the links'
+    voxels are read from the state; elsewhere from `tables.inputs`, which `gather_link_inputs`
+    filled.
+
+    Branch-free, so that it vectorises: `tables.loads`, the only array written, must overlap no
+    other argument (`noalias_kernel`). Unsigned indices spare numba's negative-index
+    wrap-around.
+    """
+    ends, parameters, loads, inputs = tables.ends, tables.parameters, tables.loads, tables.inputs
+    a = model.voxel_size_m
+    x, q = state.voxel_position, state.voxel_orientation
+    mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
+    exploded = 0
+    for link in range(np.uint64(start), np.uint64(stop)):
+        if STATE_READING_LINKS:  # a compile-time constant: numba drops the other branch
+            n = np.uint64(ends[END_NEG, link])
+            p = np.uint64(ends[END_POS, link])
+            mn, mp = model.voxel_inverse_mass[n], model.voxel_inverse_mass[p]
+            jn, jp = model.voxel_inverse_inertia[n], model.voxel_inverse_inertia[p]
+            # World axes of the link's permuted axes (a cyclic shift of x, y, z), and the same
+            # in the quaternion's (w, x, y, z) rows.
+            i0 = np.uint64(ends[END_AXIS, link])
+            i1 = i0 + ONE if i0 < TWO else ZERO
+            i2 = i0 - ONE if i0 > ZERO else TWO
+            j0, j1, j2 = i0 + ONE, i1 + ONE, i2 + ONE
+            rx = x[p, i0] - x[n, i0]
+            ry = x[p, i1] - x[n, i1]
+            rz = x[p, i2] - x[n, i2]
+            nw, nx, ny, nz = q[n, ZERO], q[n, j0], q[n, j1], q[n, j2]
+            pw, px, py, pz = q[p, ZERO], q[p, j0], q[p, j1], q[p, j2]
+        else:
+            rx = inputs[INPUT_OFFSET, link]
+            ry = inputs[INPUT_OFFSET + 1, link]
+            rz = inputs[INPUT_OFFSET + 2, link]
+            nw = inputs[INPUT_ORIENTATION_NEG, link]
+            nx = inputs[INPUT_ORIENTATION_NEG + 1, link]
+            ny = inputs[INPUT_ORIENTATION_NEG + 2, link]
+            nz = inputs[INPUT_ORIENTATION_NEG + 3, link]
+            pw = inputs[INPUT_ORIENTATION_POS, link]
+            px = inputs[INPUT_ORIENTATION_POS + 1, link]
+            py = inputs[INPUT_ORIENTATION_POS + 2, link]
+            pz = inputs[INPUT_ORIENTATION_POS + 3, link]
 
         # Positive voxel's centre seen from the negative voxel's frame.
         ux, uy, uz = rotate(nw, -nx, -ny, -nz, rx, ry, rz)
         length = math.sqrt(ux * ux + uy * uy + uz * uz)
-        rest_length = 0.5 * a * (state.voxel_rest_scale[n] + state.voxel_rest_scale[p])
+        # (Each input is read where it is first needed, which keeps the loop's registers free.)
+        if STATE_READING_LINKS:
+            rest_length = 0.5 * a * (state.voxel_rest_scale[n] + state.voxel_rest_scale[p])
+        else:
+            rest_length = inputs[INPUT_REST_LENGTH, link]
 
         # The smallest rotation e_x → u is the quaternion (|u| + u_x, 0, −u_z, u_y) / √D with
         # D = 2|u|(|u| + u_x). For its angle φ, t = tan(φ/4) = |u_yz| / (√D + |u| + u_x) lies in
         # [0, 1), and φ / |u_yz| = 4·atan_ratio(t²) / (√D + |u| + u_x). The negative voxel's
-        # rotation relative to the chord is minus the chord's rotation vector.
+        # rotation relative to the chord is minus the chord's rotation vector. One division
+        # gives both 1 / length and 1 / rest length; no division waits on another (this is the
+        # loop's longest dependency chain).
         along = length + ux
         root = math.sqrt(2.0 * length * along)
-        # One division gives 1 / (length · rest length), 1 / √D and 1 / (√D + |u| + u_x): the
-        # divider (shared with the square roots) is what bounds the loop's speed.
-        root_sum = root + along
-        length_product = length * rest_length
-        root_product = root * root_sum
-        inverse_all = 1.0 / (length_product * root_product)
-        inverse_product = root_product * inverse_all
-        inverse_root_product = length_product * inverse_all
+        inverse_product = 1.0 / (length * rest_length)
         inverse_length = rest_length * inverse_product
         strain = length * length * inverse_product - 1.0
-        inverse_root = root_sum * inverse_root_product
+        inverse_root = 1.0 / root
         cw, cy, cz = along * inverse_root, -uz * inverse_root, uy * inverse_root
-        quarter = root * inverse_root_product
+        quarter = 1.0 / (root + along)
         # Exploded: overstretched, folded back on itself (root 0) or non-finite (NaN fails both).
         exploded += 0 if abs(strain) < STRAIN_LIMIT and root > 0.0 else 1
         chord_factor = 4.0 * atan_ratio((uy * uy + uz * uz) * quarter * quarter) * quarter
@@ -169,19 +255,28 @@ def evaluate_links(model, state, ends, parameters, loads, start, stop):
 
         # Deformation rates in the link frame (its matrix transposed).
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = to_matrix(lw, lx, ly, lz)
-        dvx = mom[p, i0] * mp - mom[n, i0] * mn
-        dvy = mom[p, i1] * mp - mom[n, i1] * mn
-        dvz = mom[p, i2] * mp - mom[n, i2] * mn
+        if STATE_READING_LINKS:
+            dvx = mom[p, i0] * mp - mom[n, i0] * mn
+            dvy = mom[p, i1] * mp - mom[n, i1] * mn
+            dvz = mom[p, i2] * mp - mom[n, i2] * mn
+        else:
+            dvx = inputs[INPUT_VELOCITY, link]
+            dvy = inputs[INPUT_VELOCITY + 1, link]
+            dvz = inputs[INPUT_VELOCITY + 2, link]
         vx = r00 * dvx + r10 * dvy + r20 * dvz
         vy = r01 * dvx + r11 * dvy + r21 * dvz
         vz = r02 * dvx + r12 * dvy + r22 * dvz
         # Only the twist rate needs the spins' x components, and only as a difference.
-        wnx0 = ang[n, i0] * jn
-        wny0 = ang[n, i1] * jn
-        wnz0 = ang[n, i2] * jn
-        wpx0 = ang[p, i0] * jp
-        wpy0 = ang[p, i1] * jp
-        wpz0 = ang[p, i2] * jp
+        if STATE_READING_LINKS:
+            wnx0, wny0, wnz0 = ang[n, i0] * jn, ang[n, i1] * jn, ang[n, i2] * jn
+            wpx0, wpy0, wpz0 = ang[p, i0] * jp, ang[p, i1] * jp, ang[p, i2] * jp
+        else:
+            wnx0 = inputs[INPUT_SPIN_NEG, link]
+            wny0 = inputs[INPUT_SPIN_NEG + 1, link]
+            wnz0 = inputs[INPUT_SPIN_NEG + 2, link]
+            wpx0 = inputs[INPUT_SPIN_POS, link]
+            wpy0 = inputs[INPUT_SPIN_POS + 1, link]
+            wpz0 = inputs[INPUT_SPIN_POS + 2, link]
         twist_rate = r00 * (wpx0 - wnx0) + r10 * (wpy0 - wny0) + r20 * (wpz0 - wnz0)
         wny = r01 * wnx0 + r11 * wny0 + r21 * wnz0
         wnz = r02 * wnx0 + r12 * wny0 + r22 * wnz0
@@ -230,7 +325,9 @@ def evaluate_links(model, state, ends, parameters, loads, start, stop):
 def link_forces(model, state, tables):
     """All links, on `tables` (`LinkTables`); return how many exploded."""
     columns = tables.loads.shape[1]
-    return evaluate_links(model, state, tables.ends, tables.parameters, tables.loads, 0, columns)
+    if not STATE_READING_LINKS:
+        gather_link_inputs(model, state, tables, 0, columns)
+    return evaluate_links(model, state, tables, 0, columns)
 
 
 @parallel_kernel
@@ -243,7 +340,7 @@ def link_forces_parallel(model, state, tables):
     for block in prange((columns + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
         start = block * PARALLEL_BLOCK
         stop = min(start + PARALLEL_BLOCK, columns)
-        exploded += evaluate_links(
-            model, state, tables.ends, tables.parameters, tables.loads, start, stop
-        )
+        if not STATE_READING_LINKS:
+            gather_link_inputs(model, state, tables, start, stop)
+        exploded += evaluate_links(model, state, tables, start, stop)
     return exploded
