@@ -33,8 +33,6 @@ import math
 
 from sim.kernels import kernel
 from sim.kernels.links import (
-    INPUT_OFFSET,
-    INPUT_ORIENTATION_NEG,
     LOAD_FORCE_NEG,
     LOAD_MOMENT_POS,
     LOAD_STRAIN,
@@ -109,28 +107,36 @@ def uniaxial_stress(model, state, link, strain):
 
 
 @kernel
-def still_exploded(inputs, loads, link):
+def permuted_axes(model, link):
+    """The world axes that play the link's permuted x, y, z (a cyclic shift; links.py)."""
+    first = model.link_axis[link]
+    return first, (first + 1) % 3, (first + 2) % 3
+
+
+@kernel
+def link_offset(model, state, link):
+    """x_pos − x_neg of `link` in its permuted axes (m), read from the state (the link stage
+    may not keep a copy: `links.STATE_READING_LINKS`)."""
+    n, p = model.link_voxel_neg[link], model.link_voxel_pos[link]
+    i0, i1, i2 = permuted_axes(model, link)
+    x = state.voxel_position
+    return x[p, i0] - x[n, i0], x[p, i1] - x[n, i1], x[p, i2] - x[n, i2]
+
+
+@kernel
+def still_exploded(model, state, loads, link):
     """1 if `evaluate_links` counted `link` as exploded (the same test), else 0."""
-    ux, _, _ = rotate(
-        inputs[INPUT_ORIENTATION_NEG, link],
-        -inputs[INPUT_ORIENTATION_NEG + 1, link],
-        -inputs[INPUT_ORIENTATION_NEG + 2, link],
-        -inputs[INPUT_ORIENTATION_NEG + 3, link],
-        inputs[INPUT_OFFSET, link],
-        inputs[INPUT_OFFSET + 1, link],
-        inputs[INPUT_OFFSET + 2, link],
-    )
-    rx, ry, rz = (
-        inputs[INPUT_OFFSET, link],
-        inputs[INPUT_OFFSET + 1, link],
-        inputs[INPUT_OFFSET + 2, link],
-    )
+    n = model.link_voxel_neg[link]
+    i0, i1, i2 = permuted_axes(model, link)
+    q = state.voxel_orientation
+    rx, ry, rz = link_offset(model, state, link)
+    ux, _, _ = rotate(q[n, 0], -q[n, i0 + 1], -q[n, i1 + 1], -q[n, i2 + 1], rx, ry, rz)
     length = math.sqrt(rx * rx + ry * ry + rz * rz)
     return 0 if abs(loads[LOAD_STRAIN, link]) < STRAIN_LIMIT and length + ux > 0.0 else 1
 
 
 @kernel
-def material_loads(model, state, inputs, parameters, loads, voxel_strain):
+def material_loads(model, state, parameters, loads, voxel_strain):
     """Replace the axial force of every link by its constitutive one (see the module), break the
     links that fail, and zero the loads of broken links. Return how many broken links
     `evaluate_links` counted as exploded (they carry nothing, so they are not)."""
@@ -168,9 +174,7 @@ def material_loads(model, state, inputs, parameters, loads, voxel_strain):
                 state.link_broken[link] = True
             else:
                 change = stress * area - parameters[PARAMETER_AXIAL_STIFFNESS, link] * strain
-                rx = inputs[INPUT_OFFSET, link]
-                ry = inputs[INPUT_OFFSET + 1, link]
-                rz = inputs[INPUT_OFFSET + 2, link]
+                rx, ry, rz = link_offset(model, state, link)
                 along = change / math.sqrt(rx * rx + ry * ry + rz * rz)
                 loads[LOAD_FORCE_NEG, link] += along * rx
                 loads[LOAD_FORCE_NEG + 1, link] += along * ry
@@ -178,7 +182,7 @@ def material_loads(model, state, inputs, parameters, loads, voxel_strain):
                 continue
         for row in range(LOAD_MOMENT_POS + 3):
             loads[row, link] = 0.0
-        exploded_broken += still_exploded(inputs, loads, link)
+        exploded_broken += still_exploded(model, state, loads, link)
     return exploded_broken
 
 
@@ -188,6 +192,4 @@ def material_stage(model, state, tables, voxel_strain):
     returns what `material_loads` returns."""
     if model.poisson_enabled:
         voxel_strains(model, state, tables.loads, voxel_strain)
-    return material_loads(
-        model, state, tables.inputs, tables.parameters, tables.loads, voxel_strain
-    )
+    return material_loads(model, state, tables.parameters, tables.loads, voxel_strain)
