@@ -1,0 +1,331 @@
+"""`advance_batch`: many independent robots advanced by one kernel call per chunk of substeps.
+
+    batch = Batch([model] * 64)
+    samples = batch.advance(states, controls, 2.0, sample_interval_s=0.01, parallel=True)
+
+A batch is a batch axis, not one model of many bodies: the kernel loops over the bodies (on all
+numba threads with `parallel=True`, one body per task) and runs, for each, the very interval
+kernel that `sim.advance.advance` runs for it alone, on its own model, state, control, link
+tables and sample buffers. So every body gets **the same bits as advancing it alone** with
+`advance(parallel=False)`, with or without the batch's threads and whatever the other bodies
+are (`advance(parallel=True)` agrees with its serial variant to rounding only). Every stage of
+`advance`'s interval kernel is a stage of the batch's; bodies never interact (no contact
+between bodies: each is alone in its own world); and the bodies may be at different times (a
+vector environment resets some of them while others run on).
+
+Per call: a body needs its own `Control` (any cell targets, waves, ramps or thermal settings).
+What the bodies must share is the time step `dt_s`, since the interval's substeps are counted
+once for all of them (`SimInputError` otherwise).
+
+With threads the unit of work is a whole body over a whole chunk of substeps: a chunk opens one
+parallel region, not two per substep as `advance(parallel=True)` does, so small robots fill the
+cores (and a busy core delays a chunk by at most its share of bodies).
+
+Divergence: a body whose state diverges is frozen where it was detected (as `advance` leaves a
+lone body) and takes no more substeps; the others finish the interval. The call then raises
+`BatchDiverged` (a `SimulationDiverged`) naming each diverged body, with every body's samples:
+the healthy bodies' samples and states are complete and exactly what they would be alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numba
+import numpy as np
+from numba import prange
+from numba.typed import List
+
+from sim.advance import (
+    OK,
+    Samples,
+    _Buffers,
+    _substeps_serial,
+    check_state,
+    flat_view,
+    kernel_control,
+    substep_count,
+)
+from sim.control import Control, hold
+from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
+from sim.kernels import kernel, parallel_kernel
+from sim.kernels.links import LinkTables, link_tables
+from sim.kernels.sensors import total_momentum
+from sim.model import VoxelModel
+from sim.state import VoxelState, initial_state
+
+CHUNK_VOXEL_SUBSTEPS = 1_000_000
+"""The most voxel-substeps (substeps × voxels of all bodies) one kernel call runs, as
+`sim.advance.CHUNK_VOXEL_SUBSTEPS` for one body: `should_stop` is asked about every 0.1 s."""
+
+
+@kernel
+def _batch_substeps(bodies, origins, first, count, every, momenta, status):
+    """Substeps `first` .. `first + count - 1` of every body whose `status` is still OK, one
+    body after the other; each body's status is its interval kernel's. `bodies` holds one
+    (model, state, control, buffers, samples) tuple per body."""
+    for body in range(status.shape[0]):
+        if status[body] == OK:
+            model, state, control, buffers, samples = bodies[body]
+            status[body] = _substeps_serial(
+                model,
+                state,
+                control,
+                buffers,
+                origins[body],
+                first,
+                count,
+                every,
+                samples,
+                momenta[body],
+            )
+
+
+@parallel_kernel
+def _batch_substeps_parallel(bodies, origins, first, count, every, momenta, status):
+    """`_batch_substeps` with one body per task on all numba threads (every body writes only
+    its own state, buffers, samples and status: deterministic)."""
+    for task in prange(status.shape[0]):
+        body = np.int64(task)  # prange counts in uint64; the typed list takes an int64 index
+        if status[body] == OK:
+            model, state, control, buffers, samples = bodies[body]
+            status[body] = _substeps_serial(
+                model,
+                state,
+                control,
+                buffers,
+                origins[body],
+                first,
+                count,
+                every,
+                samples,
+                momenta[body],
+            )
+
+
+class BatchDiverged(SimulationDiverged):
+    """Some bodies of a batch diverged; the others finished the interval.
+
+    Attributes:
+        bodies: the diverged bodies by index, each with its `SimulationDiverged` (as `advance`
+            would have raised it for that body alone); those bodies' states are left as they
+            were at detection.
+        samples: every body's samples of the interval (a diverged body's rows after the
+            detection stay zero).
+    """
+
+    def __init__(self, bodies: dict[int, SimulationDiverged], samples: list[Samples]) -> None:
+        first = min(bodies.values(), key=lambda error: error.time_s)
+        names = ", ".join(str(body) for body in sorted(bodies))
+        reasons = "; ".join(
+            f"body {body} at t = {error.time_s:.6g} s: {error.reason}"
+            for body, error in sorted(bodies.items())
+        )
+        reason = (
+            f"{len(bodies)} of {len(samples)} bodies ({names}) diverged ({reasons}); the other "
+            "bodies finished the interval"
+        )
+        super().__init__(reason, first.time_s, first.hint)
+        self.bodies = bodies
+        self.samples = samples
+
+
+class Batch:
+    """N robot models advanced together (see the module's docstring). Build once, advance often.
+
+    Args:
+        models: the bodies' models, all with one time step `dt_s` (the same model may appear
+            many times: each body has its own state).
+
+    Raises:
+        SimInputError: no models, different time steps, or arrays of other types than the
+            first model's (a model not made by `sim.model.build_model`).
+    """
+
+    def __init__(self, models: Sequence[VoxelModel]) -> None:
+        if len(models) == 0:
+            raise SimInputError("a batch needs at least one model")
+        dt_s = models[0].dt_s
+        for body, model in enumerate(models):
+            if model.dt_s != dt_s:
+                raise SimInputError(
+                    f"every body of a batch needs the same time step: body {body} has dt_s = "
+                    f"{model.dt_s!r} s, body 0 has {dt_s!r} s (build them with one dt_fraction "
+                    "and materials of one stiffness-to-density ratio, or advance them apart)"
+                )
+        self.models: tuple[VoxelModel, ...] = tuple(models)
+        self.dt_s = float(dt_s)
+        self.voxel_count = sum(model.voxel_count for model in models)
+        self._tables = [link_tables(model) for model in models]
+        model_type = numba.typeof(models[0])
+        for body, model in enumerate(models):
+            if numba.typeof(model) != model_type:
+                raise SimInputError(
+                    f"body {body}'s model holds arrays of other types than body 0's "
+                    f"({numba.typeof(model)} vs {model_type}): build every body's model with "
+                    "sim.model.build_model"
+                )
+        # The kernel's item type, from a body at rest (every body's item has this type).
+        self._body_type = numba.typeof(
+            _body_item(
+                0,
+                models[0],
+                initial_state(models[0]),
+                hold(models[0].cell_count),
+                self._tables[0],
+                0,
+            )
+        )
+
+    def __len__(self) -> int:
+        return len(self.models)
+
+    def advance(
+        self,
+        states: Sequence[VoxelState],
+        controls: Sequence[Control],
+        duration_s: float,
+        sample_interval_s: float | None = None,
+        parallel: bool = False,
+        should_stop: Callable[[], bool] | None = None,
+        chunk: int | None = None,
+    ) -> list[Samples]:
+        """Advance every body's state in place by `duration_s` under its control; as
+        `sim.advance.advance` for each body (the same arguments, the same bits).
+
+        Args:
+            states: one state per body, updated in place; each body goes on from its own time.
+            controls: one control per body.
+            duration_s: simulated time to advance (s); rounded to whole time steps.
+            sample_interval_s: one sensor sample per body every this many seconds; None: none.
+            parallel: run the bodies on all numba threads, one body per task.
+            should_stop: asked before each chunk of substeps; when it answers True the
+                interval is abandoned (`SimulationStopped`, every body part-way through it).
+            chunk: substeps per kernel call (default: `CHUNK_VOXEL_SUBSTEPS` shared out over
+                all the bodies' voxels); any value gives the same result.
+
+        Returns:
+            Each body's samples of the interval.
+
+        Raises:
+            SimInputError: not one state and one control per body, or what `advance` refuses.
+            BatchDiverged: some bodies diverged (the others finished the interval).
+            SimulationStopped: `should_stop` answered True.
+        """
+        bodies = len(self.models)
+        if len(states) != bodies or len(controls) != bodies:
+            raise SimInputError(
+                f"a batch of {bodies} bodies needs {bodies} states and {bodies} controls, got "
+                f"{len(states)} and {len(controls)}"
+            )
+        if not (math.isfinite(duration_s) and duration_s > 0):
+            raise SimInputError(
+                f"duration_s must be a positive number of seconds, got {duration_s!r}"
+            )
+        substeps = substep_count(self.models[0], duration_s)
+        every = 0
+        rows = 0
+        if sample_interval_s is not None:
+            if not (math.isfinite(sample_interval_s) and sample_interval_s > 0):
+                raise SimInputError(f"sample_interval_s must be > 0, got {sample_interval_s!r}")
+            every = max(1, round(sample_interval_s / self.dt_s))
+            rows = substeps // every
+        per_call = max(1, CHUNK_VOXEL_SUBSTEPS // self.voxel_count) if chunk is None else chunk
+        if not (isinstance(per_call, int) and per_call >= 1):
+            raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
+        _check_distinct(states)
+        items = [
+            _body_item(body, model, state, control, tables, rows)
+            for body, (model, state, control, tables) in enumerate(
+                zip(self.models, states, controls, self._tables, strict=True)
+            )
+        ]
+        kernel_bodies = List.empty_list(self._body_type)
+        for item in items:
+            kernel_bodies.append(item)
+        samples = [Samples(*item[4]) for item in items]
+        origins = np.array([float(state.time_s[0]) for state in states])
+        momenta = np.array(
+            [total_momentum(item[0], item[1]) for item in items], dtype=np.float64
+        ).reshape(bodies, 3)
+        status = np.full(bodies, OK, dtype=np.int64)
+        kernel = _batch_substeps_parallel if parallel else _batch_substeps
+        done = 0
+        while done < substeps and np.any(status == OK):
+            if should_stop is not None and should_stop():
+                raise SimulationStopped(min(state.time for state in states), done, substeps)
+            count = min(per_call, substeps - done)
+            kernel(kernel_bodies, origins, done, count, every, momenta, status)
+            done += count
+        diverged = {}
+        for body, (model, state) in enumerate(zip(self.models, states, strict=True)):
+            try:
+                check_state(model, state, int(status[body]))
+            except SimulationDiverged as error:
+                diverged[body] = error
+        if diverged:
+            raise BatchDiverged(diverged, samples)
+        return samples
+
+
+def advance_batch(
+    models: Sequence[VoxelModel],
+    states: Sequence[VoxelState],
+    controls: Sequence[Control],
+    duration_s: float,
+    sample_interval_s: float | None = None,
+    parallel: bool = False,
+    should_stop: Callable[[], bool] | None = None,
+    chunk: int | None = None,
+) -> list[Samples]:
+    """`Batch(models).advance(states, controls, ...)` in one call (a `Batch` kept across calls
+    spares rebuilding the bodies' link tables)."""
+    return Batch(models).advance(
+        states, controls, duration_s, sample_interval_s, parallel, should_stop, chunk
+    )
+
+
+def _check_distinct(states: Sequence[VoxelState]) -> None:
+    """`SimInputError` if two bodies share a state array (they would overwrite each other)."""
+    owners: dict[int, int] = {}
+    for body, state in enumerate(states):
+        for array in state:
+            address = array.__array_interface__["data"][0]
+            if owners.setdefault(address, body) != body:
+                raise SimInputError(
+                    f"bodies {owners[address]} and {body} share their state arrays: give each "
+                    "body its own state (sim.state.initial_state(model) for each, or state.copy())"
+                )
+
+
+def _body_item(
+    body: int,
+    model: VoxelModel,
+    state: VoxelState,
+    control: Control,
+    tables: LinkTables,
+    rows: int,
+) -> tuple[VoxelModel, VoxelState, Control, _Buffers, tuple[np.ndarray, ...]]:
+    """What the batch kernel takes for one body: its model, state, kernel control, buffers and
+    new sample buffers of `rows` rows (the arguments of `advance`'s interval kernel)."""
+    for name, array, like in zip(state._fields, state, initial_state(model), strict=True):
+        if array.dtype != like.dtype or array.shape != like.shape or not array.flags.c_contiguous:
+            raise SimInputError(
+                f"body {body}: state.{name} ({array.dtype}, shape {array.shape}) does not fit its "
+                f"model ({like.dtype}, shape {like.shape}): make the state with "
+                "sim.state.initial_state(model)"
+            )
+    try:
+        typed_control = kernel_control(control, model.cell_count)
+    except SimInputError as error:
+        raise SimInputError(f"body {body}: {error}") from None
+    cells = model.cell_count
+    buffers = _Buffers(
+        tables,
+        np.zeros(cells),
+        flat_view(state.voxel_angular_momentum),
+        flat_view(state.voxel_orientation),
+    )
+    samples = (np.zeros(rows), np.zeros((rows, 3)), np.zeros((rows, 3)), np.zeros((rows, cells)))
+    return model, state, typed_control, buffers, samples

@@ -1,0 +1,217 @@
+"""A batch advances every body exactly as `advance` advances it alone (the oracle: the lone
+engine, itself checked against the reference traces and the physical oracles)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numba
+import numpy as np
+import pytest
+
+from sim.advance import Samples, advance
+from sim.batch import Batch, BatchDiverged, advance_batch
+from sim.control import Control, hold, step_to, travelling_wave
+from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
+from sim.model import build_model
+from sim.morphology import generate
+from sim.robots import load_robot
+from sim.scenes import benchmark_block
+from sim.state import VoxelState, initial_state
+
+DURATION_S = 0.2
+SAMPLE_S = 0.01
+
+
+def inchworm_model():
+    return build_model(load_robot("inchworm"))
+
+
+def robots():
+    """Four different robots of one time step (one material family): the paper's three and a
+    generated 16-voxel-long inchworm."""
+    models = [build_model(load_robot(name)) for name in ("inchworm", "legged", "non-bio-inspired")]
+    models.append(build_model(generate("inchworm", length_voxels=16)))
+    assert len({model.dt_s for model in models}) == 1
+    return models
+
+
+def controls_for(models, seed: int = 3) -> list[Control]:
+    """A different control for each body: ramps to random targets, a wave, a hold."""
+    rng = np.random.default_rng(seed)
+    controls: list[Control] = []
+    for body, model in enumerate(models):
+        cells = model.cell_count
+        if body % 3 == 0:
+            controls.append(travelling_wave(cells, 0.15, 2.0 + body, 0.7))
+        elif body % 3 == 1:
+            target = 1.0 + 0.2 * rng.uniform(-1.0, 1.0, cells)
+            controls.append(step_to(np.ones(cells), target, 0.05 * body))
+        else:
+            controls.append(hold(cells, 1.1))
+    return controls
+
+
+def settled_states(models, offsets_s) -> list[VoxelState]:
+    """A state per body, each advanced alone beforehand by its own offset (so the bodies of a
+    batch start at different times, as in a vector env after some resets)."""
+    states = []
+    for model, offset_s in zip(models, offsets_s, strict=True):
+        state = initial_state(model)
+        if offset_s > 0:
+            advance(model, state, hold(model.cell_count), offset_s)
+        states.append(state)
+    return states
+
+
+def assert_same_bits(got: VoxelState | Samples, want: VoxelState | Samples) -> None:
+    """Bit for bit (NaN payloads and signed zeros included)."""
+    for name, a, b in zip(want._fields, got, want, strict=True):
+        assert a.shape == b.shape and a.tobytes() == b.tobytes(), f"{name} differs"
+
+
+def alone(models, states, controls, **settings) -> tuple[list[VoxelState], list[Samples]]:
+    """Each body advanced by itself with `advance` (serial), on copies of its state."""
+    copies = [state.copy() for state in states]
+    samples = [
+        advance(model, state, control, DURATION_S, SAMPLE_S, **settings)
+        for model, state, control in zip(models, copies, controls, strict=True)
+    ]
+    return copies, samples
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_identical_robots_get_the_bits_of_each_advanced_alone(parallel):
+    model = inchworm_model()
+    models = [model] * 5
+    controls = controls_for(models)
+    states = settled_states(models, [0.0, 0.0, 0.05, 0.1, 0.0])
+    want_states, want_samples = alone(models, states, controls)
+    samples = Batch(models).advance(states, controls, DURATION_S, SAMPLE_S, parallel=parallel)
+    assert len(samples) == len(models)
+    for body in range(len(models)):
+        assert_same_bits(states[body], want_states[body])
+        assert_same_bits(samples[body], want_samples[body])
+    assert samples[0].time_s.size >= 19  # one per 0.01 s, rounded to whole substeps
+    # Not a vacuous check: the bodies' controls gave them different motions.
+    assert not np.array_equal(samples[0].com_position_m, samples[1].com_position_m)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_different_robots_get_the_bits_of_each_advanced_alone(parallel):
+    models = robots() * 2
+    controls = controls_for(models, seed=5)
+    states = settled_states(models, [0.0, 0.02, 0.0, 0.07, 0.0, 0.0, 0.03, 0.0])
+    want_states, want_samples = alone(models, states, controls)
+    previous = numba.get_num_threads()
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    try:
+        samples = advance_batch(models, states, controls, DURATION_S, SAMPLE_S, parallel=parallel)
+    finally:
+        numba.set_num_threads(previous)
+    for body in range(len(models)):
+        assert_same_bits(states[body], want_states[body])
+        assert_same_bits(samples[body], want_samples[body])
+        assert samples[body].cell_strain.shape[1] == models[body].cell_count
+
+
+def test_chunking_changes_no_bit():
+    models = robots()
+    controls = controls_for(models)
+    states = settled_states(models, [0.0] * len(models))
+    want_states, want_samples = alone(models, states, controls)
+    batch = Batch(models)
+    samples = batch.advance(states, controls, DURATION_S, SAMPLE_S, chunk=7)
+    for body in range(len(models)):
+        assert_same_bits(states[body], want_states[body])
+        assert_same_bits(samples[body], want_samples[body])
+
+
+def test_a_batch_of_free_falling_bodies_falls_as_galileo_says():
+    """An independent physical check of the per-body samples: bodies with no floor fall freely,
+    their centre of mass z(t) = z₀ − g t²/2 within explicit Euler's first-order error g·dt·t,
+    and an accelerometer in free fall reads 0."""
+    block = benchmark_block((3, 2, 2))
+    falling = replace(block, environment=replace(block.environment, floor_enabled=False))
+    model = build_model(falling)
+    states = [initial_state(model), initial_state(model)]
+    z0 = float(np.mean(model.voxel_initial_position[:, 2]))
+    samples = Batch([model, model]).advance(states, [hold(model.cell_count)] * 2, 0.1, 0.01)
+    g, t = model.gravity_m_s2, samples[0].time_s
+    for body in samples:
+        error = np.abs(body.com_position_m[:, 2] - (z0 - 0.5 * g * t**2))
+        assert np.all(error <= g * model.dt_s * t)
+        np.testing.assert_allclose(body.acceleration_m_s2, 0.0, atol=1e-6 * g)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_a_diverging_body_is_frozen_and_named_while_the_others_finish(parallel):
+    model = inchworm_model()
+    models = [model] * 4
+    controls = controls_for(models)
+    states = settled_states(models, [0.0] * 4)
+    states[2].voxel_linear_momentum[5, 1] = np.nan  # body 2 is broken from its first step
+    lone_broken = states[2].copy()
+    with pytest.raises(SimulationDiverged) as lone:
+        advance(model, lone_broken, controls[2], DURATION_S, SAMPLE_S)
+    healthy = [0, 1, 3]
+    want_states, want_samples = alone(
+        [model] * 3, [states[b] for b in healthy], [controls[b] for b in healthy]
+    )
+    with pytest.raises(BatchDiverged) as caught:
+        Batch(models).advance(states, controls, DURATION_S, SAMPLE_S, parallel=parallel)
+    error = caught.value
+    assert set(error.bodies) == {2}
+    assert "body 2" in str(error) and "1 of 4 bodies" in str(error)
+    assert error.bodies[2].reason == lone.value.reason
+    assert error.time_s == lone.value.time_s
+    # The broken body stopped where it would alone; the others ran the whole interval.
+    assert_same_bits(states[2], lone_broken)
+    for got, body in enumerate(healthy):
+        assert_same_bits(states[body], want_states[got])
+        assert_same_bits(error.samples[body], want_samples[got])
+
+
+def test_should_stop_abandons_the_interval_between_chunks():
+    model = inchworm_model()
+    states = settled_states([model] * 2, [0.0, 0.0])
+    asked: list[int] = []
+
+    def stop_on_the_second_ask() -> bool:
+        asked.append(1)
+        return len(asked) > 1
+
+    with pytest.raises(SimulationStopped) as caught:
+        Batch([model] * 2).advance(
+            states, [hold(3)] * 2, DURATION_S, chunk=10, should_stop=stop_on_the_second_ask
+        )
+    assert caught.value.substeps_done == 10
+    assert states[0].time == pytest.approx(10 * model.dt_s, rel=1e-12)
+
+
+def test_different_time_steps_are_refused():
+    model = inchworm_model()
+    finer = build_model(load_robot("inchworm"), dt_fraction=0.5)
+    with pytest.raises(SimInputError, match="same time step: body 1"):
+        Batch([model, finer])
+
+
+def test_bad_inputs_are_refused_with_the_body_named():
+    model = inchworm_model()
+    batch = Batch([model, model])
+    states = [initial_state(model), initial_state(model)]
+    with pytest.raises(SimInputError, match="2 states and 2 controls"):
+        batch.advance(states[:1], [hold(3)] * 2, DURATION_S)
+    with pytest.raises(
+        SimInputError, match=r"body 1: control\.cell_scale_start must have one value per cell"
+    ):
+        batch.advance(states, [hold(3), hold(2)], DURATION_S)
+    with pytest.raises(SimInputError, match="share their state arrays"):
+        batch.advance([states[0], states[0]], [hold(3)] * 2, DURATION_S)
+    other = initial_state(build_model(benchmark_block((3, 2, 2))))
+    with pytest.raises(SimInputError, match=r"body 1: state\.voxel_position"):
+        batch.advance([states[0], other], [hold(3)] * 2, DURATION_S)
+    with pytest.raises(SimInputError, match="duration_s"):
+        batch.advance(states, [hold(3)] * 2, 0.0)
+    with pytest.raises(SimInputError, match="at least one model"):
+        Batch([])
