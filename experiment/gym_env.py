@@ -190,15 +190,26 @@ class VoxelRobotEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control interval with `action` (clipped to [−1, 1]); truncation is TimeLimit's."""
-        motors = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        sensors, info = self.body.step(motors)
+        sensors, info = self.body.step(self.clipped_motors(action))
+        observation, reward, fallen, env_info = self.finish_step(sensors, info)
+        return observation, reward, fallen, False, env_info
+
+    def clipped_motors(self, action: np.ndarray) -> np.ndarray:
+        """The body's motor vector for `action`: clipped to [−1, 1]."""
+        return np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+
+    def finish_step(
+        self, sensors: np.ndarray, info: dict[str, Any]
+    ) -> tuple[np.ndarray, float, bool, dict[str, Any]]:
+        """(observation, reward, terminated, info) of a step whose body step gave `sensors` and
+        `info` (`step` steps the body itself; `experiment.gym_vector` steps many at once)."""
         self._steps += 1
         com_m = np.array(info["com_position_m"], dtype=np.float64)
         reward = float(np.dot(com_m[:2] - self._com_m[:2], self.direction))
         self._com_m = com_m
         self._body_info = info
         fallen = self._fall_watch.add(self._steps, sensors[:3]) is not None
-        return self._observation(sensors), reward, fallen, False, self._info(sensors, info)
+        return self._observation(sensors), reward, fallen, self._info(sensors, info)
 
     def render(self) -> np.ndarray | None:
         """The pose at the end of the last step or reset, as an (H, W, 3) uint8 image, with
@@ -262,6 +273,8 @@ def register_envs() -> None:
                 entry_point=f"{__name__}:VoxelRobotEnv",
                 max_episode_steps=MAX_EPISODE_STEPS,
                 kwargs=kwargs,
+                # `gymnasium.make_vec(id, num_envs=N)`: N bodies stepped by one batch call.
+                vector_entry_point="experiment.gym_vector:VoxelRobotVectorEnv",
             )
 
 

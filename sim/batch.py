@@ -181,6 +181,24 @@ class Batch:
     def __len__(self) -> int:
         return len(self.models)
 
+    def select(self, bodies: Sequence[int]) -> Batch:
+        """The batch of some of these bodies, in the order given (sharing their link tables:
+        never advance it at the same time as this one)."""
+        chosen = [int(body) for body in bodies]
+        if not chosen or any(not 0 <= body < len(self.models) for body in chosen):
+            raise SimInputError(
+                f"select needs body indices in 0..{len(self.models) - 1}, got {list(bodies)}"
+            )
+        if len(set(chosen)) != len(chosen):
+            raise SimInputError(f"select got a body twice: {chosen}")
+        subset = object.__new__(Batch)
+        subset.models = tuple(self.models[body] for body in chosen)
+        subset.dt_s = self.dt_s
+        subset.voxel_count = sum(model.voxel_count for model in subset.models)
+        subset._tables = [self._tables[body] for body in chosen]
+        subset._body_type = self._body_type
+        return subset
+
     def advance(
         self,
         states: Sequence[VoxelState],

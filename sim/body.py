@@ -31,12 +31,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
 from sim.advance import PoseSnapshots, Samples, advance, advance_with_poses
-from sim.control import step_to
+from sim.control import Control, step_to
 from sim.description import RobotDescription
 from sim.errors import SimInputError
 from sim.model import STANDARD_GRAVITY_M_S2, VoxelModel, build_model
@@ -53,6 +53,24 @@ FRAME_VOXEL_BUDGET_PER_S = 72_000
 """Voxel poses per simulated second above which the frame rate is lowered (to the floor): 1 MB
 of raw recording per simulated second at the recording's 14 bytes per voxel pose: 3,600 voxels
 at 20 Hz. The three packaged robots (62–73 voxels) are far below it."""
+
+
+class StepPlan(NamedTuple):
+    """One control step of a `SimBody`, planned by `plan_step` and not yet advanced.
+
+    Attributes:
+        state: the body's live state (advance it in place).
+        control: the cells' ramp to their new rest sizes.
+        duration_s: the control interval (s).
+        sample_interval_s: the sensor sample period (s).
+        motors: the validated motor vector.
+    """
+
+    state: VoxelState
+    control: Control
+    duration_s: float
+    sample_interval_s: float
+    motors: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -192,9 +210,7 @@ class SimBody:
         self._state = state
         self._cell_scale = np.ones(self.n_motors)
         self._time_origin_s = 0.0
-        samples, _ = self._run(
-            self._cell_scale, max(self._params.settle_s, self._sample_period()), framed=False
-        )
+        samples = self._run(self._cell_scale, max(self._params.settle_s, self._sample_period()))
         self._time_origin_s = state.time
         rest = PoseSnapshots(
             np.array([state.time]),
@@ -208,22 +224,46 @@ class SimBody:
 
         `motors` must be `n_motors` finite values in [-1, 1]; otherwise `SimInputError`.
         """
+        plan = self.plan_step(motors)
+        samples, poses = self._advance(plan.control, plan.duration_s, framed=True)
+        return self.finish_step(plan, samples, poses)
+
+    def plan_step(self, motors: np.ndarray) -> StepPlan:
+        """What `step(motors)` advances (`SimInputError` for bad motors); run it with
+        `sim.advance.advance` (or `sim.batch.Batch`, many bodies at once), then `finish_step`."""
         self._live_state()
         motors = self._validated_motors(motors)
         target = 1.0 + self._params.actuation_amplitude * motors
-        samples, poses = self._run(target, self._params.control_interval_s)
-        return self._result(samples, poses, motors)
+        duration_s = self._params.control_interval_s
+        control = self._control(target, duration_s)
+        return StepPlan(self._live_state(), control, duration_s, self._sample_period(), motors)
+
+    def finish_step(
+        self, plan: StepPlan, samples: Samples, poses: PoseSnapshots | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """The end of a planned step whose interval has been advanced: the cells hold their new
+        targets; the step's sensors and info (with pose frames only when `poses` are given)."""
+        self._cell_scale = np.array(plan.control.cell_scale_target, dtype=np.float64)
+        return self._result(samples, poses, plan.motors)
 
     def close(self) -> None:
         """Release the body; further steps raise. Idempotent."""
         self._closed = True
         self._state = None
 
-    def _run(
-        self, target: np.ndarray, duration_s: float, framed: bool = True
-    ) -> tuple[Samples, PoseSnapshots | None]:
+    def _control(self, target: np.ndarray, duration_s: float) -> Control:
+        """The cells ramped from their present rest scales to `target`."""
         ramp = min(self._params.ramp_duration_s, duration_s)
-        control = step_to(self._cell_scale, target, ramp)
+        return step_to(self._cell_scale, target, ramp)
+
+    def _run(self, target: np.ndarray, duration_s: float) -> Samples:
+        samples, _ = self._advance(self._control(target, duration_s), duration_s, framed=False)
+        self._cell_scale = np.array(target, dtype=np.float64)
+        return samples
+
+    def _advance(
+        self, control: Control, duration_s: float, framed: bool
+    ) -> tuple[Samples, PoseSnapshots | None]:
         rate = frame_rate(self._params, self.model.voxel_count) if framed else None
         settings: dict[str, Any] = {
             "sample_interval_s": self._sample_period(),
@@ -238,7 +278,6 @@ class SimBody:
             samples, poses = advance_with_poses(
                 self.model, state, control, duration_s, 1.0 / rate, **settings
             )
-        self._cell_scale = np.array(target, dtype=np.float64)
         return samples, poses
 
     def _sample_period(self) -> float:

@@ -1,0 +1,138 @@
+"""Robots × control steps per second of 64 inchworms: one `sim.batch.Batch` call per control
+step (serial, and one body per task on 1 and 2 numba threads) against 64 `advance` calls in
+sequence, the way a sweep or a vector env would run them one by one (prints figures).
+
+    uv run python bench/bench_batch.py [--robots 64] [--interval 0.1] [--repeats 5]
+
+Every variant advances its own 64 inchworms (the packaged robot, 72 voxels each) through the
+same control steps: each robot its own random ramp of its three cells, sampled at 100 Hz as a
+`SimBody` samples. The variants run interleaved, one step each in turn, and each figure is the
+best of `--repeats` steps, so a change of the machine's load hits all alike. Columns: robots ×
+control steps per wall second, robots × substeps per wall second, and robots × substeps per
+CPU-second of this process (`time.process_time`: with two threads it counts both). Compilation
+is excluded (one step of each variant first). The batch gives every robot the bits of `advance`
+alone (tests/sim/test_batch.py); the last column checks that here too (`advance(parallel=True)`,
+timed with `--with-parallel-advance`, agrees with the serial engine to rounding only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable
+
+import numba
+import numpy as np
+
+from sim.advance import advance, substep_count
+from sim.batch import Batch
+from sim.control import Control, step_to
+from sim.model import VoxelModel, build_model
+from sim.robots import load_robot
+from sim.state import VoxelState, initial_state
+
+SAMPLE_INTERVAL_S = 0.01
+RAMP_S = 0.05
+
+Step = Callable[[list[VoxelState], list[Control]], None]
+
+
+def sequential(model: VoxelModel, interval_s: float, parallel: bool) -> Step:
+    """One `advance` call per robot, in sequence."""
+
+    def step(states: list[VoxelState], controls: list[Control]) -> None:
+        for state, control in zip(states, controls, strict=True):
+            advance(model, state, control, interval_s, SAMPLE_INTERVAL_S, parallel=parallel)
+
+    return step
+
+
+def batched(batch: Batch, interval_s: float, parallel: bool) -> Step:
+    """One `Batch.advance` call for all robots."""
+
+    def step(states: list[VoxelState], controls: list[Control]) -> None:
+        batch.advance(states, controls, interval_s, SAMPLE_INTERVAL_S, parallel=parallel)
+
+    return step
+
+
+def random_controls(
+    rng: np.random.Generator, previous: np.ndarray
+) -> tuple[list[Control], np.ndarray]:
+    """Each robot ramps its cells from their previous rest scales to new random ones."""
+    target = 1.0 + 0.2 * rng.uniform(-1.0, 1.0, previous.shape)
+    controls = [step_to(start, end, RAMP_S) for start, end in zip(previous, target, strict=True)]
+    return controls, target
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", type=int, default=64, help="robots per step")
+    parser.add_argument("--interval", type=float, default=0.1, help="control step (s)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed steps per variant")
+    parser.add_argument(
+        "--with-parallel-advance",
+        action="store_true",
+        help="also time advance(parallel=True) per robot (slow at 72 voxels: two thread "
+        "synchronisations per substep)",
+    )
+    args = parser.parse_args()
+
+    model = build_model(load_robot("inchworm"))
+    batch = Batch([model] * args.robots)
+    threads = min(2, numba.config.NUMBA_NUM_THREADS)
+    # (name, step, numba threads)
+    variants: list[tuple[str, Step, int]] = [
+        ("advance × N in sequence", sequential(model, args.interval, False), 1),
+        ("Batch, serial", batched(batch, args.interval, False), 1),
+        ("Batch, parallel, 1 thread", batched(batch, args.interval, True), 1),
+        (f"Batch, parallel, {threads} threads", batched(batch, args.interval, True), threads),
+    ]
+    if args.with_parallel_advance:
+        name = f"advance(parallel) × N in sequence, {threads} threads"
+        variants.append((name, sequential(model, args.interval, True), threads))
+    states = {name: [initial_state(model) for _ in range(args.robots)] for name, _, _ in variants}
+    wall = {name: np.inf for name, _, _ in variants}
+    cpu = {name: np.inf for name, _, _ in variants}
+    rng = np.random.default_rng(1)
+    scales = np.ones((args.robots, model.cell_count))
+    load_before = os.getloadavg()
+    for repeat in range(args.repeats + 1):  # the first round compiles (or loads the cache)
+        controls, scales = random_controls(rng, scales)
+        for name, step, variant_threads in variants:
+            numba.set_num_threads(variant_threads)
+            started_wall, started_cpu = time.perf_counter(), time.process_time()
+            step(states[name], controls)
+            if repeat > 0:
+                wall[name] = min(wall[name], time.perf_counter() - started_wall)
+                cpu[name] = min(cpu[name], time.process_time() - started_cpu)
+    load_after = os.getloadavg()
+
+    substeps = substep_count(model, args.interval)
+    reference = states[variants[0][0]]
+    print(
+        f"{args.robots} inchworms ({model.voxel_count} voxels each), control step "
+        f"{args.interval:g} s = {substeps} substeps, best of {args.repeats}; load average "
+        f"{load_before[0]:.2f} before, {load_after[0]:.2f} after; {os.cpu_count()} CPUs"
+    )
+    print(
+        f"{'variant':<46} {'robot-steps/s':>13} {'robot-substeps/s':>17} "
+        f"{'per CPU-s':>11} {'vs sequence':>11} {'same bits':>9}"
+    )
+    base = wall[variants[0][0]]
+    for name, _, _ in variants:
+        same = all(
+            all(a.tobytes() == b.tobytes() for a, b in zip(mine, theirs, strict=True))
+            for mine, theirs in zip(states[name], reference, strict=True)
+        )
+        print(
+            f"{name:<46} {args.robots / wall[name]:>13.1f} "
+            f"{args.robots * substeps / wall[name]:>17,.0f} "
+            f"{args.robots * substeps / cpu[name]:>11,.0f} {base / wall[name]:>10.2f}× "
+            f"{'yes' if same else 'no':>9}"
+        )
+
+
+if __name__ == "__main__":
+    main()
