@@ -11,6 +11,8 @@ import pytest
 
 from sim.advance import Samples, advance
 from sim.batch import Batch, BatchDiverged, advance_batch
+from sim.body import BodyParams, SimBody
+from sim.body_batch import BodyBatch
 from sim.control import Control, hold, step_to, travelling_wave
 from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
 from sim.model import build_model
@@ -215,3 +217,32 @@ def test_bad_inputs_are_refused_with_the_body_named():
         batch.advance(states, [hold(3)] * 2, 0.0)
     with pytest.raises(SimInputError, match="at least one model"):
         Batch([])
+
+
+@pytest.mark.parametrize("which", [None, [2, 0]])
+def test_bodies_stepped_together_give_what_each_body_gives_alone(which):
+    """`BodyBatch.step` is `SimBody.step` for each body (sensors, info and the state after),
+    the pose frames aside; a subset steps only the bodies named."""
+    params = BodyParams(control_interval_s=0.1)
+    together = [SimBody("inchworm", params) for _ in range(3)]
+    alone_bodies = [SimBody("inchworm", params) for _ in range(3)]
+    for seed, (mine, theirs) in enumerate(zip(together, alone_bodies, strict=True)):
+        mine.reset(seed)
+        theirs.reset(seed)
+    batch = BodyBatch(together)
+    rng = np.random.default_rng(2)
+    chosen = [0, 1, 2] if which is None else which
+    for _ in range(2):
+        motors = [rng.uniform(-1.0, 1.0, 3) for _ in chosen]
+        results = batch.step(motors, which)
+        for body, body_motors, (sensors, info) in zip(chosen, motors, results, strict=True):
+            want_sensors, want_info = alone_bodies[body].step(body_motors)
+            assert sensors.tobytes() == want_sensors.tobytes()
+            frames = {key for key in want_info if key.startswith("frame_")}
+            assert set(info) == set(want_info) - frames
+            for key, value in info.items():
+                assert np.asarray(value).tobytes() == np.asarray(want_info[key]).tobytes(), key
+    for body in range(3):
+        assert_same_bits(together[body].state, alone_bodies[body].state)
+    if which is not None:
+        assert together[1].state.time == alone_bodies[1].state.time  # never stepped: at reset
