@@ -2,7 +2,7 @@
 step (serial, and one body per task on 1 and 2 numba threads) against 64 `advance` calls in
 sequence, the way a sweep or a vector env would run them one by one (prints figures).
 
-    uv run python bench/bench_batch.py [--robots 64] [--interval 0.1] [--repeats 5]
+    uv run python bench/bench_batch.py [--robots 64] [--interval 0.1] [--repeats 5] [--gym]
 
 Every variant advances its own 64 inchworms (the packaged robot, 72 voxels each) through the
 same control steps: each robot its own random ramp of its three cells, sampled at 100 Hz as a
@@ -13,6 +13,11 @@ CPU-second of this process (`time.process_time`: with two threads it counts both
 is excluded (one step of each variant first). The batch gives every robot the bits of `advance`
 alone (tests/sim/test_batch.py); the last column checks that here too (`advance(parallel=True)`,
 timed with `--with-parallel-advance`, agrees with the serial engine to rounding only).
+
+`--gym` adds the same comparison one floor up, end to end: env steps per second of
+`gymnasium.vector.SyncVectorEnv` over `--robots` `voxplore/Inchworm-v0` envs against
+`experiment.gym_vector.VoxelRobotVectorEnv` (one batch call per step, serial and on 2 threads),
+seeded random actions, steps interleaved, best of `--repeats`.
 """
 
 from __future__ import annotations
@@ -66,6 +71,49 @@ def random_controls(
     return controls, target
 
 
+def gym_comparison(robots: int, interval_s: float, repeats: int, threads: int) -> None:
+    """Print env steps per wall second of the sync vector env and of the batched one."""
+    import gymnasium
+
+    import experiment.gym_env  # noqa: F401 (registers the ids)
+    from experiment.gym_vector import VoxelRobotVectorEnv
+
+    def make() -> gymnasium.Env:
+        return gymnasium.make("voxplore/Inchworm-v0", control_interval_s=interval_s)
+
+    envs: list[tuple[str, gymnasium.vector.VectorEnv, int]] = [
+        ("SyncVectorEnv of single envs", gymnasium.vector.SyncVectorEnv([make] * robots), 1),
+        (
+            "VoxelRobotVectorEnv, serial",
+            VoxelRobotVectorEnv(robots, "inchworm", parallel=False, control_interval_s=interval_s),
+            1,
+        ),
+        (
+            f"VoxelRobotVectorEnv, {threads} threads",
+            VoxelRobotVectorEnv(robots, "inchworm", parallel=True, control_interval_s=interval_s),
+            threads,
+        ),
+    ]
+    best = {name: np.inf for name, _, _ in envs}
+    rng = np.random.default_rng(2)
+    for _, env, _ in envs:
+        env.reset(seed=0)
+    for repeat in range(repeats + 1):
+        actions = rng.uniform(-1.0, 1.0, envs[0][1].action_space.shape)
+        for name, env, env_threads in envs:
+            numba.set_num_threads(env_threads)
+            started = time.perf_counter()
+            env.step(actions)
+            if repeat > 0:
+                best[name] = min(best[name], time.perf_counter() - started)
+    print(f"\n{robots} voxplore/Inchworm-v0 envs, {interval_s:g} s control step, best of {repeats}")
+    print(f"{'vector env':<46} {'env steps/s':>13} {'vs sync':>9}")
+    base = best[envs[0][0]]
+    for name, env, _ in envs:
+        print(f"{name:<46} {robots / best[name]:>13.1f} {base / best[name]:>8.2f}×")
+        env.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", type=int, default=64, help="robots per step")
@@ -77,6 +125,7 @@ def main() -> None:
         help="also time advance(parallel=True) per robot (slow at 72 voxels: two thread "
         "synchronisations per substep)",
     )
+    parser.add_argument("--gym", action="store_true", help="also compare the vector envs")
     args = parser.parse_args()
 
     model = build_model(load_robot("inchworm"))
@@ -132,6 +181,8 @@ def main() -> None:
             f"{args.robots * substeps / cpu[name]:>11,.0f} {base / wall[name]:>10.2f}× "
             f"{'yes' if same else 'no':>9}"
         )
+    if args.gym:
+        gym_comparison(args.robots, args.interval, args.repeats, threads)
 
 
 if __name__ == "__main__":
