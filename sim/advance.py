@@ -140,6 +140,19 @@ def flat_view(array: np.ndarray) -> np.ndarray:
     return flat
 
 
+def interval_buffers(
+    model: VoxelModel, state: VoxelState, links: LinkTables | None = None
+) -> _Buffers:
+    """The interval kernel's scratch for `model` and `state` (new link tables unless given:
+    `sim.batch` keeps each body's)."""
+    return _Buffers(
+        link_tables(model) if links is None else links,
+        np.zeros(model.cell_count),
+        flat_view(state.voxel_angular_momentum),
+        flat_view(state.voxel_orientation),
+    )
+
+
 def kernel_control(control: Control, cell_count: int) -> Control:
     """The control with every optional array filled in and every field typed for the kernel."""
     zeros = np.zeros(cell_count)
@@ -287,12 +300,7 @@ def _advance(
     samples = Samples(
         np.zeros(rows), np.zeros((rows, 3)), np.zeros((rows, 3)), np.zeros((rows, cells))
     )
-    buffers = _Buffers(
-        link_tables(model),
-        np.zeros(cells),
-        flat_view(state.voxel_angular_momentum),
-        flat_view(state.voxel_orientation),
-    )
+    buffers = interval_buffers(model, state)
     per_call = chunk_substeps(model) if chunk is None else chunk
     if not (isinstance(per_call, int) and per_call >= 1):
         raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")

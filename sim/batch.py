@@ -43,7 +43,7 @@ from sim.advance import (
     _Buffers,
     _substeps_serial,
     check_state,
-    flat_view,
+    interval_buffers,
     kernel_control,
     substep_count,
 )
@@ -339,11 +339,6 @@ def _body_item(
     except SimInputError as error:
         raise SimInputError(f"body {body}: {error}") from None
     cells = model.cell_count
-    buffers = _Buffers(
-        tables,
-        np.zeros(cells),
-        flat_view(state.voxel_angular_momentum),
-        flat_view(state.voxel_orientation),
-    )
+    buffers = interval_buffers(model, state, tables)
     samples = (np.zeros(rows), np.zeros((rows, 3)), np.zeros((rows, 3)), np.zeros((rows, cells)))
     return model, state, typed_control, buffers, samples
