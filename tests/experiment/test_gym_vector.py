@@ -138,3 +138,22 @@ def test_bad_actions_and_seeds_are_refused_with_a_message() -> None:
             envs.step(np.zeros((3, 3)))
     finally:
         envs.close()
+
+
+def test_rgb_array_renders_each_env_as_its_single_env_draws_it() -> None:
+    settings = FAST | {"render_mode": "rgb_array", "render_size_px": (64, 48)}
+    envs = VoxelRobotVectorEnv(2, "inchworm", **settings)
+    single = gymnasium.make("voxplore/Inchworm-v0", **settings)
+    try:
+        envs.reset(seed=[4, 9])
+        single.reset(seed=9)
+        actions = np.array([[1.0, 0.0, -1.0], [-1.0, 0.5, 1.0]])
+        envs.step(actions)
+        single.step(actions[1])
+        images = envs.render()
+        assert images is not None and len(images) == 2
+        assert images[1].shape == (48, 64, 3) and images[1].tobytes() == single.render().tobytes()
+        assert images[0].tobytes() != images[1].tobytes()
+    finally:
+        envs.close()
+        single.close()
