@@ -132,7 +132,8 @@ class BatchDiverged(SimulationDiverged):
 
 
 class Batch:
-    """N robot models advanced together (see the module's docstring). Build once, advance often.
+    """N robot models advanced together (see the module's docstring). Build once, advance often;
+    one `advance` at a time (each body's link tables are the batch's scratch).
 
     Args:
         models: the bodies' models, all with one time step `dt_s` (the same model may appear

@@ -246,3 +246,15 @@ def test_bodies_stepped_together_give_what_each_body_gives_alone(which):
         assert_same_bits(together[body].state, alone_bodies[body].state)
     if which is not None:
         assert together[1].state.time == alone_bodies[1].state.time  # never stepped: at reset
+
+
+def test_bodies_of_different_control_intervals_or_bad_motors_are_refused():
+    short, long = BodyParams(control_interval_s=0.1), BodyParams(control_interval_s=0.2)
+    bodies = [SimBody("inchworm", short), SimBody("inchworm", long)]
+    for body in bodies:
+        body.reset(0)
+    batch = BodyBatch(bodies)
+    with pytest.raises(SimInputError, match="one control interval"):
+        batch.step([np.zeros(3), np.zeros(3)])
+    with pytest.raises(SimInputError, match="body 1: motors must be in"):
+        batch.step([np.zeros(3), np.full(3, 2.0)])
