@@ -10,7 +10,9 @@ same control steps: each robot its own random ramp of its three cells, sampled a
 best of `--repeats` steps, so a change of the machine's load hits all alike. Columns: robots ×
 control steps per wall second, robots × substeps per wall second, and robots × substeps per
 CPU-second of this process (`time.process_time`: with two threads it counts both). Compilation
-is excluded (one step of each variant first). The batch gives every robot the bits of `advance`
+is excluded (one step of each variant first). The header says what this machine gives a second
+thread right now (`machine_thread_scaling`: a trivially parallel loop, 2 threads against 1).
+The batch gives every robot the bits of `advance`
 alone (tests/sim/test_batch.py); the last column checks that here too (`advance(parallel=True)`,
 timed with `--with-parallel-advance`, agrees with the serial engine to rounding only).
 
@@ -29,6 +31,7 @@ from collections.abc import Callable
 
 import numba
 import numpy as np
+from numba import njit, prange
 
 from sim.advance import advance, substep_count
 from sim.batch import Batch
@@ -60,6 +63,32 @@ def batched(batch: Batch, interval_s: float, parallel: bool) -> Step:
         batch.advance(states, controls, interval_s, SAMPLE_INTERVAL_S, parallel=parallel)
 
     return step
+
+
+@njit(parallel=True, nogil=True)
+def _busy_loop(iterations: int, out: np.ndarray) -> None:
+    """Independent arithmetic per task: a loop that any two free cores run 2× as fast."""
+    for task in prange(out.shape[0]):
+        total = 0.0
+        for i in range(iterations):
+            total += (i * 1e-9 + task) ** 0.5
+        out[task] = total
+
+
+def machine_thread_scaling(threads: int, repeats: int) -> float:
+    """Wall-time speed-up of `threads` threads over 1 on `_busy_loop` now (best of `repeats`
+    each, interleaved): what this machine's scheduler gives a second thread of this process
+    (a shared VM whose other sessions keep the cores busy gives about 1×)."""
+    out = np.zeros(64)
+    _busy_loop(10, out)  # compile
+    best = {1: np.inf, threads: np.inf}
+    for _ in range(repeats):
+        for count in best:
+            numba.set_num_threads(count)
+            started = time.perf_counter()
+            _busy_loop(1_000_000, out)
+            best[count] = min(best[count], time.perf_counter() - started)
+    return best[1] / best[threads]
 
 
 def random_controls(
@@ -158,12 +187,15 @@ def main() -> None:
                 cpu[name] = min(cpu[name], time.process_time() - started_cpu)
     load_after = os.getloadavg()
 
+    scaling = machine_thread_scaling(threads, args.repeats)
     substeps = substep_count(model, args.interval)
     reference = states[variants[0][0]]
     print(
         f"{args.robots} inchworms ({model.voxel_count} voxels each), control step "
         f"{args.interval:g} s = {substeps} substeps, best of {args.repeats}; load average "
-        f"{load_before[0]:.2f} before, {load_after[0]:.2f} after; {os.cpu_count()} CPUs"
+        f"{load_before[0]:.2f} before, {load_after[0]:.2f} after; {os.cpu_count()} CPUs; a "
+        f"trivially parallel numba loop runs {scaling:.2f}× as fast on {threads} threads as on "
+        "1 on this machine now"
     )
     print(
         f"{'variant':<46} {'robot-steps/s':>13} {'robot-substeps/s':>17} "
