@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from contextlib import nullcontext
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from sim.control import Control
@@ -39,6 +41,7 @@ from sim.kernels.sensors import record_sample, total_momentum
 from sim.kernels.voxels import advance_voxels, advance_voxels_parallel
 from sim.model import VoxelModel
 from sim.state import VoxelState
+from sim.threads import ThreadedCall, chooser_for, uses_parallel_kernel
 
 # Kernel status codes.
 OK, STRAIN_EXCEEDED, SPIN_EXCEEDED = 0, 1, 2
@@ -193,8 +196,9 @@ def advance(
         duration_s: simulated time to advance (s); rounded to whole time steps.
         sample_interval_s: take a sensor sample every this many seconds (rounded to whole time
             steps); None for no samples.
-        parallel: run links and voxels on all numba threads (deterministic: each link and each
-            voxel writes only its own row).
+        parallel: run links and voxels on numba threads where that is faster, by the policy of
+            `sim.threads` (serial below `SERIAL_BELOW_VOXELS` voxels; above, one thread or all,
+            whichever is faster now). Deterministic: the thread count changes no bit.
         should_stop: asked before each chunk of substeps; when it answers True the interval is
             abandoned (`SimulationStopped`).
         chunk: substeps per kernel call (default `chunk_substeps(model)`); any value gives the
@@ -296,7 +300,9 @@ def _advance(
     per_call = chunk_substeps(model) if chunk is None else chunk
     if not (isinstance(per_call, int) and per_call >= 1):
         raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
-    kernel = _substeps_parallel if parallel else _substeps_serial
+    threaded = uses_parallel_kernel(model.voxel_count, parallel)
+    kernel = _substeps_parallel if threaded else _substeps_serial
+    chooser = chooser_for(model.voxel_count, model.link_count) if threaded else None
     typed_control = kernel_control(control, cells)
     origin = float(state.time_s[0])
     momentum = np.array(total_momentum(model, state), dtype=np.float64)
@@ -314,18 +320,22 @@ def _advance(
         if should_stop is not None and should_stop():
             raise SimulationStopped(state.time, done, substeps)
         count = min(per_call, substeps - done, int(boundaries[taken]) - done)
-        status = kernel(
-            model,
-            state,
-            typed_control,
-            buffers,
-            origin,
-            done,
-            count,
-            every,
-            tuple(samples),
-            momentum,
-        )
+        threads = 0
+        if chooser is not None:  # chunking changes no result: the chooser may shorten a chunk
+            threads, count = chooser.plan(numba.get_num_threads(), count)
+        with ThreadedCall(chooser, threads, count) if chooser is not None else nullcontext():
+            status = kernel(
+                model,
+                state,
+                typed_control,
+                buffers,
+                origin,
+                done,
+                count,
+                every,
+                tuple(samples),
+                momentum,
+            )
         done += count
         if done == boundaries[taken]:
             if snapshots is not None:

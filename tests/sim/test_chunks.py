@@ -14,6 +14,7 @@ from sim.errors import SimulationStopped
 from sim.model import build_model
 from sim.robots import load_robot
 from sim.state import VoxelState, initial_state
+from sim.threads import thread_policy
 
 ADVANCE_MODULE = importlib.import_module("sim.advance")  # `sim.advance` names the function
 
@@ -32,18 +33,20 @@ def run(chunk: int | None, parallel: bool = False, control=None):
     state = jittered_state(model)
     ramp = step_to(np.ones(3), np.array([1.2, 0.8, 1.1]), 0.25)
     samples = []
-    for interval in range(2):  # a second interval starts from where the first left off
-        samples.append(
-            advance(
-                model,
-                state,
-                control or ramp,
-                INTERVAL_S + 0.0037 * interval,
-                SAMPLE_S,
-                parallel=parallel,
-                chunk=chunk,
+    # The raw parallel kernel even on this small robot (the thread policy would run it serially).
+    with thread_policy(serial_below_voxels=0, adaptive=False):
+        for interval in range(2):  # a second interval starts from where the first left off
+            samples.append(
+                advance(
+                    model,
+                    state,
+                    control or ramp,
+                    INTERVAL_S + 0.0037 * interval,
+                    SAMPLE_S,
+                    parallel=parallel,
+                    chunk=chunk,
+                )
             )
-        )
     return state, samples
 
 

@@ -10,6 +10,7 @@ from sim.advance import advance
 from sim.model import build_model
 from sim.scenes import benchmark_block, benchmark_wave
 from sim.state import initial_state
+from sim.threads import thread_policy
 
 # 300 voxels, 755 links: several blocks of `PARALLEL_BLOCK` per thread.
 SHAPE = (10, 6, 5)
@@ -21,7 +22,9 @@ def run(parallel: bool, threads: int = 2):
     previous = numba.get_num_threads()
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     try:
-        advance(model, state, benchmark_wave(), 0.05, parallel=parallel)
+        # The raw parallel kernel, on all threads (the thread policy would run 300 voxels serially).
+        with thread_policy(serial_below_voxels=0, adaptive=False):
+            advance(model, state, benchmark_wave(), 0.05, parallel=parallel)
     finally:
         numba.set_num_threads(previous)
     return state

@@ -1,0 +1,204 @@
+"""The thread policy of `advance(..., parallel=True)`: threads never cost more than they give.
+
+Two rules, one per cause of slow threads:
+
+1. **Size.** A parallel step opens two parallel regions and waits for every thread at the end of
+   each; on a small body the waits cost more than the work shared out. A body of fewer than
+   `SERIAL_BELOW_VOXELS` voxels runs the serial kernel even when `parallel=True` (the crossover
+   measured with `bench/bench_physics.py --crossover`, docs/benchmarks.md). This depends on the
+   model alone, so it is as deterministic as the rest of the engine.
+2. **Busy cores.** When another process holds a core, every region waits for a thread that is
+   not running, and two threads fall to a few percent of one. Above the size rule, a
+   `ThreadChooser` runs each chunk of substeps of the parallel kernel on either all numba threads
+   or one, times both now and then (wall clock per substep) and takes the faster.
+
+The choice of rule 2 changes no bit: the parallel kernel splits its loops into fixed blocks of
+`PARALLEL_BLOCK` links or voxels, each block is the same compiled code whichever thread runs it,
+and the only cross-block sums are integer counts. The serial kernel is *not* a candidate of rule 2:
+it is compiled separately, and for some sizes (the 72-voxel block, the inchworm) its results differ
+from the parallel kernel's in the last place, so switching between the two by timing would make a
+run depend on the machine's load. A `parallel=True` run is therefore bit-identical whatever the
+thread count and the load; below `SERIAL_BELOW_VOXELS` it equals the serial run.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numba
+
+SERIAL_BELOW_VOXELS = 500
+"""Bodies smaller than this run serially even with `parallel=True`: the measured crossover of two
+threads against one core on the benchmark block (docs/benchmarks.md, 2026-12-17)."""
+
+CHUNK_TARGET_S = 0.02
+"""Wall time a chunk of the parallel kernel is planned to last, so that a core that becomes busy
+is noticed within about one chunk (a kernel call costs ~20 µs of Python: < 0.2 %)."""
+
+PROBE_S = 0.004
+"""Wall time a probe of the other thread count is planned to last."""
+
+PROBE_INTERVAL_S = 0.5
+"""Wall time between probes while they keep confirming the current choice; it doubles after each
+confirming probe, up to `MAX_PROBE_INTERVAL_S`, and falls back when a probe wins."""
+
+MAX_PROBE_INTERVAL_S = 8.0
+
+
+@dataclass
+class ThreadPolicy:
+    """The policy's settings (`POLICY`); `bench/bench_physics.py` turns them off to measure the
+    raw parallel kernel.
+
+    Attributes:
+        serial_below_voxels: rule 1's size.
+        adaptive: rule 2 on; off, every chunk runs on all numba threads.
+    """
+
+    serial_below_voxels: int = SERIAL_BELOW_VOXELS
+    adaptive: bool = True
+
+
+POLICY = ThreadPolicy()
+
+
+@contextmanager
+def thread_policy(serial_below_voxels: int, adaptive: bool) -> Iterator[None]:
+    """Run a block under other `POLICY` settings (for benchmarks and tests), then restore them."""
+    saved = (POLICY.serial_below_voxels, POLICY.adaptive)
+    POLICY.serial_below_voxels, POLICY.adaptive = serial_below_voxels, adaptive
+    try:
+        yield
+    finally:
+        POLICY.serial_below_voxels, POLICY.adaptive = saved
+
+
+def uses_parallel_kernel(voxel_count: int, parallel: bool) -> bool:
+    """Whether `advance` runs the parallel kernel: asked for, and the body big enough (rule 1)."""
+    return parallel and voxel_count >= POLICY.serial_below_voxels
+
+
+@dataclass
+class ThreadChooser:
+    """Picks the thread count of each chunk of the parallel kernel from timings (rule 2).
+
+    The candidates are 1 and `available` threads. Each chunk runs on the current choice and
+    updates its timing; now and then a short probe runs on the other count. The faster count per
+    substep (latest timing of each) becomes the choice.
+
+    Attributes:
+        guess_seconds_per_substep: the cost assumed before the first timing (s), to size the
+            first chunk.
+        clock: wall clock (s); injected by tests.
+        best_threads: the current choice (None before the first chunk: all threads).
+    """
+
+    guess_seconds_per_substep: float = 1e-5
+    clock: Callable[[], float] = time.perf_counter
+    best_threads: int | None = None
+    _seconds_per_substep: dict[int, float] = field(default_factory=dict)
+    _probe_interval_s: float = PROBE_INTERVAL_S
+    _next_probe_at: float = -math.inf
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def plan(self, available: int, substeps: int) -> tuple[int, int]:
+        """(threads, substeps) for the next chunk, of at most `substeps` substeps."""
+        if not POLICY.adaptive:
+            return max(1, available), substeps
+        with self._lock:
+            candidates = sorted({1, max(1, available)})
+            best = self.best_threads if self.best_threads in candidates else candidates[-1]
+            self.best_threads = best
+            known = self._seconds_per_substep.get(best)
+            if known is None:
+                return best, min(substeps, _substeps_for(PROBE_S, self.guess_seconds_per_substep))
+            other = candidates[0] if best != candidates[0] else candidates[-1]
+            if other != best and (
+                other not in self._seconds_per_substep or self.clock() >= self._next_probe_at
+            ):
+                # Sized at the other count's last timing: a probe of two threads that collapsed
+                # on a busy core stays short (a substep or two), and grows as they recover.
+                cost = self._seconds_per_substep.get(other, known)
+                return other, min(substeps, _substeps_for(PROBE_S, cost))
+            return best, min(substeps, _substeps_for(CHUNK_TARGET_S, known))
+
+    def record(self, threads: int, substeps: int, seconds: float) -> None:
+        """Note that a chunk of `substeps` substeps on `threads` threads took `seconds` (wall)."""
+        with self._lock:
+            rate = max(seconds, 0.0) / max(substeps, 1)
+            self._seconds_per_substep[threads] = rate
+            best = self.best_threads
+            if best is None:
+                self.best_threads = threads
+                return
+            if threads != best:  # a probe
+                if rate < self._seconds_per_substep.get(best, math.inf):
+                    self.best_threads = threads
+                    self._probe_interval_s = PROBE_INTERVAL_S
+                else:
+                    self._probe_interval_s = min(2 * self._probe_interval_s, MAX_PROBE_INTERVAL_S)
+                self._next_probe_at = self.clock() + self._probe_interval_s
+                return
+            # The choice itself got slower than the other count's last timing: switch now and
+            # keep probing from the short interval.
+            for other, other_rate in self._seconds_per_substep.items():
+                if other != best and other_rate < rate:
+                    self.best_threads = other
+                    self._probe_interval_s = PROBE_INTERVAL_S
+                    self._next_probe_at = self.clock() + self._probe_interval_s
+                    break
+
+
+def _substeps_for(duration_s: float, seconds_per_substep: float) -> int:
+    """Substeps that last about `duration_s` at `seconds_per_substep` (at least 1)."""
+    if seconds_per_substep <= 0:
+        return 1 << 30
+    return max(1, int(duration_s / seconds_per_substep))
+
+
+_choosers: dict[tuple[int, int], ThreadChooser] = {}
+_choosers_lock = threading.Lock()
+MAX_CHOOSERS = 256
+
+
+def chooser_for(voxel_count: int, link_count: int) -> ThreadChooser:
+    """The process's `ThreadChooser` for bodies of this size (the load of the machine and the
+    size decide the best thread count, so bodies of one size share their timings)."""
+    key = (voxel_count, link_count)
+    with _choosers_lock:
+        chooser = _choosers.get(key)
+        if chooser is None:
+            if len(_choosers) >= MAX_CHOOSERS:
+                _choosers.clear()
+            # ~110 ns per voxel-substep on one core (docs/benchmarks.md)
+            chooser = _choosers[key] = ThreadChooser(guess_seconds_per_substep=1.1e-7 * voxel_count)
+        return chooser
+
+
+class ThreadedCall:
+    """Runs one chunk on the planned thread count and times it: `with` sets numba's (per calling
+    thread) thread count and restores it after, then reports the wall time to the chooser."""
+
+    def __init__(self, chooser: ThreadChooser, threads: int, substeps: int) -> None:
+        self._chooser = chooser
+        self._threads = threads
+        self._substeps = substeps
+        self._previous = 0
+        self._started = 0.0
+
+    def __enter__(self) -> ThreadedCall:
+        self._previous = numba.get_num_threads()
+        numba.set_num_threads(self._threads)
+        self._started = self._chooser.clock()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        elapsed = self._chooser.clock() - self._started
+        numba.set_num_threads(self._previous)
+        if exc[0] is None:
+            self._chooser.record(self._threads, self._substeps, elapsed)
