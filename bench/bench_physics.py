@@ -255,10 +255,11 @@ def print_table(
     rows: list[tuple[int, float | None, float, float, float]], threads: int, hog_mode: str
 ) -> None:
     """The Voxelyze-relative table, in Markdown."""
-    head = f"{threads} threads vs 1 core"
+    busy = {"off": "no hog", "free": "a busy process", "pinned": "a busy process on the last CPU"}
+    print(f"Thread figures (wall clock, over the serial engine's) with {busy[hog_mode]}:")
     print(
-        f"| voxels | Voxelyze steps/CPU-s | voxplore 1 core | ratio | {head} | raw {threads} "
-        f"threads |  (hog {hog_mode})"
+        f"| voxels | Voxelyze steps/CPU-s | voxplore 1 core | ratio | {threads} threads vs 1 core "
+        f"| raw {threads} threads |"
     )
     print("|---:|---:|---:|---:|---:|---:|")
     for voxels, voxelyze, voxplore, policy, raw in rows:

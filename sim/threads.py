@@ -129,6 +129,8 @@ class ThreadChooser:
 
     def record(self, threads: int, substeps: int, seconds: float) -> None:
         """Note that a chunk of `substeps` substeps on `threads` threads took `seconds` (wall)."""
+        if not POLICY.adaptive:  # chunks the policy did not plan teach it nothing
+            return
         with self._lock:
             rate = max(seconds, 0.0) / max(substeps, 1)
             self._seconds_per_substep[threads] = rate

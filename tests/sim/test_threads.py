@@ -121,6 +121,8 @@ def test_one_thread_available_or_policy_off():
     with thread_policy(serial_below_voxels=0, adaptive=False):
         assert chooser.plan(2, 123) == (2, 123)
         assert uses_parallel_kernel(1, parallel=True)
+        chooser.record(2, 100, 1.0)  # not planned by the policy: ignored (else it would switch)
+    assert chooser.best_threads == 1
 
 
 def state_after(model, parallel: bool, seconds: float = 0.05):
