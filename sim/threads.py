@@ -49,6 +49,11 @@ confirming probe, up to `MAX_PROBE_INTERVAL_S`, and falls back when a probe wins
 
 MAX_PROBE_INTERVAL_S = 8.0
 
+SWITCH_MARGIN = 0.15
+"""The other thread count must be this much faster (fraction) to become the choice: under load,
+wall-clock timings of one thread scatter by tens of percent, and a needless switch to two threads
+on a busy core costs a chunk of their collapse."""
+
 
 @dataclass
 class ThreadPolicy:
@@ -88,8 +93,10 @@ class ThreadChooser:
     """Picks the thread count of each chunk of the parallel kernel from timings (rule 2).
 
     The candidates are 1 and `available` threads. Each chunk runs on the current choice and
-    updates its timing; now and then a short probe runs on the other count. The faster count per
-    substep (latest timing of each) becomes the choice.
+    updates its timing; now and then a short probe runs on the other count. A count that is
+    `SWITCH_MARGIN` faster per substep (latest timing of each) becomes the choice; a new choice
+    starts with probe-sized chunks that double up to `CHUNK_TARGET_S`, so that a wrong switch
+    costs little.
 
     Attributes:
         guess_seconds_per_substep: the cost assumed before the first timing (s), to size the
@@ -104,6 +111,7 @@ class ThreadChooser:
     _seconds_per_substep: dict[int, float] = field(default_factory=dict)
     _probe_interval_s: float = PROBE_INTERVAL_S
     _next_probe_at: float = -math.inf
+    _chunk_s: float = PROBE_S  # planned duration of the choice's next chunk
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def plan(self, available: int, substeps: int) -> tuple[int, int]:
@@ -125,7 +133,7 @@ class ThreadChooser:
                 # on a busy core stays short (a substep or two), and grows as they recover.
                 cost = self._seconds_per_substep.get(other, known)
                 return other, min(substeps, _substeps_for(PROBE_S, cost))
-            return best, min(substeps, _substeps_for(CHUNK_TARGET_S, known))
+            return best, min(substeps, _substeps_for(self._chunk_s, known))
 
     def record(self, threads: int, substeps: int, seconds: float) -> None:
         """Note that a chunk of `substeps` substeps on `threads` threads took `seconds` (wall)."""
@@ -136,24 +144,27 @@ class ThreadChooser:
             self._seconds_per_substep[threads] = rate
             best = self.best_threads
             if best is None:
-                self.best_threads = threads
-                return
+                best = self.best_threads = threads
             if threads != best:  # a probe
-                if rate < self._seconds_per_substep.get(best, math.inf):
-                    self.best_threads = threads
-                    self._probe_interval_s = PROBE_INTERVAL_S
+                if rate < (1 - SWITCH_MARGIN) * self._seconds_per_substep.get(best, math.inf):
+                    self._switch(threads)
                 else:
                     self._probe_interval_s = min(2 * self._probe_interval_s, MAX_PROBE_INTERVAL_S)
-                self._next_probe_at = self.clock() + self._probe_interval_s
-                return
-            # The choice itself got slower than the other count's last timing: switch now and
-            # keep probing from the short interval.
-            for other, other_rate in self._seconds_per_substep.items():
-                if other != best and other_rate < rate:
-                    self.best_threads = other
-                    self._probe_interval_s = PROBE_INTERVAL_S
                     self._next_probe_at = self.clock() + self._probe_interval_s
+                return
+            self._chunk_s = min(2 * self._chunk_s, CHUNK_TARGET_S)
+            # The choice itself got slower than the other count's last timing: switch now.
+            for other, other_rate in self._seconds_per_substep.items():
+                if other != best and other_rate < (1 - SWITCH_MARGIN) * rate:
+                    self._switch(other)
                     break
+
+    def _switch(self, threads: int) -> None:
+        """Make `threads` the choice: short chunks first, and probes from the short interval."""
+        self.best_threads = threads
+        self._chunk_s = PROBE_S
+        self._probe_interval_s = PROBE_INTERVAL_S
+        self._next_probe_at = self.clock() + self._probe_interval_s
 
 
 def _substeps_for(duration_s: float, seconds_per_substep: float) -> int:

@@ -21,6 +21,7 @@ from sim.threads import (
     PROBE_INTERVAL_S,
     PROBE_S,
     SERIAL_BELOW_VOXELS,
+    SWITCH_MARGIN,
     ThreadChooser,
     thread_policy,
     uses_parallel_kernel,
@@ -60,8 +61,11 @@ def test_first_chunks_time_all_threads_then_one_thread():
     # Then a probe of one thread, sized at the measured cost of the current choice (one thread
     # has no timing yet).
     assert run_chunk(chooser, clock, cost, 10**6) == (1, int(PROBE_S / 6e-5))
-    # Two threads were faster: they stay the choice, in chunks of CHUNK_TARGET_S.
-    assert run_chunk(chooser, clock, cost, 10**6) == (2, int(CHUNK_TARGET_S / 6e-5))
+    # Two threads were faster: they stay the choice, in chunks that double up to CHUNK_TARGET_S.
+    for doubling in range(1, 8):
+        chunk_s = min(PROBE_S * 2**doubling, CHUNK_TARGET_S)
+        assert run_chunk(chooser, clock, cost, 10**6) == (2, int(chunk_s / 6e-5))
+    assert chunk_s == CHUNK_TARGET_S
     assert chooser.best_threads == 2
     # A chunk never exceeds what the caller asked for.
     assert run_chunk(chooser, clock, cost, 7) == (2, 7)
@@ -113,6 +117,24 @@ def test_probe_interval_doubles_while_probes_lose_up_to_the_maximum():
     assert len(gaps) >= 8
     for gap, interval in zip(gaps, expected, strict=False):
         assert interval <= gap <= interval + slack
+
+
+def test_a_count_must_be_faster_by_the_margin_to_become_the_choice():
+    clock = FakeClock()
+    chooser = ThreadChooser(guess_seconds_per_substep=1e-4, clock=clock)
+    for _ in range(3):
+        run_chunk(chooser, clock, {1: 1e-4, 2: 1e-3}, 10**6)
+    assert chooser.best_threads == 1
+    close = {1: 1e-4, 2: (1 - SWITCH_MARGIN / 2) * 1e-4}  # two threads a little faster
+    deadline = clock.now + 4 * MAX_PROBE_INTERVAL_S
+    while clock.now < deadline:
+        run_chunk(chooser, clock, close, 10**6)
+    assert chooser.best_threads == 1
+    far = {1: 1e-4, 2: (1 - 2 * SWITCH_MARGIN) * 1e-4}
+    deadline = clock.now + MAX_PROBE_INTERVAL_S + 1.0
+    while chooser.best_threads == 1 and clock.now < deadline:
+        run_chunk(chooser, clock, far, 10**6)
+    assert chooser.best_threads == 2
 
 
 def test_one_thread_available_or_policy_off():
