@@ -67,7 +67,8 @@ class BodyParams:
         reduction: how a step's samples become its sensor vector: "mean" or "last".
         settle_s: time the robot settles under gravity at `reset`, motors at 0 (s).
         initial_jitter_m: s.d. of a seeded random displacement of every voxel at reset (m).
-        parallel: run the kernels on all numba threads (worth it from ~1,000 voxels).
+        parallel: run the kernels on numba threads where that is faster (`sim.threads`:
+            serial below `SERIAL_BELOW_VOXELS`, one thread or all by timing above).
         frame_rate_hz: pose frames per simulated second during a step (Hz), at least
             `FRAME_RATE_FLOOR_HZ`; None records none. See `frame_rate` for the cap.
     """

@@ -32,9 +32,11 @@ from dataclasses import dataclass, field
 
 import numba
 
-SERIAL_BELOW_VOXELS = 500
-"""Bodies smaller than this run serially even with `parallel=True`: the measured crossover of two
-threads against one core on the benchmark block (docs/benchmarks.md, 2026-12-17)."""
+SERIAL_BELOW_VOXELS = 1_000
+"""Bodies smaller than this run serially even with `parallel=True`: about where two threads start
+to beat one core on the benchmark block with both cores free (0.31× at 72 voxels, 0.85–1.22× at
+1,000, 1.3–1.7× at 10,000; docs/benchmarks.md, 2026-12-17), while the parallel kernel on one
+thread runs at 0.75–0.8× of the serial one, the floor of rule 2."""
 
 CHUNK_TARGET_S = 0.02
 """Wall time a chunk of the parallel kernel is planned to last, so that a core that becomes busy

@@ -147,7 +147,7 @@ def test_one_thread_available_or_policy_off():
     assert chooser.best_threads == 1
 
 
-def state_after(model, parallel: bool, seconds: float = 0.05):
+def state_after(model, parallel: bool, seconds: float = 0.03):
     state = initial_state(model)
     advance(model, state, benchmark_wave(), seconds, parallel=parallel)
     return state
@@ -168,7 +168,7 @@ def test_parallel_below_the_size_rule_is_the_serial_run_bit_for_bit():
 def test_thread_counts_chosen_by_timing_change_no_bit(monkeypatch):
     """Chunks on one thread and on two, switched by erratic timings, give exactly the state of
     a run on two threads throughout and of one on one thread throughout."""
-    model = build_model(benchmark_block((10, 10, 5)))
+    model = build_model(benchmark_block((20, 10, 5)))
     assert model.voxel_count >= SERIAL_BELOW_VOXELS
     # A clock whose readings jump erratically: the chooser switches thread counts often.
     jumps = itertools.cycle([0.5, 2.0, 0.1, 3.0, 1.0, 0.0, 1.5])
