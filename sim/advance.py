@@ -19,10 +19,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from contextlib import nullcontext
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from sim.control import Control
@@ -41,7 +39,7 @@ from sim.kernels.sensors import record_sample, total_momentum
 from sim.kernels.voxels import advance_voxels, advance_voxels_parallel
 from sim.model import VoxelModel
 from sim.state import VoxelState
-from sim.threads import ThreadedCall, chooser_for, uses_parallel_kernel
+from sim.threads import ThreadedKernel, uses_parallel_kernel
 
 # Kernel status codes.
 OK, STRAIN_EXCEEDED, SPIN_EXCEEDED = 0, 1, 2
@@ -301,8 +299,11 @@ def _advance(
     if not (isinstance(per_call, int) and per_call >= 1):
         raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
     threaded = uses_parallel_kernel(model.voxel_count, parallel)
-    kernel = _substeps_parallel if threaded else _substeps_serial
-    chooser = chooser_for(model.voxel_count, model.link_count) if threaded else None
+    kernel = (
+        ThreadedKernel(_substeps_parallel, model.voxel_count, model.link_count)
+        if threaded
+        else _substeps_serial
+    )
     typed_control = kernel_control(control, cells)
     origin = float(state.time_s[0])
     momentum = np.array(total_momentum(model, state), dtype=np.float64)
@@ -320,22 +321,20 @@ def _advance(
         if should_stop is not None and should_stop():
             raise SimulationStopped(state.time, done, substeps)
         count = min(per_call, substeps - done, int(boundaries[taken]) - done)
-        threads = 0
-        if chooser is not None:  # chunking changes no result: the chooser may shorten a chunk
-            threads, count = chooser.plan(numba.get_num_threads(), count)
-        with ThreadedCall(chooser, threads, count) if chooser is not None else nullcontext():
-            status = kernel(
-                model,
-                state,
-                typed_control,
-                buffers,
-                origin,
-                done,
-                count,
-                every,
-                tuple(samples),
-                momentum,
-            )
+        if threaded:  # the policy may shorten the chunk (chunking changes no result)
+            count = kernel.plan(count)
+        status = kernel(
+            model,
+            state,
+            typed_control,
+            buffers,
+            origin,
+            done,
+            count,
+            every,
+            tuple(samples),
+            momentum,
+        )
         done += count
         if done == boundaries[taken]:
             if snapshots is not None:

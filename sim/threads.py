@@ -195,25 +195,32 @@ def chooser_for(voxel_count: int, link_count: int) -> ThreadChooser:
         return chooser
 
 
-class ThreadedCall:
-    """Runs one chunk on the planned thread count and times it: `with` sets numba's (per calling
-    thread) thread count and restores it after, then reports the wall time to the chooser."""
+class ThreadedKernel:
+    """The parallel interval kernel under rule 2: `plan` picks the thread count and length of
+    the next chunk, the call runs it on that many numba threads (numba's thread count is per
+    calling thread; it is restored after) and reports the wall time to the chooser."""
 
-    def __init__(self, chooser: ThreadChooser, threads: int, substeps: int) -> None:
-        self._chooser = chooser
-        self._threads = threads
-        self._substeps = substeps
-        self._previous = 0
-        self._started = 0.0
+    def __init__(self, kernel: Callable[..., int], voxel_count: int, link_count: int) -> None:
+        self._kernel = kernel
+        self._chooser = chooser_for(voxel_count, link_count)
+        self._threads = 1
+        self._substeps = 0
 
-    def __enter__(self) -> ThreadedCall:
-        self._previous = numba.get_num_threads()
+    def plan(self, substeps: int) -> int:
+        """Plan the next chunk, of at most `substeps` substeps; return its substeps (the caller
+        runs exactly that many: chunking changes no result)."""
+        self._threads, self._substeps = self._chooser.plan(numba.get_num_threads(), substeps)
+        return self._substeps
+
+    def __call__(self, *args: object) -> int:
+        """Run the kernel (`args` are the kernel's) for the chunk `plan` planned."""
+        chooser = self._chooser
+        previous = numba.get_num_threads()
         numba.set_num_threads(self._threads)
-        self._started = self._chooser.clock()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        elapsed = self._chooser.clock() - self._started
-        numba.set_num_threads(self._previous)
-        if exc[0] is None:
-            self._chooser.record(self._threads, self._substeps, elapsed)
+        started = chooser.clock()
+        try:
+            status = self._kernel(*args)
+        finally:
+            numba.set_num_threads(previous)
+        chooser.record(self._threads, self._substeps, chooser.clock() - started)
+        return status

@@ -12,6 +12,7 @@ from sim.advance import advance
 from sim.model import build_model
 from sim.scenes import benchmark_block, benchmark_wave
 from sim.state import initial_state
+from sim.threads import thread_policy
 
 
 def warm_up_physics(parallel: tuple[bool, ...] = (False, True)) -> float:
@@ -19,10 +20,17 @@ def warm_up_physics(parallel: tuple[bool, ...] = (False, True)) -> float:
     numba compiles them or loads them from its cache; return the wall time it took (s)."""
     started = time.perf_counter()
     model = build_model(benchmark_block((3, 2, 2)))
-    for variant in parallel:
-        advance(
-            model, initial_state(model), benchmark_wave(), 10 * model.dt_s, 2 * model.dt_s, variant
-        )
+    # The parallel kernel even on this tiny block (the thread policy would run it serially).
+    with thread_policy(serial_below_voxels=0, adaptive=False):
+        for variant in parallel:
+            advance(
+                model,
+                initial_state(model),
+                benchmark_wave(),
+                10 * model.dt_s,
+                2 * model.dt_s,
+                variant,
+            )
     return time.perf_counter() - started
 
 

@@ -197,3 +197,13 @@ def test_thread_counts_chosen_by_timing_change_no_bit(monkeypatch):
     assert sum(a != b for a, b in itertools.pairwise(used)) >= 4, used[:50]
     assert_identical(switched, two)
     assert_identical(one, two)
+
+
+def test_warm_up_still_compiles_the_parallel_kernel():
+    """The warm-up's block is far below the size rule; it must reach the parallel kernel anyway,
+    or the first big parallel body would compile it mid-run."""
+    from sim.advance import _substeps_parallel
+    from sim.warmup import warm_up_physics
+
+    warm_up_physics((True,))
+    assert _substeps_parallel.signatures
