@@ -1,24 +1,27 @@
-"""The thread policy of `advance(..., parallel=True)`: threads never cost more than they give.
+"""The thread policy of `advance(..., parallel=True)`: threads where they pay, a bounded loss
+where they do not.
 
 Two rules, one per cause of slow threads:
 
 1. **Size.** A parallel step opens two parallel regions and waits for every thread at the end of
    each; on a small body the waits cost more than the work shared out. A body of fewer than
    `SERIAL_BELOW_VOXELS` voxels runs the serial kernel even when `parallel=True` (the crossover
-   measured with `bench/bench_physics.py --crossover`, docs/benchmarks.md). This depends on the
+   of `bench/bench_physics.py`'s thread figures, docs/benchmarks.md). This depends on the
    model alone, so it is as deterministic as the rest of the engine.
 2. **Busy cores.** When another process holds a core, every region waits for a thread that is
    not running, and two threads fall to a few percent of one. Above the size rule, a
    `ThreadChooser` runs each chunk of substeps of the parallel kernel on either all numba threads
    or one, times both now and then (wall clock per substep) and takes the faster.
 
-The choice of rule 2 changes no bit: the parallel kernel splits its loops into fixed blocks of
-`PARALLEL_BLOCK` links or voxels, each block is the same compiled code whichever thread runs it,
-and the only cross-block sums are integer counts. The serial kernel is *not* a candidate of rule 2:
-it is compiled separately, and for some sizes (the 72-voxel block, the inchworm) its results differ
-from the parallel kernel's in the last place, so switching between the two by timing would make a
-run depend on the machine's load. A `parallel=True` run is therefore bit-identical whatever the
-thread count and the load; below `SERIAL_BELOW_VOXELS` it equals the serial run.
+Rule 2's floor is the parallel kernel on one thread, 0.75–0.8× of the serial kernel (measured,
+docs/benchmarks.md), not 1×. The choice of rule 2 changes no bit: the parallel kernel splits
+its loops into fixed blocks of `PARALLEL_BLOCK` links or voxels, each block is the same compiled
+code whichever thread runs it, and the only cross-block sums are integer counts. The serial
+kernel is *not* a candidate of rule 2: it is compiled separately, and for some sizes (the
+72-voxel block, the inchworm) its results differ from the parallel kernel's in the last place,
+so switching between the two by timing would make a run depend on the machine's load. A
+`parallel=True` run is therefore bit-identical whatever the thread count and the load; below
+`SERIAL_BELOW_VOXELS` it equals the serial run.
 """
 
 from __future__ import annotations
