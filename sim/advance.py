@@ -43,6 +43,7 @@ from sim.kernels.sensors import record_sample, total_momentum
 from sim.kernels.voxels import advance_voxels, advance_voxels_parallel
 from sim.model import VoxelModel
 from sim.state import VoxelState
+from sim.threads import ThreadedKernel, uses_parallel_kernel
 
 # Kernel status codes.
 OK, STRAIN_EXCEEDED, SPIN_EXCEEDED = 0, 1, 2
@@ -228,8 +229,9 @@ def advance(
         duration_s: simulated time to advance (s); rounded to whole time steps.
         sample_interval_s: take a sensor sample every this many seconds (rounded to whole time
             steps); None for no samples.
-        parallel: run links and voxels on all numba threads (deterministic: each link and each
-            voxel writes only its own row).
+        parallel: run links and voxels on numba threads where that is faster, by the policy of
+            `sim.threads` (serial below `SERIAL_BELOW_VOXELS` voxels; above, one thread or all,
+            whichever is faster now). Deterministic: the thread count changes no bit.
         should_stop: asked before each chunk of substeps; when it answers True the interval is
             abandoned (`SimulationStopped`).
         chunk: substeps per kernel call (default `chunk_substeps(model)`); any value gives the
@@ -326,10 +328,16 @@ def _advance(
     per_call = chunk_substeps(model) if chunk is None else chunk
     if not (isinstance(per_call, int) and per_call >= 1):
         raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
+    threaded = uses_parallel_kernel(model.voxel_count, parallel)
     if model.self_collision_enabled:
-        kernel = _substeps_colliding_parallel if parallel else _substeps_colliding
+        serial_kernel, parallel_kernel = _substeps_colliding, _substeps_colliding_parallel
     else:
-        kernel = _substeps_parallel if parallel else _substeps_serial
+        serial_kernel, parallel_kernel = _substeps_serial, _substeps_parallel
+    kernel = (
+        ThreadedKernel(parallel_kernel, model.voxel_count, model.link_count)
+        if threaded
+        else serial_kernel
+    )
     if model.loads_time_varying:  # the profiled loads are written into copies (sim.loads)
         model = model._replace(
             voxel_external_force=model.voxel_external_force.copy(),
@@ -352,6 +360,8 @@ def _advance(
         if should_stop is not None and should_stop():
             raise SimulationStopped(state.time, done, substeps)
         count = min(per_call, substeps - done, int(boundaries[taken]) - done)
+        if threaded:  # the policy may shorten the chunk (chunking changes no result)
+            count = kernel.plan(count)
         status = kernel(
             model,
             state,

@@ -13,6 +13,7 @@ from sim.advance import advance
 from sim.model import build_model
 from sim.scenes import benchmark_block, benchmark_wave
 from sim.state import initial_state
+from sim.threads import thread_policy
 
 
 def warm_up_physics(parallel: tuple[bool, ...] = (False, True)) -> float:
@@ -21,10 +22,17 @@ def warm_up_physics(parallel: tuple[bool, ...] = (False, True)) -> float:
     started = time.perf_counter()
     block = benchmark_block((3, 2, 2))
     model = build_model(block)
-    for variant in parallel:
-        advance(
-            model, initial_state(model), benchmark_wave(), 10 * model.dt_s, 2 * model.dt_s, variant
-        )
+    # The parallel kernel even on this tiny block (the thread policy would run it serially).
+    with thread_policy(serial_below_voxels=0, adaptive=False):
+        for variant in parallel:
+            advance(
+                model,
+                initial_state(model),
+                benchmark_wave(),
+                10 * model.dt_s,
+                2 * model.dt_s,
+                variant,
+            )
     # The serial kernel with the self-collision pass (VoxCAD files that enable it).
     colliding = build_model(
         block.replace(environment=replace(block.environment, self_collision_enabled=True))
