@@ -61,25 +61,32 @@ CHUNK_VOXEL_SUBSTEPS = 1_000_000
 
 
 @kernel
+def _advance_body(bodies, body, origins, first, count, every, momenta, status):
+    """Substeps `first` .. `first + count - 1` of `body` if its `status` is still OK; its status
+    becomes its interval kernel's."""
+    if status[body] == OK:
+        model, state, control, buffers, samples = bodies[body]
+        status[body] = _substeps_serial(
+            model,
+            state,
+            control,
+            buffers,
+            origins[body],
+            first,
+            count,
+            every,
+            samples,
+            momenta[body],
+        )
+
+
+@kernel
 def _batch_substeps(bodies, origins, first, count, every, momenta, status):
     """Substeps `first` .. `first + count - 1` of every body whose `status` is still OK, one
-    body after the other; each body's status is its interval kernel's. `bodies` holds one
-    (model, state, control, buffers, samples) tuple per body."""
+    body after the other. `bodies` holds one (model, state, control, buffers, samples) tuple
+    per body."""
     for body in range(status.shape[0]):
-        if status[body] == OK:
-            model, state, control, buffers, samples = bodies[body]
-            status[body] = _substeps_serial(
-                model,
-                state,
-                control,
-                buffers,
-                origins[body],
-                first,
-                count,
-                every,
-                samples,
-                momenta[body],
-            )
+        _advance_body(bodies, body, origins, first, count, every, momenta, status)
 
 
 @parallel_kernel
@@ -88,20 +95,7 @@ def _batch_substeps_parallel(bodies, origins, first, count, every, momenta, stat
     its own state, buffers, samples and status: deterministic)."""
     for task in prange(status.shape[0]):
         body = np.int64(task)  # prange counts in uint64; the typed list takes an int64 index
-        if status[body] == OK:
-            model, state, control, buffers, samples = bodies[body]
-            status[body] = _substeps_serial(
-                model,
-                state,
-                control,
-                buffers,
-                origins[body],
-                first,
-                count,
-                every,
-                samples,
-                momenta[body],
-            )
+        _advance_body(bodies, body, origins, first, count, every, momenta, status)
 
 
 class BatchDiverged(SimulationDiverged):
