@@ -18,6 +18,21 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DIR = REPO_ROOT.parent / "shared"
 REFERENCE_DIR = SHARED_DIR / "reference"
 
+EVOSORO_VXA_FILES = [
+    "evosoro_Example_1.vxa",
+    "evosoro_Example_stickyFloorBC.vxa",
+    "evosoro_Example_withPhaseOffset.vxa",
+    "evosoro_full_cross.vxa",
+    "evosoro_hexapus.vxa",
+    "evosoro_hopper.vxa",
+    "evosoro_land_stiffness_phaseoffset.vxa",
+    "evosoro_quadruped_land.vxa",
+]
+"""The thermally actuated evosoro robots among the reference VoxCAD files (reference/vxa)."""
+
+REFERENCE_VXA_FILES = [*EVOSORO_VXA_FILES, "voxcad_SampleSimulation.vxa", "voxcraft_base.vxa"]
+"""Every reference VoxCAD file (reference/vxa)."""
+
 
 @pytest.fixture(scope="session")
 def reference_dir() -> Path:

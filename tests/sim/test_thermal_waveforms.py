@@ -17,17 +17,9 @@ from sim.kernels.actuation import update_rest_scale
 from sim.model import build_model
 from sim.state import initial_state
 from sim.voxcad import collected_warnings, loads_vxa, thermal_control
+from tests.conftest import EVOSORO_VXA_FILES
 
-WALKER_FILES = [
-    "evosoro_Example_1.vxa",
-    "evosoro_Example_stickyFloorBC.vxa",
-    "evosoro_Example_withPhaseOffset.vxa",
-    "evosoro_full_cross.vxa",
-    "evosoro_hexapus.vxa",
-    "evosoro_hopper.vxa",
-    "evosoro_land_stiffness_phaseoffset.vxa",
-    "evosoro_quadruped_land.vxa",
-]
+WALKER_FILES = EVOSORO_VXA_FILES
 
 
 def free_voxel(environment: Environment, cte: float = 0.01) -> RobotDescription:

@@ -41,21 +41,11 @@ from sim.voxcad import (
     thermal_control,
     write_vxa,
 )
+from tests.conftest import REFERENCE_VXA_FILES
 
 G = 9.80665
 
-REFERENCE_FILES = [
-    "evosoro_Example_1.vxa",
-    "evosoro_Example_stickyFloorBC.vxa",
-    "evosoro_Example_withPhaseOffset.vxa",
-    "evosoro_full_cross.vxa",
-    "evosoro_hexapus.vxa",
-    "evosoro_hopper.vxa",
-    "evosoro_land_stiffness_phaseoffset.vxa",
-    "evosoro_quadruped_land.vxa",
-    "voxcad_SampleSimulation.vxa",
-    "voxcraft_base.vxa",
-]
+REFERENCE_FILES = REFERENCE_VXA_FILES
 # 1 mm voxels at E up to 50 MPa: 10⁵ time steps for 2 s.
 SLOW_FILES = {"evosoro_Example_1.vxa", "evosoro_Example_stickyFloorBC.vxa"}
 
