@@ -40,8 +40,7 @@ from sim.kernels.links import (
     STRAIN_LIMIT,
 )
 from sim.kernels.quaternion import rotate
-
-FIX_X = 0x01
+from sim.kernels.voxels import FIX_X
 
 
 @kernel
@@ -142,6 +141,7 @@ def material_loads(model, state, parameters, loads, voxel_strain):
     `evaluate_links` counted as exploded (they carry nothing, so they are not)."""
     a = model.voxel_size_m
     exploded_broken = 0
+    last = model.link_voxel_neg.shape[0] - 1
     for link in range(model.link_voxel_neg.shape[0]):
         if not state.link_broken[link]:
             strain = loads[LOAD_STRAIN, link]
@@ -182,7 +182,10 @@ def material_loads(model, state, parameters, loads, voxel_strain):
                 continue
         for row in range(LOAD_MOMENT_POS + 3):
             loads[row, link] = 0.0
-        exploded_broken += still_exploded(model, state, loads, link)
+        # The link tables' padding columns repeat the last link (`links.link_tables`), and
+        # `evaluate_links` counted each copy.
+        copies = 1 + loads.shape[1] - model.link_voxel_neg.shape[0] if link == last else 1
+        exploded_broken += copies * still_exploded(model, state, loads, link)
     return exploded_broken
 
 

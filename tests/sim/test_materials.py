@@ -23,6 +23,7 @@ from sim.description import (
 from sim.errors import DescriptionError, RobotFileError
 from sim.model import build_model, recommended_time_step
 from sim.state import broken_link_count, initial_state
+from sim.threads import thread_policy, uses_parallel_kernel
 from sim.voxcad import collected_warnings, dump_vxa, loads_vxa
 
 A = 0.01  # m
@@ -449,7 +450,10 @@ def test_chunks_and_threads_change_no_bit_of_a_yielding_run():
     runs = []
     for chunk, parallel in ((None, False), (7, False), (None, True)):
         state = initial_state(model)
-        advance(model, state, rest(), 0.01, chunk=chunk, parallel=parallel)
+        # The parallel kernel itself, though the bar is below the policy's serial size.
+        with thread_policy(serial_below_voxels=0, adaptive=False):
+            assert uses_parallel_kernel(model.voxel_count, True)
+            advance(model, state, rest(), 0.01, chunk=chunk, parallel=parallel)
         runs.append(state)
     assert runs[0].link_max_strain.max() > YIELD_PA / E  # it did yield
     for other in runs[1:]:
@@ -462,12 +466,13 @@ def test_chunks_and_threads_change_no_bit_of_a_yielding_run():
 FAIL_PA = 2e3
 
 
-def breaking_bar(weak: Material) -> tuple[RobotDescription, float]:
+def breaking_bar(weak: Material, weak_last: bool = False) -> tuple[RobotDescription, float]:
     """A free line of 5 voxels pulled apart at its ends by ±2σ_f·a² (no gravity, no floor);
-    voxel 0 is of the `weak` material, so only the link 0–1 can fail. Returns it and the pull
-    (N)."""
+    voxel 0 (voxel 4 if `weak_last`) is of the `weak` material, so only the link 0–1 (3–4) can
+    fail. Returns it and the pull (N)."""
     strong = Material(name="strong", youngs_modulus_pa=E, density_kg_m3=RHO)
-    grid = np.array([1, 2, 2, 2, 2], dtype=np.int64).reshape(5, 1, 1)
+    values = [2, 2, 2, 2, 1] if weak_last else [1, 2, 2, 2, 2]
+    grid = np.array(values, dtype=np.int64).reshape(5, 1, 1)
     pull = 2.0 * FAIL_PA * A * A
     ends = [np.zeros((5, 1, 1), dtype=bool) for _ in range(2)]
     ends[0][0] = ends[1][4] = True
@@ -517,6 +522,19 @@ def test_a_bar_pulled_past_its_failure_limit_breaks_and_conserves_momentum(weak)
     # A broken link is no exploded one, however far apart its voxels fly (strain > 100).
     advance(model, state, control, 0.1)
     assert (state.voxel_position[1, 0] - state.voxel_position[0, 0]) / A > 101.0
+
+
+def test_the_last_link_broken_is_no_divergence_however_far_its_ends_fly():
+    """The link tables pad their columns with copies of the last link (sim.kernels.links): when
+    that link breaks and its ends fly apart past the strain limit, the run goes on."""
+    weak = Material(name="weak", youngs_modulus_pa=E, density_kg_m3=RHO, failure_stress_pa=FAIL_PA)
+    description, _ = breaking_bar(weak, weak_last=True)
+    model = build_model(description)
+    state = initial_state(model)
+    advance(model, state, Control(np.ones(2), np.ones(2), 0.0), 0.12)
+    assert broken_link_count(state) == 1
+    assert state.link_broken[model.link_count - 1]
+    assert (state.voxel_position[4, 0] - state.voxel_position[3, 0]) / A > 101.0
 
 
 def test_a_link_below_its_failure_limit_holds():
