@@ -17,12 +17,11 @@ import argparse
 import time
 from collections.abc import Callable
 
-import numpy as np
 from numba import njit
 
-from sim.advance import advance, flat_view, kernel_control
+from sim.advance import advance, interval_buffers, kernel_control
 from sim.kernels.actuation import update_rest_scale
-from sim.kernels.links import link_forces, link_tables
+from sim.kernels.links import link_forces
 from sim.kernels.voxels import integrate_voxels, turn_voxels
 from sim.model import build_model
 from sim.scenes import benchmark_block, benchmark_wave
@@ -78,12 +77,9 @@ def stage_costs(shape: tuple[int, int, int], repeats: int, cpu_s: float) -> dict
     wave = benchmark_wave()
     advance(model, state, wave, 50 * model.dt_s)
     control = kernel_control(wave, model.cell_count)
-    tables = link_tables(model)
-    cell_scale = np.zeros(model.cell_count)
-    angular, orientation = (
-        flat_view(state.voxel_angular_momentum),
-        flat_view(state.voxel_orientation),
-    )
+    buffers = interval_buffers(model, state)
+    tables, cell_scale = buffers.links, buffers.cell_scale
+    angular, orientation = buffers.flat_angular_momentum, buffers.flat_orientation
     tiny_dt = model.dt_s * 1e-6
     runs: dict[str, Callable[[int], object]] = {
         "rest scale": lambda calls: repeat_rest_scale(

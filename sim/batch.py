@@ -169,6 +169,10 @@ class Batch:
         self.dt_s = float(dt_s)
         self.voxel_count = sum(model.voxel_count for model in models)
         self._tables = [link_tables(model) for model in models]
+        # What each body's state arrays must be (dtype, shape), checked at every `advance`.
+        self._state_layouts = [
+            tuple((array.dtype, array.shape) for array in initial_state(model)) for model in models
+        ]
         model_type = numba.typeof(models[0])
         for body, model in enumerate(models):
             if numba.typeof(model) != model_type:
@@ -185,6 +189,7 @@ class Batch:
                 initial_state(models[0]),
                 hold(models[0].cell_count),
                 self._tables[0],
+                self._state_layouts[0],
                 0,
             )
         )
@@ -207,6 +212,7 @@ class Batch:
         subset.dt_s = self.dt_s
         subset.voxel_count = sum(model.voxel_count for model in subset.models)
         subset._tables = [self._tables[body] for body in chosen]
+        subset._state_layouts = [self._state_layouts[body] for body in chosen]
         subset._body_type = self._body_type
         return subset
 
@@ -265,9 +271,9 @@ class Batch:
             raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
         _check_distinct(states)
         items = [
-            _body_item(body, model, state, control, tables, rows)
-            for body, (model, state, control, tables) in enumerate(
-                zip(self.models, states, controls, self._tables, strict=True)
+            _body_item(body, model, state, control, tables, layout, rows)
+            for body, (model, state, control, tables, layout) in enumerate(
+                zip(self.models, states, controls, self._tables, self._state_layouts, strict=True)
             )
         ]
         kernel_bodies = List.empty_list(self._body_type)
@@ -334,15 +340,16 @@ def _body_item(
     state: VoxelState,
     control: Control,
     tables: LinkTables,
+    layout: tuple[tuple[np.dtype, tuple[int, ...]], ...],
     rows: int,
 ) -> tuple[VoxelModel, VoxelState, Control, _Buffers, tuple[np.ndarray, ...]]:
     """What the batch kernel takes for one body: its model, state, kernel control, buffers and
     new sample buffers of `rows` rows (the arguments of `advance`'s interval kernel)."""
-    for name, array, like in zip(state._fields, state, initial_state(model), strict=True):
-        if array.dtype != like.dtype or array.shape != like.shape or not array.flags.c_contiguous:
+    for name, array, (dtype, shape) in zip(state._fields, state, layout, strict=True):
+        if array.dtype != dtype or array.shape != shape or not array.flags.c_contiguous:
             raise SimInputError(
                 f"body {body}: state.{name} ({array.dtype}, shape {array.shape}) does not fit its "
-                f"model ({like.dtype}, shape {like.shape}): make the state with "
+                f"model ({dtype}, shape {shape}): make the state with "
                 "sim.state.initial_state(model)"
             )
     try:
