@@ -296,8 +296,11 @@ def test_a_body_with_a_load_profile_moves_as_the_ramp_law_says_and_leaves_its_mo
     steps = round(states[0].time / model.dt_s)
     t, mass = states[0].time, density * size**3
     expected = force * t**3 / (6 * mass * ramp)
+    dt = model.dt_s
+    exact = force * dt**3 * (steps - 1) * steps * (steps + 1) / (6 * mass * ramp)
     for state in (states[0], states[2]):
         assert state.voxel_position[0, 0] == pytest.approx(expected, rel=1.0 / steps**2 + 1e-12)
+        assert state.voxel_position[0, 0] == pytest.approx(exact, rel=1e-9)
     np.testing.assert_array_equal(model.voxel_external_force, before)
 
 

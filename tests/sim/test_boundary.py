@@ -27,6 +27,7 @@ from sim.errors import DescriptionError
 from sim.kernels.loads import profile_factor
 from sim.model import build_model
 from sim.state import initial_state
+from sim.threads import thread_policy, uses_parallel_kernel
 
 NO_GRAVITY = Environment(gravity_g=0.0, floor_enabled=False)
 E, RHO, A = 1e6, 1000.0, 0.01
@@ -169,6 +170,10 @@ def test_a_free_voxel_under_a_force_ramp_moves_as_f0_t3_over_6mt():
     t, mass = state.time, RHO * A**3
     expected = force * t**3 / (6 * mass * ramp)
     assert state.voxel_position[0, 0] == pytest.approx(expected, rel=1.0 / steps**2 + 1e-12)
+    # The discrete sum exactly (the shortfall 1/N² of the docstring).
+    dt = model.dt_s
+    exact = force * dt**3 * (steps - 1) * steps * (steps + 1) / (6 * mass * ramp)
+    assert state.voxel_position[0, 0] == pytest.approx(exact, rel=1e-9)
     assert state.voxel_position[0, 1] == state.voxel_position[0, 2] == 0.0
     # Beyond the ramp the force holds at F₀: the momentum grows by F₀ per second.
     before = state.voxel_linear_momentum[0, 0]
@@ -272,7 +277,10 @@ def test_boundary_features_give_the_same_run_in_chunks_and_in_parallel():
         "parallel": {"parallel": True},
     }.items():
         state = initial_state(model)
-        advance(model, state, hold(0), 0.04, **arguments)
+        # The parallel kernel itself, though the plate is below the policy's serial size.
+        with thread_policy(serial_below_voxels=0, adaptive=False):
+            assert uses_parallel_kernel(model.voxel_count, True)
+            advance(model, state, hold(0), 0.04, **arguments)
         runs[name] = state
     for mine, theirs in zip(runs["one"], runs["chunks"], strict=True):
         np.testing.assert_array_equal(mine, theirs)

@@ -23,6 +23,7 @@ from sim.kernels.collision import (
 from sim.model import STANDARD_GRAVITY_M_S2, VoxelModel, build_model
 from sim.scenes import benchmark_block, benchmark_wave
 from sim.state import VoxelState, initial_state
+from sim.threads import thread_policy, uses_parallel_kernel
 
 COLLISION_MODULE = importlib.import_module("sim.kernels.collision")
 
@@ -202,7 +203,10 @@ def test_a_colliding_run_is_the_same_in_parallel():
     """The collision pass is serial in both; the other stages agree to rounding (as in
     tests/sim/test_parallel.py: the compiler may contract multiply-adds differently)."""
     serial = fold(hairpin(True), 0.3)
-    parallel = fold(hairpin(True), 0.3, parallel=True)
+    # The parallel kernel itself, though the hairpin is below the policy's serial size.
+    with thread_policy(serial_below_voxels=0, adaptive=False):
+        assert uses_parallel_kernel(build_model(hairpin(True)).voxel_count, True)
+        parallel = fold(hairpin(True), 0.3, parallel=True)
     np.testing.assert_allclose(parallel, serial, rtol=0, atol=1e-9 * A)
 
 

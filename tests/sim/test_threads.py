@@ -3,6 +3,7 @@ changes a bit of the result."""
 
 from __future__ import annotations
 
+import importlib
 import itertools
 
 import numba
@@ -199,11 +200,20 @@ def test_thread_counts_chosen_by_timing_change_no_bit(monkeypatch):
     assert_identical(one, two)
 
 
-def test_warm_up_still_compiles_the_parallel_kernel():
+def test_warm_up_still_compiles_the_parallel_kernel(monkeypatch):
     """The warm-up's block is far below the size rule; it must reach the parallel kernel anyway,
-    or the first big parallel body would compile it mid-run."""
-    from sim.advance import _substeps_parallel
+    or the first big parallel body would compile it mid-run. (A spy, not the kernel's
+    signatures: earlier tests in the process may have compiled it already.)"""
     from sim.warmup import warm_up_physics
 
+    module = importlib.import_module("sim.advance")  # `sim.advance` is also the function
+    kernel = module._substeps_parallel
+    calls = []
+
+    def spy(*args):
+        calls.append(len(args))
+        return kernel(*args)
+
+    monkeypatch.setattr(module, "_substeps_parallel", spy)
     warm_up_physics((True,))
-    assert _substeps_parallel.signatures
+    assert calls, "the warm-up never ran the parallel kernel"
