@@ -423,10 +423,6 @@ class ControllerPanel:
         sensors = [str(row[0]) for row in record.sensor_channels]
         motors = [str(row[0]) for row in record.motor_channels]
         low, high = self._stored or (step, step)
-        self._set_status(
-            f"step **{step}** (stored {low}–{high}) · ‖C‖ = {matrices.c_norm:.3f} · "
-            f"‖A‖ = {matrices.a_norm:.3f}"
-        )
         with self._server.atomic():
             self.c_map.content = heatmap_html(
                 f"C: controller, motors × sensors (colour ±{limit_c:g})",
@@ -441,6 +437,11 @@ class ControllerPanel:
                 sensors,
                 motors,
                 limit_a,
+            )
+            # The status last: when it names a step, that step's maps are on view.
+            self._set_status(
+                f"step **{step}** (stored {low}–{high}) · ‖C‖ = {matrices.c_norm:.3f} · "
+                f"‖A‖ = {matrices.a_norm:.3f}"
             )
 
     def _no_model(self, record: SessionRecord) -> None:
