@@ -1,8 +1,8 @@
 """`advance(model, state, control, duration)`: all substeps of one control interval in one call.
 
 Each substep reads top to bottom as its stages: actuation (rest sizes) → link forces →
-self-collision impulses (only for a model that enables it) → per-voxel loads, contact, friction
-and integration → sensor samples. The interval runs in `@njit(nogil=True)`
+self-collision contact forces (only for a model that enables it) → per-voxel loads with them,
+floor contact, friction and integration → sensor samples. The interval runs in `@njit(nogil=True)`
 kernel calls of at most `CHUNK_VOXEL_SUBSTEPS` voxel-substeps each (substeps × voxels), so there is
 no Python per substep and the GIL is released while a chunk runs. Between chunks, `should_stop` is
 asked whether to abandon the interval (`SimulationStopped`): a stop reaches the physics within one
@@ -28,7 +28,13 @@ from sim.control import Control
 from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
 from sim.kernels import kernel
 from sim.kernels.actuation import update_rest_scale
-from sim.kernels.collision import CollisionScratch, collide, collision_scratch, no_collision
+from sim.kernels.collision import (
+    CollisionScratch,
+    collide,
+    collision_scratch,
+    keep_pair_capacity,
+    release_collision_scratch,
+)
 from sim.kernels.links import (
     STRAIN_LIMIT,
     LinkTables,
@@ -93,13 +99,14 @@ class _Buffers(NamedTuple):
     flat_angular_momentum: np.ndarray  # (3n,) view of the state's (n, 3)
     flat_orientation: np.ndarray  # (4n,) view of the state's (n, 4)
     voxel_strain: np.ndarray  # (n, 3) scratch of the material stage (sim.kernels.materials)
-    collision: CollisionScratch  # see sim.kernels.collision (empty unless the model collides)
+    collision: CollisionScratch  # lent by sim.kernels.collision (empty unless the model collides)
 
 
-def _interval_kernel(link_stage, voxel_stage, collision_stage):
-    """The kernel of one interval, built on serial or parallel stage functions and on `collide`
-    or `no_collision` (compiled lazily: a serial run never pays for compiling the parallel
-    variant, a robot without self-collision runs a kernel without a trace of it)."""
+def _interval_kernel(link_stage, voxel_stage, colliding):
+    """The kernel of one interval, built on serial or parallel stage functions, with the
+    self-collision pass if `colliding` (a constant of the kernel: numba prunes the other branch)
+    (compiled lazily: a serial run never pays for compiling the parallel variant, a robot
+    without self-collision runs a kernel without a trace of it)."""
 
     def substeps(model, state, control, buffers, origin, first, count, every, samples, momentum):
         """Substeps `first` .. `first + count - 1` of the interval that began at `origin` (s);
@@ -108,7 +115,8 @@ def _interval_kernel(link_stage, voxel_stage, collision_stage):
         dt = model.dt_s
         rows = samples[0].shape[0]
         row = min(first // every, rows) if every > 0 else 0
-        pairs = buffers.collision.pairs  # the collision pass may grow its pair list
+        contact = buffers.collision
+        pairs = contact.pairs  # the collision pass may grow its pair list
         for step in range(first, first + count):
             now = origin + step * dt
             if model.loads_time_varying:
@@ -122,15 +130,14 @@ def _interval_kernel(link_stage, voxel_stage, collision_stage):
             if exploded:
                 state.time_s[0] = now
                 return STRAIN_EXCEEDED
-            pairs = collision_stage(model, state, buffers.collision, pairs, dt)
-            if voxel_stage(
-                model,
-                state,
-                buffers.links.loads,
-                buffers.flat_angular_momentum,
-                buffers.flat_orientation,
-                dt,
-            ):
+            loads = buffers.links.loads
+            spin, turn = buffers.flat_angular_momentum, buffers.flat_orientation
+            if colliding:  # the contact forces go into the voxels' force sums (and friction)
+                pairs = collide(model, state, contact, pairs)
+                too_fast = voxel_stage(model, state, loads, spin, turn, dt, contact.contact_force)
+            else:
+                too_fast = voxel_stage(model, state, loads, spin, turn, dt)
+            if too_fast:
                 state.time_s[0] = now + dt  # the state was integrated over this step
                 return SPIN_EXCEEDED
             state.time_s[0] = origin + (step + 1) * dt
@@ -143,13 +150,11 @@ def _interval_kernel(link_stage, voxel_stage, collision_stage):
     return kernel(substeps)
 
 
-_substeps_serial = _interval_kernel(link_forces, advance_voxels, no_collision)
-_substeps_parallel = _interval_kernel(link_forces_parallel, advance_voxels_parallel, no_collision)
+_substeps_serial = _interval_kernel(link_forces, advance_voxels, False)
+_substeps_parallel = _interval_kernel(link_forces_parallel, advance_voxels_parallel, False)
 # Self-collision (a model with `self_collision_enabled`): the same stages plus the contact pass.
-_substeps_colliding = _interval_kernel(link_forces, advance_voxels, collide)
-_substeps_colliding_parallel = _interval_kernel(
-    link_forces_parallel, advance_voxels_parallel, collide
-)
+_substeps_colliding = _interval_kernel(link_forces, advance_voxels, True)
+_substeps_colliding_parallel = _interval_kernel(link_forces_parallel, advance_voxels_parallel, True)
 
 
 def flat_view(array: np.ndarray) -> np.ndarray:
@@ -164,7 +169,9 @@ def interval_buffers(
     model: VoxelModel, state: VoxelState, links: LinkTables | None = None
 ) -> _Buffers:
     """The interval kernel's scratch for `model` and `state` (new link tables unless given:
-    `sim.batch` keeps each body's)."""
+    `sim.batch` keeps each body's; the collision scratch is lent: give it back with
+    `sim.kernels.collision.release_collision_scratch` for the model's next call to go on
+    from)."""
     return _Buffers(
         link_tables(model) if links is None else links,
         np.zeros(model.cell_count),
@@ -374,11 +381,16 @@ def _advance(
             tuple(samples),
             momentum,
         )
+        if model.self_collision_enabled:  # the next chunk starts with the capacity it grew to
+            buffers = buffers._replace(collision=keep_pair_capacity(buffers.collision))
         done += count
         if done == boundaries[taken]:
             if snapshots is not None:
                 _snapshot(state, snapshots, taken)
             taken += 1
+    # For the model's next call (one stopped or failed part-way gives none back: the next
+    # makes a new list, which changes no result).
+    release_collision_scratch(model, buffers.collision)
     check_state(model, state, status)
     return samples, snapshots
 

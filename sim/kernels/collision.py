@@ -8,8 +8,10 @@ Contact model. Every surface voxel (one with a free face) is a sphere of radius
 with F = k·δ − c·v_n (never pulling), where k is the harmonic mean of the two voxels' contact
 stiffness k_p = 2·E·a (the floor's), c the mean of their collision damping 2ζ√(m·E·a) and
 v_n the rate at which the centres approach. The pair's forces are equal and opposite, so the
-pass conserves linear momentum (to round-off); it applies them as impulses F·dt on the momenta
-before the voxel stage integrates, which is the same as adding them to the voxel's force sum.
+pass conserves linear momentum (to round-off). It writes each voxel's contact force into
+`CollisionScratch.contact_force`, which the voxel stage (`sim.kernels.voxels.integrate_voxels`)
+adds to the voxel's force sum: a contact force is a force like the link loads, so it counts in
+the floor's friction test (a push above μ_s·N breaks static friction, one below it is held).
 
 Excluded pairs. Voxels at most `EXCLUDED_LINKS` links apart through the structure never collide
 (graph distance, not lattice distance): their spacing is the structure's own business, and
@@ -28,11 +30,20 @@ next build. A substep with an unchanged list costs one pass over the surface vox
 rebuild test) plus one over the listed pairs. The list is kept sorted (i, then j), and only
 touching pairs contribute: the forces, and so the result, do not depend on when the list was
 rebuilt (or on chunking, or on how an interval is split into `advance` calls).
+
+Scratch kept per model. The exclusion table and the surface list depend on the model alone and
+are built once per model (`collision_scratch` caches them, keyed by the identity of the model
+arrays they come from); the mutable part (the pair list, its capacity, the hash grid, the
+positions of the last build) is lent to one `advance` call at a time and given back at its end
+(`release_collision_scratch`), so the next call goes on with the same list and capacity. That
+is safe for any state: the rebuild test compares the state with the positions the list was
+built at, whatever state that was, and the result does not depend on the list.
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from typing import NamedTuple
 
 import numpy as np
@@ -79,25 +90,30 @@ _HASH_X, _HASH_Y, _HASH_Z, _HASH_WORLD = 73_856_093, 19_349_663, 83_492_791, 2_6
 
 
 class CollisionScratch(NamedTuple):
-    """Scratch of the collision pass, built per `advance` call. s surface voxels, b buckets.
+    """Scratch of the collision pass, lent to one `advance` call at a time (`collision_scratch`).
+    n voxels, s surface voxels, b buckets.
 
     Attributes:
-        surface (s,) int: voxel index of each surface voxel.
+        surface (s,) int: voxel index of each surface voxel (shared by the model's scratches,
+            read only).
         excluded (s, MAX_WITHIN_EXCLUSION) bool: whether the surface voxel at each lattice
             offset of `EXCLUSION_OFFSETS` is at most `EXCLUDED_LINKS` links away (a pair is
-            excluded in one look-up).
+            excluded in one look-up; shared, read only).
         built_position (s, 3) m: positions at the last build of the pair list.
         built_radius (s,) m: contact radii at the last build.
         cell (s, 3) int: hash grid cell of each surface voxel at the last build.
         bucket_start (b + 1,) int; bucket_fill (b,) int; bucket_entry (s,) int: the surface
             voxels of each hash bucket, in `bucket_entry[bucket_start[k]:bucket_start[k + 1]]`.
         candidates (s,) int: the partners found for one voxel during a build.
-        force (s, 3) N: contact forces of one substep (zero between substeps).
+        contact_force (n, 3) N: each voxel's contact force of the current substep (nonzero
+            on surface voxels only), read by the voxel stage.
         pair_count (1,) int: listed pairs.
         built_capacity (1,) int: rows of the pair array the list was built in (0 = none yet;
-            a different array, e.g. the initial one after the list grew, means rebuild).
+            a different array, e.g. the initial one after the list grew, means rebuild; more
+            rows than `pairs` has: the list outgrew it, see `keep_pair_capacity`).
         margin_m (1,) m: the Verlet margin.
-        pairs (p, 2) int: the initial pair array (surface indices i < j); grows in a new array.
+        pairs (p, 2) int: the pair array (surface indices i < j) a kernel call starts with; the
+            list grows in a new array, whose capacity `keep_pair_capacity` keeps.
     """
 
     surface: np.ndarray
@@ -109,7 +125,7 @@ class CollisionScratch(NamedTuple):
     bucket_fill: np.ndarray
     bucket_entry: np.ndarray
     candidates: np.ndarray
-    force: np.ndarray
+    contact_force: np.ndarray
     pair_count: np.ndarray
     built_capacity: np.ndarray
     margin_m: np.ndarray
@@ -121,27 +137,100 @@ def surface_voxels(model: VoxelModel) -> np.ndarray:
     return np.flatnonzero((model.voxel_link < 0).any(axis=1)).astype(np.int64)
 
 
-def collision_scratch(model: VoxelModel) -> CollisionScratch:
-    """The scratch of one `advance` call: empty when the model does not collide."""
-    surface = surface_voxels(model) if model.self_collision_enabled else np.zeros(0, np.int64)
-    count = surface.size
+_NO_COLLISION = CollisionScratch(
+    surface=np.zeros(0, np.int64),
+    excluded=np.zeros((0, MAX_WITHIN_EXCLUSION), dtype=np.bool_),
+    built_position=np.zeros((0, 3)),
+    built_radius=np.zeros(0),
+    cell=np.zeros((0, 3), dtype=np.int64),
+    bucket_start=np.zeros(3, dtype=np.int64),
+    bucket_fill=np.zeros(2, dtype=np.int64),
+    bucket_entry=np.zeros(0, dtype=np.int64),
+    candidates=np.zeros(0, dtype=np.int64),
+    contact_force=np.zeros((0, 3)),
+    pair_count=np.zeros(1, dtype=np.int64),
+    built_capacity=np.zeros(1, dtype=np.int64),
+    margin_m=np.zeros(1),
+    pairs=np.zeros((16, 2), dtype=np.int64),
+)
+"""The scratch of a model without self-collision: its kernel never touches it (all empty,
+shared by every such model)."""
+
+
+class _ModelScratches:
+    """What one colliding model's scratches share (its surface list and exclusion table, built
+    once) and the scratches not lent out now."""
+
+    def __init__(self, model: VoxelModel, sources: tuple[np.ndarray, ...]) -> None:
+        self.sources = tuple(weakref.ref(array) for array in sources)
+        self.surface = surface_voxels(model)
+        count = self.surface.size
+        self.excluded = np.zeros((count, MAX_WITHIN_EXCLUSION), dtype=np.bool_)
+        if count:
+            is_surface = np.zeros(model.voxel_count, dtype=np.bool_)
+            is_surface[self.surface] = True
+            exclusion_lists(
+                model.voxel_link,
+                model.link_voxel_neg,
+                model.link_voxel_pos,
+                model.voxel_grid_index,
+                self.surface,
+                is_surface,
+                self.excluded,
+            )
+        self.free: list[CollisionScratch] = []
+
+    def describes(self, sources: tuple[np.ndarray, ...]) -> bool:
+        """Whether these are still the arrays the entry was built from (an id may be reused
+        once an array is freed)."""
+        return all(ref() is array for ref, array in zip(self.sources, sources, strict=True))
+
+
+_SCRATCHES: dict[tuple[object, ...], _ModelScratches] = {}
+"""The colliding models' shared scratch, by `_scratch_key`."""
+
+
+def _scratch_sources(model: VoxelModel) -> tuple[np.ndarray, ...]:
+    """The model arrays a collision scratch depends on: the structure (surface, exclusion) and
+    what decides which pairs are listed (lattice coordinates, worlds)."""
+    return (
+        model.voxel_link,
+        model.link_voxel_neg,
+        model.link_voxel_pos,
+        model.voxel_grid_index,
+        model.voxel_world,
+    )
+
+
+def _scratch_key(model: VoxelModel) -> tuple[object, ...]:
+    # The model's arrays are its identity (a NamedTuple of arrays has no hash of its own, and a
+    # model's arrays are never written); the pitch sets the radii and the margin.
+    return (*(id(array) for array in _scratch_sources(model)), model.voxel_size_m)
+
+
+def _shared_scratch(model: VoxelModel) -> _ModelScratches:
+    key = _scratch_key(model)
+    sources = _scratch_sources(model)
+    entry = _SCRATCHES.get(key)
+    if entry is None or not entry.describes(sources):
+        entry = _ModelScratches(model, sources)
+        _SCRATCHES[key] = entry
+        for array in sources:  # forget the entry with the model (and before an id is reused)
+            weakref.finalize(array, _forget, key, entry)
+    return entry
+
+
+def _forget(key: tuple[object, ...], entry: _ModelScratches) -> None:
+    if _SCRATCHES.get(key) is entry:
+        del _SCRATCHES[key]
+
+
+def _new_scratch(model: VoxelModel, shared: _ModelScratches) -> CollisionScratch:
+    count = shared.surface.size
     buckets = 1 << max(1, 2 * count - 1).bit_length()  # a power of two ≥ 2·s
-    excluded = np.zeros((count, MAX_WITHIN_EXCLUSION), dtype=np.bool_)
-    if count:
-        is_surface = np.zeros(model.voxel_count, dtype=np.bool_)
-        is_surface[surface] = True
-        exclusion_lists(
-            model.voxel_link,
-            model.link_voxel_neg,
-            model.link_voxel_pos,
-            model.voxel_grid_index,
-            surface,
-            is_surface,
-            excluded,
-        )
     return CollisionScratch(
-        surface=surface,
-        excluded=excluded,
+        surface=shared.surface,
+        excluded=shared.excluded,
         built_position=np.zeros((count, 3)),
         built_radius=np.zeros(count),
         cell=np.zeros((count, 3), dtype=np.int64),
@@ -149,12 +238,49 @@ def collision_scratch(model: VoxelModel) -> CollisionScratch:
         bucket_fill=np.zeros(buckets, dtype=np.int64),
         bucket_entry=np.zeros(count, dtype=np.int64),
         candidates=np.zeros(count, dtype=np.int64),
-        force=np.zeros((count, 3)),
+        contact_force=np.zeros((model.voxel_count, 3)),
         pair_count=np.zeros(1, dtype=np.int64),
         built_capacity=np.zeros(1, dtype=np.int64),
         margin_m=np.array([MARGIN_VOXELS * model.voxel_size_m]),
         pairs=np.zeros((PAIRS_PER_SURFACE_VOXEL * count + 16, 2), dtype=np.int64),
     )
+
+
+def collision_scratch(model: VoxelModel) -> CollisionScratch:
+    """A scratch of the collision pass for one `advance` call, lent until
+    `release_collision_scratch` gives it back: the one the model's last call gave back (its pair
+    list and capacity go on), else a new one on the model's shared surface list and exclusion
+    table (built on the model's first call). `_NO_COLLISION` when the model does not collide.
+    Each caller at a time gets its own mutable part, so threads may advance states of one model
+    at the same time."""
+    if not model.self_collision_enabled:
+        return _NO_COLLISION
+    shared = _shared_scratch(model)
+    try:
+        return shared.free.pop()
+    except IndexError:  # none given back yet, or all lent out now
+        return _new_scratch(model, shared)
+
+
+def release_collision_scratch(model: VoxelModel, scratch: CollisionScratch) -> None:
+    """Give `collision_scratch(model)`'s scratch back for the model's next `advance` call."""
+    if scratch is _NO_COLLISION:
+        return
+    shared = _SCRATCHES.get(_scratch_key(model))
+    if shared is not None and shared.surface is scratch.surface:
+        shared.free.append(keep_pair_capacity(scratch))
+
+
+def keep_pair_capacity(scratch: CollisionScratch) -> CollisionScratch:
+    """The scratch after a kernel call, with a pair array of the capacity the list grew to
+    during the call if it outgrew `scratch.pairs` (the grown array itself stays in the kernel),
+    so that the next call does not grow it again. The new array holds no list yet: its first
+    pass rebuilds it, which changes no result."""
+    capacity = int(scratch.built_capacity[0])
+    if capacity <= scratch.pairs.shape[0]:
+        return scratch
+    scratch.built_capacity[0] = 0
+    return scratch._replace(pairs=np.zeros((capacity, 2), dtype=np.int64))
 
 
 @kernel
@@ -332,11 +458,17 @@ def build_pairs(model, state, scratch, pairs):
 
 
 @kernel
-def apply_contacts(model, state, scratch, pairs, dt):
-    """Add the impulses F·dt of the touching listed pairs to the momenta: all forces from the
-    momenta at the start of the pass, then applied, equal and opposite."""
+def contact_forces(model, state, scratch, pairs):
+    """Each voxel's contact force (N) of this substep into `scratch.contact_force`: the sum over
+    the touching listed pairs, in list order, all from the state at the start of the pass,
+    equal and opposite."""
     surface = scratch.surface
-    force = scratch.force
+    force = scratch.contact_force
+    for s in range(surface.shape[0]):  # last substep's forces (only surface voxels have any)
+        voxel = surface[s]
+        force[voxel, 0] = 0.0
+        force[voxel, 1] = 0.0
+        force[voxel, 2] = 0.0
     x = state.voxel_position
     p = state.voxel_linear_momentum
     reach = COLLISION_RADIUS * model.voxel_size_m
@@ -365,32 +497,20 @@ def apply_contacts(model, state, scratch, pairs, dt):
         push = stiffness * (touch - distance) + damping * approach
         if push <= 0.0:
             continue
-        force[i, 0] += push * nx
-        force[i, 1] += push * ny
-        force[i, 2] += push * nz
-        force[j, 0] -= push * nx
-        force[j, 1] -= push * ny
-        force[j, 2] -= push * nz
-    for q in range(listed):
-        for s in (pairs[q, 0], pairs[q, 1]):
-            voxel = surface[s]
-            for axis in range(3):
-                p[voxel, axis] += force[s, axis] * dt
-                force[s, axis] = 0.0  # applied once; the scratch is all zero between substeps
+        force[vi, 0] += push * nx
+        force[vi, 1] += push * ny
+        force[vi, 2] += push * nz
+        force[vj, 0] -= push * nx
+        force[vj, 1] -= push * ny
+        force[vj, 2] -= push * nz
 
 
 @kernel
-def collide(model, state, scratch, pairs, dt):
+def collide(model, state, scratch, pairs):
     """The collision pass of one substep: rebuild the candidate list if it may be stale, then
-    apply the contact impulses. Returns the pair array to pass to the next substep."""
+    write the contact forces for the voxel stage. Returns the pair array to pass to the next
+    substep."""
     if pairs.shape[0] != scratch.built_capacity[0] or _needs_rebuild(model, state, scratch):
         pairs = build_pairs(model, state, scratch, pairs)
-    apply_contacts(model, state, scratch, pairs, dt)
-    return pairs
-
-
-@kernel
-def no_collision(model, state, scratch, pairs, dt):
-    """The collision stage of a model without self-collision: nothing (the interval kernel
-    built on it is the one without a contact pass)."""
+    contact_forces(model, state, scratch, pairs)
     return pairs

@@ -74,9 +74,11 @@ def add_end_loads(fx, fy, fz, mx, my, mz, loads, link, axis, negative_end):
 
 
 @kernel
-def integrate_voxels(model, state, loads, dt, start, stop):
+def integrate_voxels(model, state, loads, dt, start, stop, contact_force=None):
     """Sum the loads on voxels start..stop and advance their momenta and positions by `dt`
-    (the orientations follow in `turn_voxels`)."""
+    (the orientations follow in `turn_voxels`). `contact_force` (n, 3) N: the self-collision
+    forces of this substep (`sim.kernels.collision`), or None (omitted) for a model without
+    self-collision, whose kernel then has no trace of it (numba prunes the branch)."""
     a = model.voxel_size_m
     mom, ang = state.voxel_linear_momentum, state.voxel_angular_momentum
     x = state.voxel_position
@@ -90,6 +92,12 @@ def integrate_voxels(model, state, loads, dt, start, stop):
         mx = model.voxel_external_moment[i, 0]
         my = model.voxel_external_moment[i, 1]
         mz = model.voxel_external_moment[i, 2]
+        if contact_force is not None:
+            # A contact force is a force like the others: it must take part in the friction
+            # test below (as an impulse added beforehand it could never break static friction).
+            fx += contact_force[i, 0]
+            fy += contact_force[i, 1]
+            fz += contact_force[i, 2]
         # Slots (−x, +x, −y, +y, −z, +z): the voxel is the positive end of the first link of each
         # pair and the negative end of the second. Written out so that every axis is a constant.
         slots = model.voxel_link[i]
@@ -185,25 +193,31 @@ def turn_voxels(voxel_inverse_inertia, angular_momentum, orientation, dt, start,
 
 
 @kernel
-def advance_voxels(model, state, loads, flat_angular_momentum, flat_orientation, dt):
-    """Both per-voxel passes over all voxels; return how many voxels turned too fast."""
+def advance_voxels(
+    model, state, loads, flat_angular_momentum, flat_orientation, dt, contact_force=None
+):
+    """Both per-voxel passes over all voxels; return how many voxels turned too fast.
+    `contact_force`: see `integrate_voxels`."""
     voxels = model.voxel_mass.shape[0]
-    integrate_voxels(model, state, loads, dt, 0, voxels)
+    integrate_voxels(model, state, loads, dt, 0, voxels, contact_force)
     inverse_inertia = model.voxel_inverse_inertia
     return turn_voxels(inverse_inertia, flat_angular_momentum, flat_orientation, dt, 0, voxels)
 
 
 @parallel_kernel
-def advance_voxels_parallel(model, state, loads, flat_angular_momentum, flat_orientation, dt):
+def advance_voxels_parallel(
+    model, state, loads, flat_angular_momentum, flat_orientation, dt, contact_force=None
+):
     """Both per-voxel passes on all numba threads, a block of `PARALLEL_BLOCK` voxels at a time
-    (one parallel region per step; every voxel writes only its own rows: deterministic)."""
+    (one parallel region per step; every voxel writes only its own rows: deterministic).
+    `contact_force`: see `integrate_voxels`."""
     voxels = model.voxel_mass.shape[0]
     inverse_inertia = model.voxel_inverse_inertia
     too_fast = 0
     for block in prange((voxels + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
         start = block * PARALLEL_BLOCK
         stop = min(start + PARALLEL_BLOCK, voxels)
-        integrate_voxels(model, state, loads, dt, start, stop)
+        integrate_voxels(model, state, loads, dt, start, stop, contact_force)
         too_fast += turn_voxels(
             inverse_inertia, flat_angular_momentum, flat_orientation, dt, start, stop
         )
