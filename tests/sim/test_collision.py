@@ -3,6 +3,7 @@ conservation laws and bounds derived from the contact stiffness, not against its
 
 from __future__ import annotations
 
+import gc
 import importlib
 import math
 from collections import deque
@@ -18,6 +19,7 @@ from sim.kernels.collision import (
     EXCLUDED_LINKS,
     EXCLUSION_OFFSETS,
     collision_scratch,
+    release_collision_scratch,
     surface_voxels,
 )
 from sim.model import STANDARD_GRAVITY_M_S2, VoxelModel, build_model
@@ -318,3 +320,164 @@ def test_voxels_that_swell_into_contact_push_each_other_apart(monkeypatch, margi
     assert p[0] < 0.0 < p[1]  # pushed apart along x, nothing else
     assert abs(p[0] + p[1]) <= 1e-15 * abs(p[0])
     np.testing.assert_array_equal(state.voxel_linear_momentum[:, 1:], 0.0)
+
+
+# --- contact forces and floor friction ------------------------------------------------------------
+
+MU_STATIC, MU_KINETIC = 1.0, 0.5
+E_PA, RHO_KG_M3 = 1e6, 1000.0
+
+
+def pressed_pair(push_over_holding: float) -> tuple[VoxelModel, VoxelState, float]:
+    """Two loose voxels (no link between them) resting on the floor side by side, pressed
+    together along x so that each feels a contact force of `push_over_holding` × μ_s·m·g.
+
+    Both sit at the floor's equilibrium sink m·g/k_p (k_p = 2·E·a), at rest and stuck, with no
+    damping: the floor's normal force on each is N = m·g, the contact force k·δ with k the
+    harmonic mean of two equal k_p, and the centre line horizontal. Returns the model, the state
+    and the contact force (N)."""
+    grid = np.zeros((3, 1, 1), dtype=np.int64)
+    grid[0] = grid[2] = 1
+    material = Material(
+        youngs_modulus_pa=E_PA,
+        density_kg_m3=RHO_KG_M3,
+        static_friction=MU_STATIC,
+        kinetic_friction=MU_KINETIC,
+        collision_damping_ratio=0.0,
+    )
+    environment = Environment(gravity_g=1.0, floor_enabled=True, self_collision_enabled=True)
+    model = build_model(
+        RobotDescription("pressed pair", A, (material,), grid, environment=environment)
+    )
+    weight = RHO_KG_M3 * A**3 * STANDARD_GRAVITY_M_S2
+    floor_stiffness = 2.0 * E_PA * A
+    contact_force = push_over_holding * MU_STATIC * weight
+    overlap = contact_force / floor_stiffness  # harmonic mean of two equal k_p is k_p
+    state = initial_state(model)
+    state.voxel_position[:] = 0.0
+    state.voxel_position[:, 2] = -weight / floor_stiffness
+    state.voxel_position[1, 0] = 2.0 * COLLISION_RADIUS * A - overlap
+    return model, state, contact_force
+
+
+def test_a_contact_push_above_static_friction_makes_a_stuck_voxel_slide():
+    """Coulomb: a stuck voxel whose applied horizontal force F exceeds μ_s·N breaks free, and
+    over its first step kinetic friction μ_k·N opposes the motion: its momentum after the step
+    is (F − μ_k·N)·dt, away from the other voxel. (Added to the momenta as an impulse before
+    the friction test, the push was never counted and the voxel stayed put.)"""
+    model, state, force = pressed_pair(2.0)
+    weight = RHO_KG_M3 * A**3 * STANDARD_GRAVITY_M_S2
+    advance(model, state, hold(0), model.dt_s)
+    expected = (force - MU_KINETIC * weight) * model.dt_s
+    np.testing.assert_allclose(state.voxel_linear_momentum[:, 0], [-expected, expected], rtol=1e-9)
+    assert not state.voxel_static_friction.any()
+    # Pushed apart for good: both have slid away from their start, symmetrically.
+    start = state.voxel_position[:, 0].copy()
+    advance(model, state, hold(0), 0.05)
+    moved = state.voxel_position[:, 0] - start
+    assert moved[0] < 0.0 < moved[1]
+    np.testing.assert_allclose(moved[0], -moved[1], rtol=1e-9)
+
+
+def test_a_contact_push_below_static_friction_is_held():
+    """The same pair pressed with half of μ_s·m·g: static friction holds both, exactly."""
+    model, state, _ = pressed_pair(0.5)
+    start = state.voxel_position.copy()
+    advance(model, state, hold(0), 0.05)
+    np.testing.assert_array_equal(state.voxel_position[:, :2], start[:, :2])
+    np.testing.assert_array_equal(state.voxel_linear_momentum[:, :2], 0.0)
+    assert state.voxel_static_friction.all()
+
+
+# --- the scratch kept between calls -----------------------------------------------------------
+
+
+def substeps_of(model: VoxelModel, count: int) -> float:
+    """A duration of exactly `count` time steps (s)."""
+    return count * model.dt_s
+
+
+def assert_same_physics(first: VoxelState, second: VoxelState) -> None:
+    """Every field bit for bit, but the clock (summed over calls in another order)."""
+    for name, a, b in zip(VoxelState._fields, first, second, strict=True):
+        if name == "time_s":
+            np.testing.assert_allclose(a, b, rtol=1e-12)
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def test_an_interval_split_into_many_advance_calls_gives_the_same_bits(monkeypatch):
+    """The model's pair list, hash grid and capacity go on from one call to the next (with a
+    list that outgrows its first array, and a margin that rebuilds it every substep): the fold
+    advanced in 60 calls is the fold advanced in one."""
+    for margin in (1.0, 0.0):
+        monkeypatch.setattr(COLLISION_MODULE, "MARGIN_VOXELS", margin)
+        monkeypatch.setattr(COLLISION_MODULE, "PAIRS_PER_SURFACE_VOXEL", 0)
+        whole_model = build_model(hairpin(True))
+        whole = initial_state(whole_model)
+        advance(whole_model, whole, hold(0), substeps_of(whole_model, 600))
+        split_model = build_model(hairpin(True))
+        split = initial_state(split_model)
+        for _ in range(60):
+            advance(split_model, split, hold(0), substeps_of(split_model, 10))
+        assert_same_physics(split, whole)
+
+
+def test_two_states_of_one_model_share_its_scratch_without_changing_a_bit():
+    """Each call takes over the list the other state's call left: its rebuild test compares the
+    state with the positions the list was built at, so the results are each state's alone."""
+    lowered = 0.5 * A  # the second hairpin starts with its top arm half a voxel lower
+    alone = []
+    for drop in (0.0, lowered):
+        model = build_model(hairpin(True))
+        state = initial_state(model)
+        state.voxel_position[model.voxel_grid_index[:, 2] == 2, 2] -= drop
+        advance(model, state, hold(0), substeps_of(model, 400))
+        alone.append(state)
+    model = build_model(hairpin(True))
+    states = [initial_state(model), initial_state(model)]
+    states[1].voxel_position[model.voxel_grid_index[:, 2] == 2, 2] -= lowered
+    for _ in range(20):
+        for state in states:
+            advance(model, state, hold(0), substeps_of(model, 20))
+    for state, reference in zip(states, alone, strict=True):
+        assert_same_physics(state, reference)
+
+
+def test_the_exclusion_table_is_built_once_per_model_and_the_list_keeps_its_capacity(
+    monkeypatch,
+):
+    """The breadth-first exclusion search runs on a model's first call only, and once the pair
+    list has outgrown its first array (16 rows) the next call lists it in an array of the grown
+    capacity and keeps that array (the hairpin without gravity: nothing moves, the list stays)."""
+    monkeypatch.setattr(COLLISION_MODULE, "PAIRS_PER_SURFACE_VOXEL", 0)
+    searches = []
+    search = COLLISION_MODULE.exclusion_lists
+    monkeypatch.setattr(
+        COLLISION_MODULE, "exclusion_lists", lambda *args: searches.append(1) or search(*args)
+    )
+    model = build_model(hairpin(True))._replace(gravity_m_s2=0.0)
+    state = initial_state(model)
+    advance(model, state, hold(0), 0.01)
+    scratch = collision_scratch(model)
+    listed = int(scratch.pair_count[0])
+    assert scratch.pairs.shape[0] >= listed > 16
+    pairs = scratch.pairs
+    release_collision_scratch(model, scratch)
+    for _ in range(3):
+        advance(model, state, hold(0), 0.01)
+        scratch = collision_scratch(model)
+        assert scratch.pairs is pairs and scratch.pair_count[0] == listed
+        release_collision_scratch(model, scratch)
+    assert len(searches) == 1
+
+
+def test_a_models_scratch_is_forgotten_with_the_model():
+    scratches = COLLISION_MODULE._SCRATCHES
+    before = len(scratches)
+    model = build_model(hairpin(True))
+    advance(model, initial_state(model), hold(0), 0.01)
+    assert len(scratches) == before + 1
+    del model
+    gc.collect()
+    assert len(scratches) == before
