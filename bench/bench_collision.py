@@ -5,10 +5,11 @@ specs/physics.md §4 crawling under its travelling wave, self-collision off vs o
 
 One thread, CPU time (`time.process_time`), the two variants interleaved in one process (A, B,
 A, B, …) from the same starting state, best of `--repeats` each, so that a busy machine slows
-both alike. Each repeat advances `--seconds` of simulated time in one `advance` call, which
-includes building the collision scratch (surface list, exclusion lists) once per call, as a
-`SimBody` step does. The block's surface voxels only come near voxels a few links away, which
-never collide: the "on" run computes no contact force, and its state stays bit-identical.
+both alike. Each repeat advances `--seconds` of simulated time in one `advance` call, as a
+`SimBody` step does; the collision scratch (surface list, exclusion lists) is built on the
+model's first call only, as in a `SimBody`'s run (`sim.kernels.collision`). The block's
+surface voxels only come near voxels a few links away, which never collide: the "on" run
+computes no contact force, and its state stays bit-identical.
 """
 
 from __future__ import annotations
