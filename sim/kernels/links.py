@@ -32,7 +32,7 @@ from sim.kernels import (
     noalias_kernel,
     parallel_kernel,
 )
-from sim.kernels.quaternion import atan_ratio, multiply, rotate, to_matrix, to_rotation_vector
+from sim.kernels.quaternion import atan_ratio, multiply, rotate, rotation_vector_given, to_matrix
 from sim.model import VoxelModel
 
 # Link strain beyond which the state counts as exploded (specs/physics.md §1.3).
@@ -220,41 +220,57 @@ def evaluate_links(model, state, tables, start, stop):
             py = inputs[INPUT_ORIENTATION_POS + 2, link]
             pz = inputs[INPUT_ORIENTATION_POS + 3, link]
 
-        # Positive voxel's centre seen from the negative voxel's frame.
+        # Positive voxel's centre seen from the negative voxel's frame. Its length is |r| (a
+        # rotation keeps lengths): the square root need not wait for the rotation.
         ux, uy, uz = rotate(nw, -nx, -ny, -nz, rx, ry, rz)
-        length = math.sqrt(ux * ux + uy * uy + uz * uz)
+        length = math.sqrt(rx * rx + ry * ry + rz * rz)
         # (Each input is read where it is first needed, which keeps the loop's registers free.)
         if STATE_READING_LINKS:
             rest_length = 0.5 * a * (state.voxel_rest_scale[n] + state.voxel_rest_scale[p])
         else:
             rest_length = inputs[INPUT_REST_LENGTH, link]
 
-        # The smallest rotation e_x → u is the quaternion (|u| + u_x, 0, −u_z, u_y) / √D with
-        # D = 2|u|(|u| + u_x). For its angle φ, t = tan(φ/4) = |u_yz| / (√D + |u| + u_x) lies in
-        # [0, 1), and φ / |u_yz| = 4·atan_ratio(t²) / (√D + |u| + u_x). The negative voxel's
-        # rotation relative to the chord is minus the chord's rotation vector. One division
-        # gives both 1 / length and 1 / rest length; no division waits on another (this is the
-        # loop's longest dependency chain).
+        # The smallest rotation e_x → u is the quaternion c = (|u| + u_x, 0, −u_z, u_y) / √D,
+        # D = 2|u|(|u| + u_x) the squared norm of its numerator. The link frame is kept as
+        # the unnormalised n ⊗ √D·c, so that its products need not wait for √D; the rotation
+        # vectors and the matrix take the norm out (`rotation_vector_given`, `to_matrix`).
+        # The negative voxel's rotation relative to the chord is minus the chord's rotation
+        # vector; its factor 1 / (√D + |u| + u_x) and the positive voxel's 1 / (√D + |w|)
+        # come from one division, and 1 / length, 1 / rest length, 1 / D from another: the
+        # divider (shared with the square roots) and the loop's longest dependency chain
+        # bound this loop.
         along = length + ux
         root = math.sqrt(2.0 * length * along)
-        inverse_product = 1.0 / (length * rest_length)
+        inverse_lengths = 1.0 / (length * rest_length * along)
+        inverse_product = inverse_lengths * along  # 1 / (length · rest length)
         inverse_length = rest_length * inverse_product
         strain = length * length * inverse_product - 1.0
-        inverse_root = 1.0 / root
-        cw, cy, cz = along * inverse_root, -uz * inverse_root, uy * inverse_root
-        quarter = 1.0 / (root + along)
         # Exploded: overstretched, folded back on itself (root 0) or non-finite (NaN fails both).
         exploded += 0 if abs(strain) < STRAIN_LIMIT and root > 0.0 else 1
+
+        # n ⊗ (|u| + u_x, 0, −u_z, u_y) written out (multiplying the zero would cost four
+        # multiply-adds), then the positive voxel relative to it.
+        lw = nw * along + ny * uz - nz * uy
+        lx = nx * along + ny * uy + nz * uz
+        ly = ny * along - nw * uz - nx * uy
+        lz = nz * along + nw * uy - nx * uz
+        rel_w, rel_x, rel_y, rel_z = multiply(lw, -lx, -ly, -lz, pw, px, py, pz)
+        sign = -1.0 if rel_w < 0.0 else 1.0
+        chord_sum = root + along
+        relative_sum = root + sign * rel_w
+        inverse_sums = 1.0 / (chord_sum * relative_sum)
+        theta_p_x, theta_p_y, theta_p_z = rotation_vector_given(
+            rel_x, rel_y, rel_z, sign * inverse_sums * chord_sum
+        )
+        quarter = inverse_sums * relative_sum  # 1 / (√D + |u| + u_x)
         chord_factor = 4.0 * atan_ratio((uy * uy + uz * uz) * quarter * quarter) * quarter
         theta_n_y = uz * chord_factor
         theta_n_z = -uy * chord_factor
 
-        lw, lx, ly, lz = multiply(nw, nx, ny, nz, cw, 0.0, cy, cz)
-        rel_w, rel_x, rel_y, rel_z = multiply(lw, -lx, -ly, -lz, pw, px, py, pz)
-        theta_p_x, theta_p_y, theta_p_z = to_rotation_vector(rel_w, rel_x, rel_y, rel_z)
-
         # Deformation rates in the link frame (its matrix transposed).
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = to_matrix(lw, lx, ly, lz)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = to_matrix(
+            lw, lx, ly, lz, 0.5 * inverse_lengths * rest_length
+        )
         if STATE_READING_LINKS:
             dvx = mom[p, i0] * mp - mom[n, i0] * mn
             dvy = mom[p, i1] * mp - mom[n, i1] * mn

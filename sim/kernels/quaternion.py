@@ -65,15 +65,17 @@ def rotate(qw, qx, qy, qz, vx, vy, vz):
 
 
 @kernel
-def to_matrix(qw, qx, qy, qz):
-    """Rotation matrix entries (row-major r00..r22) of a unit quaternion."""
+def to_matrix(qw, qx, qy, qz, inverse_norm_sq=1.0):
+    """Rotation matrix entries (row-major r00..r22) of the unit quaternion q / |q|, given
+    1 / |q|² (1 for a unit quaternion): q itself need not be normalised."""
+    s = 2.0 * inverse_norm_sq
     xx, yy, zz = qx * qx, qy * qy, qz * qz
     xy, xz, yz = qx * qy, qx * qz, qy * qz
     wx, wy, wz = qw * qx, qw * qy, qw * qz
     return (
-        1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
-        2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
-        2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy),
+        1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy),
+        s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx),
+        s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy),
     )  # fmt: skip
 
 
@@ -100,16 +102,24 @@ def atan_ratio(z):
 
 @kernel
 def to_rotation_vector(qw, qx, qy, qz):
-    """The rotation vector (axis × angle, rad) of a unit quaternion, angle in [0, π].
-
-    With s = |(qx, qy, qz)| = sin(angle/2) and |qw| = cos(angle/2), the quarter-angle tangent
-    t = s / (1 + |qw|) lies in [0, 1] and angle = 4·atan(t), so angle / s = 4·atan_ratio(t) /
-    (1 + |qw|): no division by s, no singularity at the identity or at a half turn.
-    """
+    """The rotation vector (axis × angle, rad) of a unit quaternion, angle in [0, π]."""
     sign = -1.0 if qw < 0.0 else 1.0
-    inverse = 1.0 / (1.0 + sign * qw)
-    quarter_tangent_sq = (qx * qx + qy * qy + qz * qz) * inverse * inverse
-    factor = sign * 4.0 * atan_ratio(quarter_tangent_sq) * inverse
+    return rotation_vector_given(qx, qy, qz, sign / (1.0 + sign * qw))
+
+
+@kernel
+def rotation_vector_given(qx, qy, qz, signed_inverse):
+    """The rotation vector (axis × angle, rad, angle in [0, π]) of the unit quaternion q / k
+    for a quaternion q = (qw, qx, qy, qz) of norm k, given sign(qw) / (k + |qw|), so that a
+    caller can take that division together with another one.
+
+    With s = |(qx, qy, qz)| / k = sin(angle/2) and |qw| / k = cos(angle/2), the quarter-angle
+    tangent t = |(qx, qy, qz)| / (k + |qw|) lies in [0, 1] and angle = 4·atan(t), so angle / s
+    = 4·atan_ratio(t²)·k / (k + |qw|): no division by s, no singularity at the identity or at
+    a half turn.
+    """
+    quarter_tangent_sq = (qx * qx + qy * qy + qz * qz) * signed_inverse * signed_inverse
+    factor = 4.0 * atan_ratio(quarter_tangent_sq) * signed_inverse
     return qx * factor, qy * factor, qz * factor
 
 
