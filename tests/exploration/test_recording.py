@@ -15,9 +15,7 @@ def _random_frames(rng: np.random.Generator, frames: int = 7, voxels: int = 72) 
     position = rng.normal(0.0, 0.02, (frames, voxels, 3)) + rng.normal(0.0, 5.0, (frames, 1, 3))
     quaternion = rng.normal(size=(frames, voxels, 4))
     quaternion /= np.linalg.norm(quaternion, axis=2, keepdims=True)
-    return PoseFrames(
-        np.arange(frames) * 0.1, np.arange(frames) // 3, position, quaternion
-    )
+    return PoseFrames(np.arange(frames) * 0.1, np.arange(frames) // 3, position, quaternion)
 
 
 def _rotation_angle_between(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
