@@ -130,20 +130,28 @@ def test_chunking_changes_no_bit():
 
 
 def test_a_batch_of_free_falling_bodies_falls_as_galileo_says():
-    """An independent physical check of the per-body samples: bodies with no floor fall freely,
-    their centre of mass z(t) = z₀ − g t²/2 within explicit Euler's first-order error g·dt·t,
-    and an accelerometer in free fall reads 0."""
+    """An independent physical check of the per-body samples: bodies with no floor fall freely.
+    The integrator is symplectic Euler (`sim.kernels.voxels.integrate_voxels`: the momentum takes
+    the force first, the position moves by the new momentum), so after n steps of dt from rest
+    v_n = −g·n·dt and z_n = z₀ − g·dt²·(1 + 2 + … + n) = z₀ − g·dt²·n(n+1)/2 exactly, Galileo's
+    z₀ − g·t²/2 plus the integrator's known lead g·dt·t/2. An accelerometer in free fall reads 0."""
     block = benchmark_block((3, 2, 2))
     falling = replace(block, environment=replace(block.environment, floor_enabled=False))
     model = build_model(falling)
     states = [initial_state(model), initial_state(model)]
     z0 = float(np.mean(model.voxel_initial_position[:, 2]))
-    samples = Batch([model, model]).advance(states, [hold(model.cell_count)] * 2, 0.1, 0.01)
-    g, t = model.gravity_m_s2, samples[0].time_s
-    for body in samples:
-        error = np.abs(body.com_position_m[:, 2] - (z0 - 0.5 * g * t**2))
-        assert np.all(error <= g * model.dt_s * t)
-        np.testing.assert_allclose(body.acceleration_m_s2, 0.0, atol=1e-6 * g)
+    duration_s = 0.1
+    samples = Batch([model, model]).advance(states, [hold(model.cell_count)] * 2, duration_s, 0.01)
+    g, dt, t = model.gravity_m_s2, model.dt_s, samples[0].time_s
+    steps = np.rint(t / dt)  # each sample after a whole number of steps
+    np.testing.assert_allclose(t, steps * dt, rtol=1e-12, atol=0.0)
+    fallen = g * dt**2 * steps * (steps + 1) / 2
+    total = round(duration_s / dt)
+    for body, state in zip(samples, states, strict=True):
+        np.testing.assert_allclose(z0 - body.com_position_m[:, 2], fallen, rtol=1e-9, atol=0.0)
+        np.testing.assert_allclose(body.acceleration_m_s2, 0.0, atol=1e-9 * g)
+        velocity = state.voxel_linear_momentum[:, 2] / model.voxel_mass
+        np.testing.assert_allclose(velocity, -g * total * dt, rtol=1e-9, atol=0.0)
 
 
 @pytest.mark.parametrize("parallel", [False, True])
