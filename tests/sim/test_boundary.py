@@ -97,17 +97,32 @@ def test_a_pinned_bar_turns_about_its_free_axis_as_a_rigid_body():
 
 
 def test_fixing_every_rotation_still_clamps():
-    """All three rotations fixed (no prescribed turn): the root never turns, the tip force bends
-    the line as a cantilever (no rigid rotation: the tip moves by the elastic deflection only)."""
+    """All three rotations fixed (no prescribed turn): the root never moves or turns, and the tip
+    force bends the line as an Euler–Bernoulli cantilever (no rigid rotation). A little global
+    damping (a drag, no static force) lets it settle within the run; at rest each voxel sits at
+    the static deflection y(x) = F x²(3L − x) / 6EI, turned by θ(x) = F x(2L − x) / 2EI (the beam
+    links are exact for a point load at their nodes)."""
     voxels, force = 5, 1e-5
     length = (voxels - 1) * A
-    robot = voxel_line(voxels, {0: {"fixed_dof": FIX_ALL}, voxels - 1: {"force_n": (0, force, 0)}})
+    robot = voxel_line(
+        voxels, {0: {"fixed_dof": FIX_ALL}, voxels - 1: {"force_n": (0, force, 0)}}, 0.05
+    )
     model = build_model(robot)
     state = initial_state(model)
     advance(model, state, hold(0), 0.5)
+    # The clamp: exactly where and as the root started, at rest.
     np.testing.assert_array_equal(state.voxel_orientation[0], [1.0, 0.0, 0.0, 0.0])
-    static = force * length**3 / (3 * E * A**4 / 12)
-    assert abs(state.voxel_position[-1, 1]) <= 2 * static
+    np.testing.assert_array_equal(state.voxel_position[0], [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(state.voxel_linear_momentum[0], 0.0)
+    np.testing.assert_array_equal(state.voxel_angular_momentum[0], 0.0)
+    bending = E * A**4 / 12
+    x = np.arange(voxels) * A
+    deflection = force * x**2 * (3 * length - x) / (6 * bending)
+    turn = force * x * (2 * length - x) / (2 * bending)
+    np.testing.assert_allclose(state.voxel_position[1:, 1], deflection[1:], rtol=1e-6, atol=0.0)
+    turned = 2 * np.arcsin(state.voxel_orientation[1:, 3])  # about z: q = (cos θ/2, 0, 0, sin θ/2)
+    np.testing.assert_allclose(turned, turn[1:], rtol=1e-6, atol=0.0)
+    np.testing.assert_array_equal(state.voxel_orientation[:, 1:3], 0.0)  # no turn about x, y
 
 
 def test_a_cantilever_whose_root_is_turned_carries_the_bar_round():
