@@ -17,6 +17,7 @@ from sim.description import (
     FIX_Z,
     BoundaryCondition,
     Environment,
+    LoadProfile,
     Material,
     RobotDescription,
 )
@@ -466,19 +467,24 @@ def test_chunks_and_threads_change_no_bit_of_a_yielding_run():
 FAIL_PA = 2e3
 
 
-def breaking_bar(weak: Material, weak_last: bool = False) -> tuple[RobotDescription, float]:
-    """A free line of 5 voxels pulled apart at its ends by ±2σ_f·a² (no gravity, no floor);
-    voxel 0 (voxel 4 if `weak_last`) is of the `weak` material, so only the link 0–1 (3–4) can
-    fail. Returns it and the pull (N)."""
+def breaking_bar(
+    weak: Material,
+    weak_last: bool = False,
+    pull: float = 2.0 * FAIL_PA * A * A,
+    load_profile: LoadProfile | None = None,
+) -> tuple[RobotDescription, float]:
+    """A free line of 5 voxels pulled apart at its ends by ±`pull` N (default 2σ_f·a²; no
+    gravity, no floor), as `load_profile` says (None: at once); voxel 0 (voxel 4 if
+    `weak_last`) is of the `weak` material, so only the link 0–1 (3–4) can fail. Returns it and
+    the pull (N)."""
     strong = Material(name="strong", youngs_modulus_pa=E, density_kg_m3=RHO)
     values = [2, 2, 2, 2, 1] if weak_last else [1, 2, 2, 2, 2]
     grid = np.array(values, dtype=np.int64).reshape(5, 1, 1)
-    pull = 2.0 * FAIL_PA * A * A
     ends = [np.zeros((5, 1, 1), dtype=bool) for _ in range(2)]
     ends[0][0] = ends[1][4] = True
     conditions = (
-        BoundaryCondition(ends[0], 0, (-pull, 0.0, 0.0)),
-        BoundaryCondition(ends[1], 0, (pull, 0.0, 0.0)),
+        BoundaryCondition(ends[0], 0, (-pull, 0.0, 0.0), load_profile=load_profile),
+        BoundaryCondition(ends[1], 0, (pull, 0.0, 0.0), load_profile=load_profile),
     )
     cells = np.array([0, 1, 1, 1, 1]).reshape(5, 1, 1)
     environment = Environment(gravity_g=0.0, floor_enabled=False)
@@ -537,16 +543,39 @@ def test_the_last_link_broken_is_no_divergence_however_far_its_ends_fly():
     assert (state.voxel_position[4, 0] - state.voxel_position[3, 0]) / A > 101.0
 
 
-def test_a_link_below_its_failure_limit_holds():
-    weak = Material(
-        name="weak",
-        youngs_modulus_pa=E,
-        density_kg_m3=RHO,
-        failure_stress_pa=10 * FAIL_PA,
-        bond_damping_ratio=1.0,
-    )
-    description, _ = breaking_bar(weak)
+RAMP_S = 0.02
+"""The pull's ramp to full load: about 5 periods of the bar's axial mode (≈ 4 ms), slow enough
+for a quasi-static stretch (the link's dynamic overshoot stays under 1 %)."""
+
+
+@pytest.mark.parametrize(
+    "limit",
+    [{"failure_stress_pa": FAIL_PA}, {"failure_strain": FAIL_PA / E}],
+    ids=["stress", "strain"],
+)
+@pytest.mark.parametrize(("fraction", "breaks"), [(0.95, False), (1.05, True)])
+def test_a_link_holds_5_percent_below_its_failure_limit_and_breaks_5_percent_above(
+    limit: dict[str, float], fraction: float, breaks: bool
+) -> None:
+    """A free bar pulled at its ends by ±F, ramped up over `RAMP_S`, stretches quasi-statically:
+    every link carries F, at stress F/a² and strain F/(E·a²). The weak link's limit, σ_f or
+    ε_f = σ_f/E, is reached at F = σ_f·a²: at 0.95 of that load it holds (and is stretched to
+    0.95·ε_f), at 1.05 it breaks, and only once the load has passed the limit (the ramp reaches
+    0.97·σ_f·a² at t = 0.97·RAMP_S/1.05, and nothing has broken then)."""
+    weak = Material(name="weak", youngs_modulus_pa=E, density_kg_m3=RHO, **limit)
+    ramp = LoadProfile(time_s=(0.0, RAMP_S), factor=(0.0, 1.0))
+    pull = fraction * FAIL_PA * A * A
+    description, _ = breaking_bar(weak, pull=pull, load_profile=ramp)
     model = build_model(description)
     state = initial_state(model)
-    advance(model, state, Control(np.ones(2), np.ones(2), 0.0), 0.01)
+    control = Control(np.ones(2), np.ones(2), 0.0)
+    advance(model, state, control, 0.97 * RAMP_S / fraction)
     assert broken_link_count(state) == 0
+    advance(model, state, control, 2 * RAMP_S - state.time)
+    if breaks:
+        assert broken_link_count(state) == 1
+        assert state.link_broken[model.voxel_link[0, 1]]  # the weak voxel's +x link
+    else:
+        assert broken_link_count(state) == 0
+        strain = np.diff(state.voxel_position[:, 0]) / A - 1.0  # every link's, at rest
+        np.testing.assert_allclose(strain, pull / (E * A * A), rtol=1e-6)
