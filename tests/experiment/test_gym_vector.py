@@ -108,9 +108,15 @@ def test_a_diverging_body_is_named_by_its_env_index() -> None:
             envs.step(np.zeros((3, 3)))
         assert set(caught.value.bodies) == {1}
         assert "body 1" in str(caught.value)
-        # The healthy envs completed their step: they are 0.2 s on from the reset.
+        # The healthy envs completed their step: the clock is the reset's 1 s of settling and
+        # the step's 0.2 s, each run as the whole number of time steps nearest to it.
         for index in (0, 2):
-            assert envs.envs[index].body.state.time == pytest.approx(1.0 + 0.2, abs=1e-3)
+            body = envs.envs[index].body
+            dt = body.model.dt_s
+            assert body.params.settle_s == 1.0 and body.params.control_interval_s == 0.2
+            substeps = round(1.0 / dt) + round(0.2 / dt)
+            assert body.state.time == pytest.approx(substeps * dt, rel=1e-12, abs=0.0)
+            assert abs(body.state.time - 1.2) <= dt  # half a step off at most, per interval
     finally:
         envs.close()
 
