@@ -31,6 +31,11 @@ HOST = "127.0.0.2"
 TOKEN = "lab-token-18"
 RIG_SETTINGS = {"rig_settle_s": 0.1, "rig_command_margin_s": 0.2}
 DEADLINE_S = 60.0
+# Each test ends its session itself (e-stop, stop), so a session is given steps for far longer
+# than any wait: on a busy machine (load 6 on 2 cores) `voxplore remote watch` alone takes 20 s
+# and more to start (it imports the whole command line), and a 20 s session (200 steps of 0.1 s)
+# could end before the watch saw it run.
+SESSION_STEPS = 10_000  # 1000 s of 0.1 s steps
 
 
 @pytest.fixture
@@ -110,7 +115,7 @@ def progress_lines(process: subprocess.Popen[str], count: int) -> Lines:
     return output
 
 
-def rig_session(client: VoxploreClient, steps: int) -> str:
+def rig_session(client: VoxploreClient, steps: int = SESSION_STEPS) -> str:
     request = SessionCreate.model_validate(
         {
             "backend": "rig",
@@ -144,7 +149,7 @@ def test_a_rig_session_over_tls_through_the_client_and_the_remote_cli(
     with VoxploreClient(service.url, verify=cert) as anonymous, pytest.raises(Unauthorized):
         anonymous.rig_connect(rig.port)  # nothing moves the rig without the token
     assert client.rig_connect(rig.port).connected
-    session_id = rig_session(client, steps=200)
+    session_id = rig_session(client)
     assert voxplore(["remote", "--ca-file", str(cert), service.url, "start", session_id]) == 0
     assert "running" in capsys.readouterr().out
 
@@ -173,7 +178,7 @@ def test_a_killed_client_leaves_the_rig_session_running_and_a_new_one_controls_i
     certificate: tuple[Path, Path],
 ):
     client.rig_connect(rig.port)
-    session_id = rig_session(client, steps=400)
+    session_id = rig_session(client)
     client.start(session_id)
     watch = remote(service, certificate[0], "watch", session_id)
     progress_lines(watch, 2)
