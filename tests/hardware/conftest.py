@@ -45,7 +45,9 @@ FAST_CONFIG = RigConfig(
     error_window_s=1.0,
     reconnect_initial_delay_s=0.05,
     reconnect_max_delay_s=0.3,
-    reconnect_timeout_s=3.0,
+    # well above a busy machine's waits too: a test that unplugs the rig replugs it in its own
+    # time (`test_giving_up_reconnecting_latches_and_reports` sets a short one to test it)
+    reconnect_timeout_s=10.0,
 )
 
 

@@ -397,8 +397,13 @@ def test_close_vents_and_shared_driver_stays_connected(rig: EmulatedRig) -> None
     try:
         body.reset()
         body.step(INFLATE_ALL)
+        applied = rig.snapshot().commands_applied
         body.close()
-        assert rig.wait_for(lambda s: all(a is Action.DEFLATE for a in s.actions), 0.5)
+        # vented by close()'s own command (DEFLATE), not only by the step's running out
+        assert rig.wait_for(
+            lambda s: s.commands_applied > applied and all(a is Action.DEFLATE for a in s.actions),
+            DEADLINE_S,
+        )
         assert driver.status().state == "ready"
         with pytest.raises(RigError, match="closed"):
             body.step(INFLATE_ALL)

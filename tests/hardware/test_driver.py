@@ -51,6 +51,10 @@ from tests.hardware.conftest import (
 from tests.timing import LagProbe
 
 INFLATE = (Action.INFLATE,) * 3
+# How long a wait for something that must happen may take at most; each returns as soon as it
+# happens. On a busy machine (load 6 on 2 cores) a thread may wait 100 ms and more for a CPU
+# each time it wakes, so an "eventually" gets seconds; what the device did is timed on its clock.
+DEADLINE_S = 10.0
 MakeDriver = Callable[..., RigDriver]
 
 
@@ -62,12 +66,20 @@ def event_codes(driver: RigDriver) -> list[str]:
     return [event.code for event in driver.events_after(0)]
 
 
+def assert_vented_by_a_message(rig: EmulatedRig) -> None:
+    """The rig vented when it received the host's last message (its DEFLATE), on the device's
+    clock: not by its watchdog, `watchdog_s` after that message, however late the wait."""
+    snapshot = rig.snapshot()
+    assert snapshot.vented_since_s is not None and snapshot.last_valid_rx_s is not None
+    assert snapshot.vented_since_s <= snapshot.last_valid_rx_s
+
+
 def test_handshake_configures_without_arming(rig: EmulatedRig, driver: RigDriver) -> None:
     status = driver.status()
     assert status.state is LinkState.READY
     assert (status.firmware_name, status.firmware_version) == ("voxplore-rig", 100)
     assert status.boot_id == rig.snapshot().boot_id
-    assert driver.wait_for_sample(0, 1.0)
+    assert driver.wait_for_sample(0, DEADLINE_S)
     snapshot = rig.snapshot()
     assert snapshot.configured and not snapshot.armed
     assert "CMD" not in snapshot.received
@@ -82,7 +94,7 @@ def test_command_inflates_and_samples_carry_both_time_bases(
     start = driver.sample_count
     driver.command(INFLATE, 1.0)
     assert rig.snapshot().actions == INFLATE
-    assert driver.wait_for_sample(start + 20, 1.0)
+    assert driver.wait_for_sample(start + 20, DEADLINE_S)
     received = driver.samples_after(start)
     device_ms = [s.sample.device_time_ms for s in received]
     host_s = [s.host_time_s for s in received]
@@ -96,7 +108,7 @@ def test_stream_rate_matches_configuration(driver: RigDriver) -> None:
     sample arrives, none is lost (the rate on the device's clock; the host's receive times
     bunch up where its thread runs late)."""
     start = driver.sample_count
-    assert driver.wait_for_sample(start + 50, 2.0)
+    assert driver.wait_for_sample(start + 50, DEADLINE_S)
     received = driver.samples_after(start)[:51]
     span_s = (received[50].sample.device_time_ms - received[0].sample.device_time_ms) / 1000
     assert 50 / span_s == pytest.approx(FAST_CONFIG.stream_rate_hz, rel=0.05)
@@ -125,7 +137,7 @@ def test_split_writes_are_reassembled(rig: EmulatedRig, make_driver: MakeDriver)
     bad_at_open = driver.status().frames_bad
     driver.arm()
     driver.command(INFLATE, 1.0)
-    assert driver.wait_for_sample(driver.sample_count + 30, 2.0)
+    assert driver.wait_for_sample(driver.sample_count + 30, DEADLINE_S)
     assert driver.status().frames_bad == bad_at_open
 
 
@@ -144,23 +156,23 @@ def test_sustained_error_rate_triggers_a_re_handshake(rig: EmulatedRig, driver: 
     driver.arm()
     driver.command(INFLATE, 2.0)
     rig.set_link_faults(garble_line_probability=0.3)
-    assert poll_until(lambda: HostEvent.ERROR_RATE in event_codes(driver), 3.0)
+    assert poll_until(lambda: HostEvent.ERROR_RATE in event_codes(driver), DEADLINE_S)
     rig.set_link_faults(garble_line_probability=0.0)
-    status = driver.wait_until_ready(3.0)
+    status = driver.wait_until_ready(DEADLINE_S)
     assert status.link_epoch == 1 and status.reconnects == 1 and not status.armed
     assert vented(rig) and not rig.snapshot().armed  # HELLO vented and disarmed it
 
 
 def test_sequence_gaps_count_lost_samples(rig: EmulatedRig, driver: RigDriver) -> None:
     """§A.4.4: every S the device sent but the host never got is counted, exactly."""
-    assert driver.wait_for_sample(0, 1.0)
+    assert driver.wait_for_sample(0, DEADLINE_S)
     rig.set_link_faults(drop_sample_probability=0.2)
-    assert poll_until(lambda: rig.samples_dropped >= 10, 3.0)
+    assert poll_until(lambda: rig.samples_dropped >= 10, DEADLINE_S)
     rig.set_link_faults(drop_sample_probability=0.0)
     dropped = rig.samples_dropped
     # the host counts a gap when the next sample arrives, however far behind its reader is
-    assert poll_until(lambda: driver.status().samples_lost >= dropped, 5.0)
-    assert driver.wait_for_sample(driver.sample_count + 2, 1.0)
+    assert poll_until(lambda: driver.status().samples_lost >= dropped, DEADLINE_S)
+    assert driver.wait_for_sample(driver.sample_count + 2, DEADLINE_S)
     assert driver.status().samples_lost == dropped
 
 
@@ -171,7 +183,7 @@ def test_stalled_stream_is_reported_stale_then_fresh(
     The stall lasts until the host reported it stale (then the test ends it)."""
     driver = make_driver(STALE_CONFIG)
     driver.connect()
-    assert driver.wait_for_sample(0, 1.0)
+    assert driver.wait_for_sample(0, DEADLINE_S)
     rig.stall(STALE_CONFIG.watchdog_s / 2)  # its limit, if the test never ends it
     try:
         assert poll_until(lambda: driver.status().sensors_stale, 5.0)
@@ -189,13 +201,14 @@ def test_unplug_reconnects_under_a_new_name(rig: EmulatedRig, driver: RigDriver)
     driver.command(INFLATE, 2.0)
     old_port = rig.port
     rig.unplug()
-    assert poll_until(lambda: driver.status().state is LinkState.RECONNECTING, 1.0)
+    # RECONNECTING lasts until the rig is back (or `reconnect_timeout_s` has passed)
+    assert poll_until(lambda: driver.status().state is LinkState.RECONNECTING, DEADLINE_S)
     assert HostEvent.LINK_LOST in event_codes(driver)
     assert vented(rig)  # the device lost its USB power: unpowered valves vent
     placeholder = pty.openpty()  # takes the freed pts number, so the rig returns under another
     try:
         new_port = rig.replug()
-        status = driver.wait_until_ready(3.0)
+        status = driver.wait_until_ready(DEADLINE_S)
     finally:
         for fd in placeholder:
             os.close(fd)
@@ -218,7 +231,7 @@ def test_giving_up_reconnecting_latches_and_reports(
     driver = make_driver(dataclasses.replace(FAST_CONFIG, reconnect_timeout_s=0.5))
     driver.connect()
     rig.unplug()
-    assert poll_until(lambda: driver.status().state is LinkState.FAILED, 3.0)
+    assert poll_until(lambda: driver.status().state is LinkState.FAILED, DEADLINE_S)
     with pytest.raises(RigDisconnectedError, match="failed"):
         driver.wait_until_ready(1.0)
     status = driver.status()
@@ -233,12 +246,12 @@ def test_device_reset_mid_run_re_handshakes(rig: EmulatedRig, driver: RigDriver)
     first_boot = driver.status().boot_id
     rig.reset(boot_delay_s=0.2)
     assert vented(rig)
-    assert poll_until(lambda: driver.status().device_resets == 1, 3.0)
-    status = driver.wait_until_ready(3.0)
+    assert poll_until(lambda: driver.status().device_resets == 1, DEADLINE_S)
+    status = driver.wait_until_ready(DEADLINE_S)
     assert status.boot_id != first_boot and status.link_epoch == 1 and not status.armed
     assert EventCode.BOOT in event_codes(driver)
     assert rig.snapshot().configured and not rig.snapshot().armed
-    assert driver.wait_for_sample(driver.sample_count, 1.0)
+    assert driver.wait_for_sample(driver.sample_count, DEADLINE_S)
 
 
 @pytest.mark.parametrize(
@@ -301,7 +314,7 @@ def test_unacknowledged_command_gives_up_with_stop(rig: EmulatedRig, driver: Rig
     rig.drop_replies("ACK", FAST_CONFIG.command_attempts)
     with pytest.raises(CommandNotAcknowledgedError, match="STOP"):
         driver.command(INFLATE, 5.0)
-    assert rig.wait_for(lambda s: s.estop_latched, 1.0)
+    assert rig.wait_for(lambda s: s.estop_latched, DEADLINE_S)
     assert vented(rig)
     assert driver.status().estop_latched
 
@@ -312,9 +325,8 @@ def test_over_pressure_event_is_reported(rig: EmulatedRig, make_driver: MakeDriv
     driver.connect()
     driver.arm()
     driver.command(INFLATE, 2.0)
-    events = driver.wait_for_events(driver.event_count, 1.0)
-    assert poll_until(lambda: EventCode.OVERP in event_codes(driver), 1.0), events
-    assert poll_until(lambda: "OVERP" in driver.status().device_flags, 0.5)
+    assert poll_until(lambda: EventCode.OVERP in event_codes(driver), DEADLINE_S)
+    assert poll_until(lambda: "OVERP" in driver.status().device_flags, DEADLINE_S)
     assert max(rig.snapshot().pressure_kpa) < 5.5
 
 
@@ -325,16 +337,18 @@ def test_estop_from_another_thread(rig: EmulatedRig, driver: RigDriver, lag: Lag
     caller = threading.Thread(target=driver.estop)
     started_s = time.monotonic()
     caller.start()
-    caller.join(1.0)
+    caller.join(DEADLINE_S)
+    # it returned at once: within a second, and of the threads' lateness (the caller's start)
     assert not caller.is_alive()
-    assert rig.wait_for(lambda s: s.estop_latched, 5.0)
+    assert time.monotonic() - started_s < 1.0 + lag.slack_s(hops=2)
+    assert rig.wait_for(lambda s: s.estop_latched, DEADLINE_S)
     # vented on the device's clock within 0.2 s of the call (and of the threads' lateness:
     # the caller's, the emulator's)
     vented_since_s = rig.snapshot().vented_since_s
     assert vented_since_s is not None
     assert vented_since_s - started_s < 0.2 + lag.slack_s(hops=2)
     assert vented(rig)
-    assert poll_until(lambda: "ESTOP" in driver.status().device_flags, 0.5)
+    assert poll_until(lambda: "ESTOP" in driver.status().device_flags, DEADLINE_S)
     with pytest.raises(EStopActiveError):
         driver.command(INFLATE, 1.0)
     with pytest.raises(EStopActiveError, match="clear_estop=True"):
@@ -352,7 +366,7 @@ def test_a_new_driver_mirrors_an_estop_latched_before_it_connected(
     first.connect()
     first.arm()
     first.estop()
-    assert rig.wait_for(lambda s: s.estop_latched, 0.5)
+    assert rig.wait_for(lambda s: s.estop_latched, DEADLINE_S)
     first.disconnect()
 
     second = make_driver()
@@ -374,7 +388,8 @@ def test_disconnect_vents(rig: EmulatedRig, driver: RigDriver) -> None:
     driver.arm()
     driver.command(INFLATE, 5.0)
     driver.disconnect()
-    assert rig.wait_for(lambda s: all(a is Action.DEFLATE for a in s.actions), 0.5)
+    assert rig.wait_for(lambda s: all(a is Action.DEFLATE for a in s.actions), DEADLINE_S)
+    assert_vented_by_a_message(rig)
     assert driver.status().state is LinkState.DISCONNECTED
     driver.disconnect()  # idempotent
     driver.connect()  # and connect again
@@ -426,7 +441,7 @@ def test_link_stall_beyond_the_watchdog_vents_and_driver_sees_it(
     vent_s = next(t for t, e in snapshot.events if e.code is EventCode.WDOG_VENT)
     assert vent_s - (snapshot.last_valid_rx_s or 0) <= WATCHDOG_S + WATCHDOG_TOLERANCE_S
     assert vented(rig)
-    assert poll_until(lambda: EventCode.WDOG_VENT in event_codes(driver), 2.0)
+    assert poll_until(lambda: EventCode.WDOG_VENT in event_codes(driver), DEADLINE_S)
 
 
 def test_usb_locator_finds_the_port_by_id(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -452,6 +467,6 @@ def test_noisy_emulator_streams_plausible_values() -> None:
         EmulatedRig(physics=RigPhysics(), seed=5) as noisy,
         RigDriver(noisy.port, FAST_CONFIG) as driver,
     ):
-        assert driver.wait_for_sample(20, 1.0)
+        assert driver.wait_for_sample(20, DEADLINE_S)
         status = driver.status()
     assert status.accel_g is not None and abs(status.accel_g[2] - 1.0) < 0.05
