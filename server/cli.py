@@ -8,11 +8,6 @@ import sys
 import time
 from collections.abc import Sequence
 
-from experiment.cli import add_commands as add_analysis_commands
-from server.remote_cli import add_commands as add_remote_commands
-from server.render_cli import add_commands as add_render_commands
-from server.rig_cli import add_commands as add_rig_commands
-
 
 def simulate(args: argparse.Namespace) -> int:
     """Run the benchmark block (or a VoxCAD file with its own thermal actuation, as written)
@@ -105,11 +100,17 @@ def serve(args: argparse.Namespace) -> int:
     return code
 
 
+PROGRAM, DESCRIPTION = "voxplore", "Self-organised locomotion of soft voxel robots."
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every `voxplore` sub-command."""
-    parser = argparse.ArgumentParser(
-        prog="voxplore", description="Self-organised locomotion of soft voxel robots."
-    )
+    from experiment.cli import add_commands as add_analysis_commands
+    from server.remote_cli import add_commands as add_remote_commands
+    from server.render_cli import add_commands as add_render_commands
+    from server.rig_cli import add_commands as add_rig_commands
+
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=DESCRIPTION)
     commands = parser.add_subparsers(dest="command", required=True)
     sim_cmd = commands.add_parser("simulate", help="run the benchmark block and print its travel")
     sim_cmd.add_argument("--seconds", type=_positive_int, default=5, help="simulated seconds")
@@ -148,9 +149,22 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def remote_parser() -> argparse.ArgumentParser:
+    """The parser of `voxplore remote …` alone. The client of a service needs none of the
+    simulator, the pipeline or the viewer, whose imports take seconds (4 s for `voxplore remote
+    --help` with them on an idle core, 25 s on a busy machine)."""
+    from server.remote_cli import add_commands as add_remote_commands
+
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=DESCRIPTION)
+    add_remote_commands(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `voxplore` console script."""
-    args = build_parser().parse_args(argv)
+    arguments = sys.argv[1:] if argv is None else list(argv)
+    parser = remote_parser() if arguments[:1] == ["remote"] else build_parser()
+    args = parser.parse_args(arguments)
     return args.run(args)
 
 
