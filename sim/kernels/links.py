@@ -263,6 +263,7 @@ def evaluate_links(model, state, tables, start, stop):
             rel_x, rel_y, rel_z, sign * inverse_sums * chord_sum
         )
         quarter = inverse_sums * relative_sum  # 1 / (√D + |u| + u_x)
+        # `rotation_vector_given` of the chord's (0, −u_z, u_y), written without the zero.
         chord_factor = 4.0 * atan_ratio((uy * uy + uz * uz) * quarter * quarter) * quarter
         theta_n_y = uz * chord_factor
         theta_n_z = -uy * chord_factor

@@ -13,6 +13,7 @@ from sim.kernels.quaternion import (
     from_small_rotation_vector,
     multiply,
     rotate,
+    rotation_vector_given,
     to_matrix,
     to_rotation_vector,
 )
@@ -80,3 +81,23 @@ def test_multiply_rotate_and_to_matrix_agree_with_scipy():
         np.testing.assert_allclose(rotate(*wxyz(first), *vector), first.apply(vector), atol=1e-12)
         matrix = np.array(to_matrix(*wxyz(first))).reshape(3, 3)
         np.testing.assert_allclose(matrix, first.as_matrix(), atol=1e-12)
+
+
+@pytest.mark.parametrize("norm", [1e-6, 0.37, 1.0, 250.0])
+def test_the_unnormalised_forms_give_the_unit_quaternions_rotation(norm):
+    """The link kernel keeps its frame as k·q, q a unit quaternion: to_matrix given 1/k² and
+    rotation_vector_given given sign(w)/(k + |w|) of k·q are SciPy's R(q) and rotation vector,
+    for any k > 0 and both signs of q."""
+    for rotation, vector in zip(
+        Rotation.random(50, random_state=np.random.default_rng(4)),
+        random_rotations(np.pi - 1e-6, count=50, seed=5),
+        strict=True,
+    ):
+        scaled = norm * wxyz(rotation)
+        matrix = np.array(to_matrix(*scaled, 1.0 / norm**2)).reshape(3, 3)
+        np.testing.assert_allclose(matrix, rotation.as_matrix(), rtol=0, atol=1e-12)
+        w, x, y, z = norm * np.roll(Rotation.from_rotvec(vector).as_quat(), 1)
+        for sign in (1.0, -1.0):
+            signed_inverse = np.sign(sign * w) / (norm + abs(w))
+            got = rotation_vector_given(sign * x, sign * y, sign * z, signed_inverse)
+            np.testing.assert_allclose(got, vector, rtol=0, atol=4e-12)
