@@ -9,8 +9,9 @@
 `explore`, a `steps.parquet` exported by the service, or, with `--service URL`, the id of a
 session on that running service (downloaded from `GET URL/sessions/{id}/steps.parquet`).
 
-`server.cli` registers them with `add_commands`. Bad input ends with a one-line
-``error: ...`` on stderr and exit status 1 (2 for arguments argparse refuses), never a traceback.
+`server.cli` adds their arguments (`add_explore_arguments` and the like). Bad input ends with
+a one-line ``error: ...`` on stderr and exit status 1 (2 for arguments argparse refuses), never
+a traceback.
 """
 
 from __future__ import annotations
@@ -71,20 +72,17 @@ ALIASES = {"--eps-c": ("--epsC",), "--eps-a": ("--epsA",)}
 ROBOT_HELP = "a built-in robot (inchworm, legged, non-bio-inspired) or a VoxCAD .vxa/.vxc file"
 
 
-def add_commands(commands: Any) -> None:
-    """Register `explore`, `analyse`, `reproduce` and `sweep` on an argparse sub-parsers object."""
-    explore_cmd = commands.add_parser(
-        "explore", help="run one TiPI exploration on the simulator into a run directory"
-    )
+def add_explore_arguments(explore_cmd: argparse.ArgumentParser) -> None:
+    """The arguments of `explore` (one TiPI exploration into a run directory)."""
     explore_cmd.add_argument("--robot", default=_default("robot"), help=ROBOT_HELP)
     explore_cmd.add_argument("--seed", type=int, default=_default("seed"))
     explore_cmd.add_argument("--out", type=Path, help="run directory (default runs/ROBOT-seedN)")
     _add_explore_options(explore_cmd)
     explore_cmd.set_defaults(run=explore)
 
-    analyse_cmd = commands.add_parser(
-        "analyse", help="patterns, replays, MI, figures and report of a recorded run"
-    )
+
+def add_analyse_arguments(analyse_cmd: argparse.ArgumentParser) -> None:
+    """The arguments of `analyse` (patterns, replays, MI, figures and report of a run)."""
     analyse_cmd.add_argument(
         "source",
         help="a run directory written by `explore`, a steps.parquet exported by the service, "
@@ -111,9 +109,9 @@ def add_commands(commands: Any) -> None:
     _add_replay_options(analyse_cmd)
     analyse_cmd.set_defaults(run=analyse)
 
-    reproduce_cmd = commands.add_parser(
-        "reproduce", help="the paper's experiment: explorations over seeds, analysis, report"
-    )
+
+def add_reproduce_arguments(reproduce_cmd: argparse.ArgumentParser) -> None:
+    """The arguments of `reproduce` (the paper's experiment over seeds)."""
     reproduce_cmd.add_argument("--robot", default=_default("robot"), help=ROBOT_HELP)
     reproduce_cmd.add_argument(
         "--seeds",
@@ -131,9 +129,6 @@ def add_commands(commands: Any) -> None:
     _add_explore_options(reproduce_cmd)
     _add_replay_options(reproduce_cmd)
     reproduce_cmd.set_defaults(run=reproduce_command)
-    from experiment.sweep_cli import add_command as add_sweep_command
-
-    add_sweep_command(commands)
 
 
 def _add_explore_options(parser: argparse.ArgumentParser) -> None:

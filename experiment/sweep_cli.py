@@ -22,11 +22,8 @@ from experiment.sweep import BACKENDS, Progress, run_sweep
 from experiment.sweep_spec import SweepSpecError, read_spec
 
 
-def add_command(commands: Any) -> None:
-    """Register `sweep` on an argparse sub-parsers object."""
-    sweep_cmd = commands.add_parser(
-        "sweep", help="run a grid or list of explorations (each analysed, with its control)"
-    )
+def add_arguments(sweep_cmd: argparse.ArgumentParser) -> None:
+    """The arguments of `sweep`."""
     sweep_cmd.add_argument("spec", type=Path, help="the sweep's TOML file (docs/sweeps.md)")
     sweep_cmd.add_argument("--out", type=Path, help="sweep folder (default sweep-NAME)")
     sweep_cmd.add_argument(

@@ -4,6 +4,7 @@ service (`server`), the viewer (`web`) and the batch pipeline (`experiment`)."""
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 from collections.abc import Sequence
@@ -102,17 +103,71 @@ def serve(args: argparse.Namespace) -> int:
 
 PROGRAM, DESCRIPTION = "voxplore", "Self-organised locomotion of soft voxel robots."
 
+# The sub-commands: name, one-line help, and the function ("module:name") that adds the
+# command's arguments to its parser. `main` imports only the module of the command it runs: the
+# pipeline's, the rig's and the viewer's imports take seconds together (6.8 s for
+# `voxplore --help` with all of them on an idle core), which no command should wait for.
+COMMANDS: tuple[tuple[str, str, str], ...] = (
+    (
+        "simulate",
+        "run the benchmark block and print its travel",
+        "server.cli:add_simulate_arguments",
+    ),
+    (
+        "explore",
+        "run one TiPI exploration on the simulator into a run directory",
+        "experiment.cli:add_explore_arguments",
+    ),
+    (
+        "analyse",
+        "patterns, replays, MI, figures and report of a recorded run",
+        "experiment.cli:add_analyse_arguments",
+    ),
+    (
+        "reproduce",
+        "the paper's experiment: explorations over seeds, analysis, report",
+        "experiment.cli:add_reproduce_arguments",
+    ),
+    (
+        "sweep",
+        "run a grid or list of explorations (each analysed, with its control)",
+        "experiment.sweep_cli:add_arguments",
+    ),
+    ("rig", "the lab rig: check its link, or emulate one", "server.rig_cli:add_arguments"),
+    (
+        "remote",
+        "drive a voxplore service elsewhere: status, start, stop, estop, watch (token from "
+        "VOXPLORE_API_TOKEN)",
+        "server.remote_cli:add_arguments",
+    ),
+    (
+        "render",
+        "a video (MP4 or GIF) of a recorded run directory or session",
+        "server.render_cli:add_arguments",
+    ),
+    (
+        "serve",
+        "run the exploration service (settings also from VOXPLORE_* variables)",
+        "server.cli:add_serve_arguments",
+    ),
+)
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every `voxplore` sub-command."""
-    from experiment.cli import add_commands as add_analysis_commands
-    from server.remote_cli import add_commands as add_remote_commands
-    from server.render_cli import add_commands as add_render_commands
-    from server.rig_cli import add_commands as add_rig_commands
 
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of `voxplore`: every sub-command, each with its arguments where
+    `command` is None, else only `command`'s (the others are listed, without arguments)."""
     parser = argparse.ArgumentParser(prog=PROGRAM, description=DESCRIPTION)
     commands = parser.add_subparsers(dest="command", required=True)
-    sim_cmd = commands.add_parser("simulate", help="run the benchmark block and print its travel")
+    for name, text, adder in COMMANDS:
+        command_parser = commands.add_parser(name, help=text)
+        if command is None or command == name:
+            module, function = adder.split(":")
+            getattr(importlib.import_module(module), function)(command_parser)
+    return parser
+
+
+def add_simulate_arguments(sim_cmd: argparse.ArgumentParser) -> None:
+    """The arguments of `simulate`."""
     sim_cmd.add_argument("--seconds", type=_positive_int, default=5, help="simulated seconds")
     sim_cmd.add_argument(
         "--shape", type=_positive_int, nargs=3, default=[12, 3, 2], metavar=("NX", "NY", "NZ")
@@ -121,13 +176,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--robot", default=None, help="a VoxCAD .vxa/.vxc file, run with its own actuation"
     )
     sim_cmd.set_defaults(run=simulate)
-    add_analysis_commands(commands)
-    add_rig_commands(commands)
-    add_remote_commands(commands)
-    add_render_commands(commands)
-    serve_cmd = commands.add_parser(
-        "serve", help="run the exploration service (settings also from VOXPLORE_* variables)"
-    )
+
+
+def add_serve_arguments(serve_cmd: argparse.ArgumentParser) -> None:
+    """The arguments of `serve`."""
     serve_cmd.add_argument(
         "--host",
         help="interface to bind (default 127.0.0.1; any other needs VOXPLORE_API_TOKEN, "
@@ -136,7 +188,6 @@ def build_parser() -> argparse.ArgumentParser:
     serve_cmd.add_argument("--port", type=int, help="TCP port (default 8000)")
     serve_cmd.add_argument("--data-dir", help="folder of the database (default ./data)")
     serve_cmd.set_defaults(run=serve)
-    return parser
 
 
 def _positive_int(text: str) -> int:
@@ -149,22 +200,10 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def remote_parser() -> argparse.ArgumentParser:
-    """The parser of `voxplore remote …` alone. The client of a service needs none of the
-    simulator, the pipeline or the viewer, whose imports take seconds (4 s for `voxplore remote
-    --help` with them on an idle core, 25 s on a busy machine)."""
-    from server.remote_cli import add_commands as add_remote_commands
-
-    parser = argparse.ArgumentParser(prog=PROGRAM, description=DESCRIPTION)
-    add_remote_commands(parser.add_subparsers(dest="command", required=True))
-    return parser
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `voxplore` console script."""
     arguments = sys.argv[1:] if argv is None else list(argv)
-    parser = remote_parser() if arguments[:1] == ["remote"] else build_parser()
-    args = parser.parse_args(arguments)
+    args = build_parser(arguments[0] if arguments else "").parse_args(arguments)
     return args.run(args)
 
 

@@ -18,7 +18,7 @@ import math
 import os
 import sys
 from collections.abc import Sequence
-from typing import Any, TextIO
+from typing import TextIO
 
 from server.client import ClientError, VoxploreClient
 from server.schemas import FramePublic, SessionPublic
@@ -27,13 +27,8 @@ BAR_WIDTH = 24
 ENDED_WELL = frozenset({"finished", "stopped"})
 
 
-def add_commands(commands: Any) -> None:
-    """Register `remote` on an argparse sub-parsers object."""
-    remote = commands.add_parser(
-        "remote",
-        help="drive a voxplore service elsewhere: status, start, stop, estop, watch "
-        "(token from VOXPLORE_API_TOKEN)",
-    )
+def add_arguments(remote: argparse.ArgumentParser) -> None:
+    """The arguments and actions of `remote`."""
     remote.add_argument("url", help="the service, e.g. https://lab-rig.example:8000")
     remote.add_argument("--ca-file", help="PEM certificate to trust (a self-signed service)")
     remote.add_argument("--timeout", type=float, default=10.0, help="seconds per request")

@@ -20,7 +20,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 from urllib.parse import quote
 
 import httpx
@@ -42,11 +42,8 @@ SERVICE_TIMEOUT_S = 600.0
 PROGRESS_WIDTH = 30
 
 
-def add_commands(commands: Any) -> None:
-    """Register `render` on an argparse sub-parsers object."""
-    render = commands.add_parser(
-        "render", help="a video (MP4 or GIF) of a recorded run directory or session"
-    )
+def add_arguments(render: argparse.ArgumentParser) -> None:
+    """The arguments of `render`."""
     render.add_argument(
         "source", help="a run directory of `voxplore explore`, or a session id (see --data-dir)"
     )

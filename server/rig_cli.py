@@ -4,7 +4,7 @@
     voxplore rig emulator [--chambers 3 --seed 0]   # a rig on a pty: prints its path, Ctrl-C ends
     voxplore rig emulator --garble-rate 0.02 --stall 0.5@10   # ... with faults (docs/rig.md)
 
-`server.cli` registers them with `add_commands`. Both run the hardware package's own tools
+`server.cli` adds them with `add_arguments`. Both run the hardware package's own tools
 (`hardware.cli.rig_check`, `hardware.emulator_cli`, whose options `rig emulator` shares), which
 import the driver and the emulator only when the command runs.
 """
@@ -13,14 +13,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
 
 from hardware.emulator_cli import add_emulator_arguments
 
 
-def add_commands(commands: Any) -> None:
-    """Register `rig check` and `rig emulator` on an argparse sub-parsers object."""
-    rig_cmd = commands.add_parser("rig", help="the lab rig: check its link, or emulate one")
+def add_arguments(rig_cmd: argparse.ArgumentParser) -> None:
+    """The sub-commands of `rig`: `rig check` and `rig emulator`."""
     rig_commands = rig_cmd.add_subparsers(dest="rig_command", required=True)
     check = rig_commands.add_parser(
         "check", help="handshake with the rig and print live sensor values (drives no valve)"

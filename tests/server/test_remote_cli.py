@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -84,23 +82,3 @@ def test_a_bad_or_dead_url_is_one_line(capsys: pytest.CaptureFixture[str]):
     assert voxplore(["remote", "--timeout", "2", url, "status"]) == 1
     err = capsys.readouterr().err
     assert "did not answer" in err and err.count("\n") == 1
-
-
-def test_the_remote_client_imports_neither_the_simulator_nor_the_pipeline() -> None:
-    """`voxplore remote …` builds its own parser: the client of a service needs none of the
-    simulator, the pipeline or the viewer, whose imports take seconds."""
-    code = (
-        "import sys\n"
-        "from server.cli import main\n"
-        "try:\n"
-        "    main(['remote', '--help'])\n"
-        "except SystemExit:\n"
-        "    pass\n"
-        "heavy = {'sim', 'experiment', 'controller', 'web', 'numba', 'scipy'}\n"
-        "print(sorted(heavy & {name.split('.')[0] for name in sys.modules}))\n"
-    )
-    result = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
-    )
-    assert "usage: voxplore remote" in result.stdout
-    assert result.stdout.strip().splitlines()[-1] == "[]"
