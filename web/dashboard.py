@@ -164,7 +164,13 @@ class Dashboard:
                 for spec in ADVANCED_SLIDERS:
                     self._add_slider(gui, spec)
         with gui.add_folder("view"):
-            self.playback = gui.add_dropdown("playback", PLAYBACK_MODES, initial_value="live")
+            self.playback = gui.add_dropdown(
+                "live pace",
+                PLAYBACK_MODES,
+                initial_value="simulator pace",
+                hint="how the live frames play: at the simulator's pace, one step behind, or in "
+                "the robot's real time",
+            )
             self.follow = gui.add_checkbox("follow robot", True)
         with gui.add_folder("timeline"):
             self.timeline = Timeline(gui, self._manager)
@@ -206,7 +212,7 @@ class Dashboard:
     def playback_mode(self) -> PlaybackMode:
         """The playback mode the dropdown asks for."""
         value = self.playback.value
-        return value if value in PLAYBACK_MODES else "live"
+        return value if value in PLAYBACK_MODES else "simulator pace"
 
     @property
     def following(self) -> bool:

@@ -7,11 +7,13 @@ the voxels interpolated between the two frames around it:
 
     playback = Playback()
     playback.add(frame)                      # as frames arrive (latest wins on the bus)
-    pose = playback.advance(1 / 30, "live")  # every render tick; None before the first frame
+    pose = playback.advance(1 / 30, "simulator pace")  # every render tick; None: no frame yet
 
-Modes: "live" follows the newest frame one control step behind, at the simulator's own pace
-(measured from the frames' publish times), so the motion is smooth and never lags further;
-"real time" plays robot time at wall-clock speed, skipping ahead when the buffer runs out.
+Modes (the viewer's "live pace"): "simulator pace" follows the newest frame one control step
+behind, at the simulator's own pace (measured from the frames' publish times), so the motion is
+smooth and never lags further; "real time" plays robot time at wall-clock speed, skipping ahead
+when the buffer runs out. The time slider's "live" button is another control: it leaves the
+recording for the live frames, which then play at this pace.
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ import numpy as np
 
 from server.frames import Frame
 
-PlaybackMode = Literal["live", "real time"]
-PLAYBACK_MODES: tuple[PlaybackMode, ...] = ("live", "real time")
+PlaybackMode = Literal["simulator pace", "real time"]
+PLAYBACK_MODES: tuple[PlaybackMode, ...] = ("simulator pace", "real time")
 
 BUFFER_BYTES = 16_000_000
 """Voxel data kept per session for playback (bounds memory for big robots)."""
@@ -155,13 +157,13 @@ class Playback:
         self._pace = None
         self._interval_s = None
 
-    def advance(self, wall_dt_s: float, mode: PlaybackMode = "live") -> Pose | None:
+    def advance(self, wall_dt_s: float, mode: PlaybackMode = "simulator pace") -> Pose | None:
         """Move the display clock on by `wall_dt_s` of wall time; the pose it shows now."""
         if not self._frames or self._clock_s is None:
             return None
         oldest, newest = self._times[0], self._times[-1]
         clock = self._clock_s + max(0.0, wall_dt_s) * self._speed(mode, newest)
-        if mode == "live" and self._interval_s is not None:
+        if mode == "simulator pace" and self._interval_s is not None:
             clock = max(clock, newest - MAX_LAG_INTERVALS * self._interval_s)
         self._clock_s = float(np.clip(clock, oldest, newest))
         return self._pose_at(self._clock_s)

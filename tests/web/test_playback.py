@@ -79,7 +79,7 @@ def test_live_playback_moves_smoothly_and_stays_within_the_received_frames() -> 
         next_frame_at = (step + 1) * 0.4
         while wall + tick_s <= next_frame_at:
             wall += tick_s
-            pose = playback.advance(tick_s, "live")
+            pose = playback.advance(tick_s, "simulator pace")
             assert pose is not None
             shown.append(pose.time_s)
             assert pose.time_s <= step * 2.0 + 1e-9  # never beyond the newest frame
@@ -99,7 +99,7 @@ def test_live_playback_stops_at_the_newest_frame_of_a_paused_session() -> None:
     for step in (1, 2, 3):
         playback.add(frame(step))
     for _ in range(200):
-        pose = playback.advance(1 / 30, "live")
+        pose = playback.advance(1 / 30, "simulator pace")
     assert pose is not None and pose.time_s == 6.0
     np.testing.assert_allclose(pose.voxel_position_m, frame(3).voxel_position_m)
 
