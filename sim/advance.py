@@ -53,6 +53,10 @@ from sim.threads import ThreadedKernel, uses_parallel_kernel
 
 # Kernel status codes.
 OK, STRAIN_EXCEEDED, SPIN_EXCEEDED = 0, 1, 2
+LINK_BROKEN = 3
+"""Not a failure: a link broke in the colliding kernel's last substep (the substeps done are in
+`CollisionScratch.break_substep`); the shell goes on with the collision scratch of the new
+broken set (sim.kernels.collision, "Fracture")."""
 
 # Position magnitude (in voxel sizes) beyond which a state counts as exploded.
 POSITION_LIMIT_VOXELS = 1e6
@@ -106,7 +110,8 @@ def _interval_kernel(link_stage, voxel_stage, colliding):
     """The kernel of one interval, built on serial or parallel stage functions, with the
     self-collision pass if `colliding` (a constant of the kernel: numba prunes the other branch)
     (compiled lazily: a serial run never pays for compiling the parallel variant, a robot
-    without self-collision runs a kernel without a trace of it)."""
+    without self-collision runs a kernel without a trace of it). The colliding kernel returns
+    `LINK_BROKEN` after a substep in which a link broke."""
 
     def substeps(model, state, control, buffers, origin, first, count, every, samples, momentum):
         """Substeps `first` .. `first + count - 1` of the interval that began at `origin` (s);
@@ -125,8 +130,12 @@ def _interval_kernel(link_stage, voxel_stage, colliding):
                 model, control, now - origin, now, buffers.cell_scale, state.voxel_rest_scale
             )
             exploded = link_stage(model, state, buffers.links)
+            broke = 0
             if model.material_stage_enabled:
-                exploded -= material_stage(model, state, buffers.links, buffers.voxel_strain)
+                exploded_broken, broke = material_stage(
+                    model, state, buffers.links, buffers.voxel_strain
+                )
+                exploded -= exploded_broken
             if exploded:
                 state.time_s[0] = now
                 return STRAIN_EXCEEDED
@@ -145,6 +154,9 @@ def _interval_kernel(link_stage, voxel_stage, colliding):
                 px, py, pz = record_sample(model, state, row, momentum, every * dt, samples)
                 momentum[0], momentum[1], momentum[2] = px, py, pz
                 row += 1
+            if colliding and broke:  # the next substep needs the structure without the link
+                contact.break_substep[0] = step + 1
+                return LINK_BROKEN
         return OK
 
     return kernel(substeps)
@@ -178,7 +190,7 @@ def interval_buffers(
         flat_view(state.voxel_angular_momentum),
         flat_view(state.voxel_orientation),
         np.zeros((model.voxel_count, 3)),
-        collision_scratch(model),
+        collision_scratch(model, state.link_broken),
     )
 
 
@@ -331,7 +343,6 @@ def _advance(
     samples = Samples(
         np.zeros(rows), np.zeros((rows, 3)), np.zeros((rows, 3)), np.zeros((rows, cells))
     )
-    buffers = interval_buffers(model, state)
     per_call = chunk_substeps(model) if chunk is None else chunk
     if not (isinstance(per_call, int) and per_call >= 1):
         raise SimInputError(f"chunk must be a whole number of substeps >= 1, got {chunk!r}")
@@ -353,8 +364,6 @@ def _advance(
     typed_control = kernel_control(control, cells)
     origin = float(state.time_s[0])
     momentum = np.array(total_momentum(model, state), dtype=np.float64)
-    status = OK
-    done = 0
     # Without frames, one boundary at the end: the chunks are those of a plain interval.
     boundaries = (
         np.array([substeps])
@@ -362,37 +371,55 @@ def _advance(
         else frame_substeps(model, substeps, frame_interval_s)
     )
     snapshots = _snapshot_buffers(model, len(boundaries)) if frame_interval_s is not None else None
-    taken = 0
-    while done < substeps and status == OK:
-        if should_stop is not None and should_stop():
-            raise SimulationStopped(state.time, done, substeps)
-        count = min(per_call, substeps - done, int(boundaries[taken]) - done)
-        if threaded:  # the policy may shorten the chunk (chunking changes no result)
-            count = kernel.plan(count)
-        status = kernel(
-            model,
-            state,
-            typed_control,
-            buffers,
-            origin,
-            done,
-            count,
-            every,
-            tuple(samples),
-            momentum,
-        )
-        if model.self_collision_enabled:  # the next chunk starts with the capacity it grew to
-            buffers = buffers._replace(collision=keep_pair_capacity(buffers.collision))
-        done += count
-        if done == boundaries[taken]:
-            if snapshots is not None:
-                _snapshot(state, snapshots, taken)
-            taken += 1
-    # For the model's next call (one stopped or failed part-way gives none back: the next
-    # makes a new list, which changes no result).
-    release_collision_scratch(model, buffers.collision)
-    check_state(model, state, status)
+    buffers = interval_buffers(model, state)
+    diverged = False
+    try:  # the collision scratch is lent from here on
+        status = OK
+        done = 0
+        taken = 0
+        while done < substeps and status == OK:
+            if should_stop is not None and should_stop():
+                raise SimulationStopped(state.time, done, substeps)
+            count = min(per_call, substeps - done, int(boundaries[taken]) - done)
+            if threaded:  # the policy may shorten the chunk (chunking changes no result)
+                count = kernel.plan(count)
+            status = kernel(
+                model,
+                state,
+                typed_control,
+                buffers,
+                origin,
+                done,
+                count,
+                every,
+                tuple(samples),
+                momentum,
+            )
+            if model.self_collision_enabled:  # the next chunk starts with the capacity it grew to
+                buffers = buffers._replace(collision=keep_pair_capacity(buffers.collision))
+            if status == LINK_BROKEN:  # a chunk boundary after the break: the new structure
+                done = int(buffers.collision.break_substep[0])
+                buffers = buffers._replace(collision=_rescratch(model, state, buffers.collision))
+                status = OK
+            else:
+                done += count
+            if done == boundaries[taken]:
+                if snapshots is not None:
+                    _snapshot(state, snapshots, taken)
+                taken += 1
+        check_state(model, state, status)
+    except SimulationDiverged:
+        diverged = True  # the list may have been built at non-finite positions
+        raise
+    finally:  # for the model's next call, however this one ended (stopped, diverged)
+        release_collision_scratch(model, buffers.collision, list_stale=diverged)
     return samples, snapshots
+
+
+def _rescratch(model: VoxelModel, state: VoxelState, lent: CollisionScratch) -> CollisionScratch:
+    """Give back the collision scratch `lent` and borrow the one of the state's broken set."""
+    release_collision_scratch(model, lent)
+    return collision_scratch(model, state.link_broken)
 
 
 def _snapshot_buffers(model: VoxelModel, frames: int) -> PoseSnapshots:

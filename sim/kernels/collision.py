@@ -31,19 +31,33 @@ rebuild test) plus one over the listed pairs. The list is kept sorted (i, then j
 touching pairs contribute: the forces, and so the result, do not depend on when the list was
 rebuilt (or on chunking, or on how an interval is split into `advance` calls).
 
-Scratch kept per model. The exclusion table and the surface list depend on the model alone and
-are built once per model (`collision_scratch` caches them, keyed by the identity of the model
-arrays they come from); the mutable part (the pair list, its capacity, the hash grid, the
-positions of the last build) is lent to one `advance` call at a time and given back at its end
-(`release_collision_scratch`), so the next call goes on with the same list and capacity. That
-is safe for any state: the rebuild test compares the state with the positions the list was
-built at, whatever state that was, and the result does not depend on the list.
+Fracture. A broken link (`VoxelState.link_broken`, sim.kernels.materials) counts as absent:
+the surface is the voxels with a free face or a broken link, and the exclusion's graph
+distance runs through unbroken links only, so the pieces a break separates collide with each
+other, and the voxels it frees are on the surface. The surface list and the exclusion table
+are those of the state's broken set. When a link breaks during a substep, the interval kernel
+finishes that substep and returns (`sim.advance.LINK_BROKEN`, the substep count in
+`break_substep`); the Python shell lends the scratch of the new broken set and goes on from
+the next substep, as at a chunk boundary. So the new structure applies from the next substep
+on whatever the chunking, and the break costs the models that never break nothing.
+
+Scratch kept per model. The exclusion table and the surface list depend on the model's
+structure and the broken set alone and are built once per model and broken set
+(`collision_scratch` caches them, keyed by the identity of the model arrays they come from;
+the intact structure's for the model's life, the last `BROKEN_STRUCTURES_KEPT` broken sets'
+besides); the mutable part (the pair list, its capacity, the hash grid, the positions of the
+last build) is lent to one `advance` call at a time and given back at its end, however it
+ends (`release_collision_scratch`), so the next call goes on with the same list and capacity.
+That is safe for any state: the rebuild test compares the state with the positions the list
+was built at, whatever state that was, and the result does not depend on the list (after a
+diverged call, whose positions may not be finite, the list is marked stale instead).
 """
 
 from __future__ import annotations
 
 import math
 import weakref
+from collections import OrderedDict
 from typing import NamedTuple
 
 import numpy as np
@@ -85,6 +99,10 @@ smaller one rebuilds more often."""
 PAIRS_PER_SURFACE_VOXEL = 4
 """Initial capacity of the pair list per surface voxel (it grows when needed)."""
 
+BROKEN_STRUCTURES_KEPT = 8
+"""Surface lists and exclusion tables of broken sets kept per model, besides the intact one's
+(the most recently used: a fracturing run goes through its broken sets one after another)."""
+
 # Multipliers of the cell hash (large primes; int64 products wrap, which is fine for a hash).
 _HASH_X, _HASH_Y, _HASH_Z, _HASH_WORLD = 73_856_093, 19_349_663, 83_492_791, 2_654_435_761
 
@@ -112,6 +130,8 @@ class CollisionScratch(NamedTuple):
             a different array, e.g. the initial one after the list grew, means rebuild; more
             rows than `pairs` has: the list outgrew it, see `keep_pair_capacity`).
         margin_m (1,) m: the Verlet margin.
+        break_substep (1,) int: the interval's substeps done when the kernel returned
+            `sim.advance.LINK_BROKEN` (a link broke in the last of them).
         pairs (p, 2) int: the pair array (surface indices i < j) a kernel call starts with; the
             list grows in a new array, whose capacity `keep_pair_capacity` keeps.
     """
@@ -129,12 +149,17 @@ class CollisionScratch(NamedTuple):
     pair_count: np.ndarray
     built_capacity: np.ndarray
     margin_m: np.ndarray
+    break_substep: np.ndarray
     pairs: np.ndarray
 
 
-def surface_voxels(model: VoxelModel) -> np.ndarray:
-    """Indices of the voxels with at least one free face (no link in some slot)."""
-    return np.flatnonzero((model.voxel_link < 0).any(axis=1)).astype(np.int64)
+def surface_voxels(model: VoxelModel, link_broken: np.ndarray | None = None) -> np.ndarray:
+    """Indices of the voxels with at least one free face (no link in some slot, or a link of
+    `link_broken` (k,) bool, None for none broken)."""
+    free = model.voxel_link < 0
+    if link_broken is not None and link_broken.any():
+        free |= link_broken[np.maximum(model.voxel_link, 0)]
+    return np.flatnonzero(free.any(axis=1)).astype(np.int64)
 
 
 _NO_COLLISION = CollisionScratch(
@@ -151,19 +176,19 @@ _NO_COLLISION = CollisionScratch(
     pair_count=np.zeros(1, dtype=np.int64),
     built_capacity=np.zeros(1, dtype=np.int64),
     margin_m=np.zeros(1),
+    break_substep=np.zeros(1, dtype=np.int64),
     pairs=np.zeros((16, 2), dtype=np.int64),
 )
 """The scratch of a model without self-collision: its kernel never touches it (all empty,
 shared by every such model)."""
 
 
-class _ModelScratches:
-    """What one colliding model's scratches share (its surface list and exclusion table, built
-    once) and the scratches not lent out now."""
+class _Structure:
+    """What the scratches of one model and broken set share (the surface list and exclusion
+    table, built once) and those of its scratches not lent out now."""
 
-    def __init__(self, model: VoxelModel, sources: tuple[np.ndarray, ...]) -> None:
-        self.sources = tuple(weakref.ref(array) for array in sources)
-        self.surface = surface_voxels(model)
+    def __init__(self, model: VoxelModel, link_broken: np.ndarray) -> None:
+        self.surface = surface_voxels(model, link_broken)
         count = self.surface.size
         self.excluded = np.zeros((count, MAX_WITHIN_EXCLUSION), dtype=np.bool_)
         if count:
@@ -171,6 +196,7 @@ class _ModelScratches:
             is_surface[self.surface] = True
             exclusion_lists(
                 model.voxel_link,
+                link_broken,
                 model.link_voxel_neg,
                 model.link_voxel_pos,
                 model.voxel_grid_index,
@@ -180,10 +206,52 @@ class _ModelScratches:
             )
         self.free: list[CollisionScratch] = []
 
+
+class _ModelScratches:
+    """The structures of one colliding model: the intact one (built on first use) and those of
+    the last `BROKEN_STRUCTURES_KEPT` broken sets used, by `_broken_key`."""
+
+    def __init__(self, sources: tuple[np.ndarray, ...]) -> None:
+        self.sources = tuple(weakref.ref(array) for array in sources)
+        self.intact: _Structure | None = None
+        self.broken: OrderedDict[bytes, _Structure] = OrderedDict()
+
     def describes(self, sources: tuple[np.ndarray, ...]) -> bool:
         """Whether these are still the arrays the entry was built from (an id may be reused
         once an array is freed)."""
         return all(ref() is array for ref, array in zip(self.sources, sources, strict=True))
+
+    def structure(self, model: VoxelModel, link_broken: np.ndarray | None) -> _Structure:
+        """The structure of `link_broken` (None: none broken), built if not kept."""
+        key = _broken_key(link_broken)
+        if not key:
+            if self.intact is None:
+                self.intact = _Structure(model, np.zeros(model.link_count, dtype=np.bool_))
+            return self.intact
+        found = self.broken.get(key)
+        if found is None:
+            assert link_broken is not None  # a non-empty key comes from an array
+            found = _Structure(model, link_broken.astype(np.bool_))
+            self.broken[key] = found
+            while len(self.broken) > BROKEN_STRUCTURES_KEPT:
+                self.broken.popitem(last=False)
+        else:
+            self.broken.move_to_end(key)
+        return found
+
+    def owner(self, scratch: CollisionScratch) -> _Structure | None:
+        """The kept structure `scratch` was made on, if any."""
+        for structure in (self.intact, *self.broken.values()):
+            if structure is not None and structure.surface is scratch.surface:
+                return structure
+        return None
+
+
+def _broken_key(link_broken: np.ndarray | None) -> bytes:
+    """The broken set as a key: b"" when no link is broken."""
+    if link_broken is None or not link_broken.any():
+        return b""
+    return np.packbits(link_broken.astype(np.bool_)).tobytes()
 
 
 _SCRATCHES: dict[tuple[object, ...], _ModelScratches] = {}
@@ -213,7 +281,7 @@ def _shared_scratch(model: VoxelModel) -> _ModelScratches:
     sources = _scratch_sources(model)
     entry = _SCRATCHES.get(key)
     if entry is None or not entry.describes(sources):
-        entry = _ModelScratches(model, sources)
+        entry = _ModelScratches(sources)
         _SCRATCHES[key] = entry
         for array in sources:  # forget the entry with the model (and before an id is reused)
             weakref.finalize(array, _forget, key, entry)
@@ -225,7 +293,7 @@ def _forget(key: tuple[object, ...], entry: _ModelScratches) -> None:
         del _SCRATCHES[key]
 
 
-def _new_scratch(model: VoxelModel, shared: _ModelScratches) -> CollisionScratch:
+def _new_scratch(model: VoxelModel, shared: _Structure) -> CollisionScratch:
     count = shared.surface.size
     buckets = 1 << max(1, 2 * count - 1).bit_length()  # a power of two ≥ 2·s
     return CollisionScratch(
@@ -242,33 +310,43 @@ def _new_scratch(model: VoxelModel, shared: _ModelScratches) -> CollisionScratch
         pair_count=np.zeros(1, dtype=np.int64),
         built_capacity=np.zeros(1, dtype=np.int64),
         margin_m=np.array([MARGIN_VOXELS * model.voxel_size_m]),
+        break_substep=np.zeros(1, dtype=np.int64),
         pairs=np.zeros((PAIRS_PER_SURFACE_VOXEL * count + 16, 2), dtype=np.int64),
     )
 
 
-def collision_scratch(model: VoxelModel) -> CollisionScratch:
+def collision_scratch(model: VoxelModel, link_broken: np.ndarray | None = None) -> CollisionScratch:
     """A scratch of the collision pass for one `advance` call, lent until
-    `release_collision_scratch` gives it back: the one the model's last call gave back (its pair
-    list and capacity go on), else a new one on the model's shared surface list and exclusion
-    table (built on the model's first call). `_NO_COLLISION` when the model does not collide.
-    Each caller at a time gets its own mutable part, so threads may advance states of one model
-    at the same time."""
+    `release_collision_scratch` gives it back: one the model's last call with this broken set
+    (`link_broken` (k,) bool, the state's; None for none broken) gave back (its pair list and
+    capacity go on), else a new one on the surface list and exclusion table of the model
+    without the broken links (built on first use). `_NO_COLLISION` when the model does not
+    collide. Each caller at a time gets its own mutable part, so threads may advance states of
+    one model at the same time."""
     if not model.self_collision_enabled:
         return _NO_COLLISION
-    shared = _shared_scratch(model)
+    structure = _shared_scratch(model).structure(model, link_broken)
     try:
-        return shared.free.pop()
+        return structure.free.pop()
     except IndexError:  # none given back yet, or all lent out now
-        return _new_scratch(model, shared)
+        return _new_scratch(model, structure)
 
 
-def release_collision_scratch(model: VoxelModel, scratch: CollisionScratch) -> None:
-    """Give `collision_scratch(model)`'s scratch back for the model's next `advance` call."""
+def release_collision_scratch(
+    model: VoxelModel, scratch: CollisionScratch, list_stale: bool = False
+) -> None:
+    """Give `collision_scratch(model)`'s scratch back for the model's next `advance` call;
+    `list_stale`: its pair list is not to be trusted (the call diverged: the positions it was
+    built at may not be finite), so the next call rebuilds it (the exclusion table stays)."""
     if scratch is _NO_COLLISION:
         return
     shared = _SCRATCHES.get(_scratch_key(model))
-    if shared is not None and shared.surface is scratch.surface:
-        shared.free.append(keep_pair_capacity(scratch))
+    structure = None if shared is None else shared.owner(scratch)
+    if structure is not None:  # else the structure was dropped: so is its scratch
+        kept = keep_pair_capacity(scratch)
+        if list_stale:
+            kept.built_capacity[0] = 0
+        structure.free.append(kept)
 
 
 def keep_pair_capacity(scratch: CollisionScratch) -> CollisionScratch:
@@ -285,11 +363,19 @@ def keep_pair_capacity(scratch: CollisionScratch) -> CollisionScratch:
 
 @kernel
 def exclusion_lists(
-    voxel_link, link_voxel_neg, link_voxel_pos, grid_index, surface, is_surface, excluded
+    voxel_link,
+    link_broken,
+    link_voxel_neg,
+    link_voxel_pos,
+    grid_index,
+    surface,
+    is_surface,
+    excluded,
 ):
     """For each surface voxel, mark the lattice offsets of the other surface voxels at most
-    `EXCLUDED_LINKS` links away (a breadth-first search through the links; a voxel that few
-    links away is that few lattice steps away, so its offset is in `EXCLUSION_OFFSETS`)."""
+    `EXCLUDED_LINKS` links away (a breadth-first search through the unbroken links; a voxel
+    that few links away is that few lattice steps away, so its offset is in
+    `EXCLUSION_OFFSETS`)."""
     voxels = voxel_link.shape[0]
     stamp = np.full(voxels, -1, dtype=np.int64)  # the search that last reached each voxel
     depth = np.zeros(voxels, dtype=np.int64)
@@ -312,7 +398,7 @@ def exclusion_lists(
                 continue
             for slot in range(voxel_link.shape[1]):
                 link = voxel_link[voxel, slot]
-                if link < 0:
+                if link < 0 or link_broken[link]:
                     continue
                 neg, pos = link_voxel_neg[link], link_voxel_pos[link]
                 other = pos if neg == voxel else neg

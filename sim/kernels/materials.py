@@ -138,9 +138,11 @@ def still_exploded(model, state, loads, link):
 def material_loads(model, state, parameters, loads, voxel_strain):
     """Replace the axial force of every link by its constitutive one (see the module), break the
     links that fail, and zero the loads of broken links. Return how many broken links
-    `evaluate_links` counted as exploded (they carry nothing, so they are not)."""
+    `evaluate_links` counted as exploded (they carry nothing, so they are not) and how many
+    links broke now (the self-colliding kernel then changes its structure: sim.advance)."""
     a = model.voxel_size_m
     exploded_broken = 0
+    broke = 0
     last = model.link_voxel_neg.shape[0] - 1
     for link in range(model.link_voxel_neg.shape[0]):
         if not state.link_broken[link]:
@@ -172,6 +174,7 @@ def material_loads(model, state, parameters, loads, voxel_strain):
                 )
             if stress > model.link_failure_stress[link] or strain > model.link_failure_strain[link]:
                 state.link_broken[link] = True
+                broke += 1
             else:
                 change = stress * area - parameters[PARAMETER_AXIAL_STIFFNESS, link] * strain
                 rx, ry, rz = link_offset(model, state, link)
@@ -186,7 +189,7 @@ def material_loads(model, state, parameters, loads, voxel_strain):
         # `evaluate_links` counted each copy.
         copies = 1 + loads.shape[1] - model.link_voxel_neg.shape[0] if link == last else 1
         exploded_broken += copies * still_exploded(model, state, loads, link)
-    return exploded_broken
+    return exploded_broken, broke
 
 
 @kernel
