@@ -10,8 +10,8 @@ chunk however long the interval is. Chunking changes no result: every chunk cont
 interval's substep count, time origin, sample rows and momentum, so the state and samples are
 bit-identical to one call over the whole interval. A self-colliding model's chunk also ends
 after a substep in which a link broke (`LINK_BROKEN`): the next goes on with the collision
-scratch of the structure without it (sim.kernels.collision, "Fracture"). After the interval the state is checked; a
-non-finite or exploding state raises `SimulationDiverged`.
+scratch of the structure without it (sim.kernels.collision, "Fracture"). After the interval
+the state is checked; a non-finite or exploding state raises `SimulationDiverged`.
 
 `advance_with_poses` also takes read-only snapshots of the voxel poses at a frame rate: it ends
 kernel chunks on the frame times and copies the state between chunks, so the frames are exact

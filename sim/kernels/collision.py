@@ -39,7 +39,8 @@ are those of the state's broken set. When a link breaks during a substep, the in
 finishes that substep and returns (`sim.advance.LINK_BROKEN`, the substep count in
 `break_substep`); the Python shell lends the scratch of the new broken set and goes on from
 the next substep, as at a chunk boundary. So the new structure applies from the next substep
-on whatever the chunking, and the break costs the models that never break nothing.
+on whatever the chunking, and models that never break pay nothing for it (nor do models
+without self-collision: their kernel has no such return).
 
 Scratch kept per model. The exclusion table and the surface list depend on the model's
 structure and the broken set alone and are built once per model and broken set
@@ -209,7 +210,7 @@ class _Structure:
 
 class _ModelScratches:
     """The structures of one colliding model: the intact one (built on first use) and those of
-    the last `BROKEN_STRUCTURES_KEPT` broken sets used, by `_broken_key`."""
+    the last `BROKEN_STRUCTURES_KEPT` broken sets used, by their packed bits."""
 
     def __init__(self, sources: tuple[np.ndarray, ...]) -> None:
         self.sources = tuple(weakref.ref(array) for array in sources)
@@ -223,14 +224,13 @@ class _ModelScratches:
 
     def structure(self, model: VoxelModel, link_broken: np.ndarray | None) -> _Structure:
         """The structure of `link_broken` (None: none broken), built if not kept."""
-        key = _broken_key(link_broken)
-        if not key:
+        if link_broken is None or not link_broken.any():
             if self.intact is None:
                 self.intact = _Structure(model, np.zeros(model.link_count, dtype=np.bool_))
             return self.intact
+        key = np.packbits(link_broken.astype(np.bool_)).tobytes()
         found = self.broken.get(key)
         if found is None:
-            assert link_broken is not None  # a non-empty key comes from an array
             found = _Structure(model, link_broken.astype(np.bool_))
             self.broken[key] = found
             while len(self.broken) > BROKEN_STRUCTURES_KEPT:
@@ -245,13 +245,6 @@ class _ModelScratches:
             if structure is not None and structure.surface is scratch.surface:
                 return structure
         return None
-
-
-def _broken_key(link_broken: np.ndarray | None) -> bytes:
-    """The broken set as a key: b"" when no link is broken."""
-    if link_broken is None or not link_broken.any():
-        return b""
-    return np.packbits(link_broken.astype(np.bool_)).tobytes()
 
 
 _SCRATCHES: dict[tuple[object, ...], _ModelScratches] = {}
