@@ -7,8 +7,14 @@ Contact model. Every surface voxel (one with a free face) is a sphere of radius
 δ = r_i + r_j − d (d the distance of the centres) push each other apart along the centre line
 with F = k·δ − c·v_n (never pulling), where k is the harmonic mean of the two voxels' contact
 stiffness k_p = 2·E·a (the floor's), c the mean of their collision damping 2ζ√(m·E·a) and
-v_n the rate at which the centres approach. The pair's forces are equal and opposite, so the
-pass conserves linear momentum (to round-off). It writes each voxel's contact force into
+v_n the rate at which the centres approach. Two voxels that were face neighbours on the lattice
+(the ends of a broken link: the only face neighbours a listed pair can be) touch at their faces
+instead, at the mean of their rest sizes (`face_neighbours`): the spheres' 1.25·a would overlap
+them by a/4 the moment their link breaks and kick the pieces apart with energy that no physics
+gave them, while at the faces a break leaves them just touching (a·(1 + ε) apart, ε the strain
+it broke at), and pushed back together they stop where the faces meet. The pair's forces are
+equal and opposite, so the pass conserves linear momentum (to round-off). It writes each
+voxel's contact force into
 `CollisionScratch.contact_force`, which the voxel stage (`sim.kernels.voxels.integrate_voxels`)
 adds to the voxel's force sum: a contact force is a force like the link loads, so it counts in
 the floor's friction test (a push above μ_s·N breaks static friction, one below it is held).
@@ -537,6 +543,16 @@ def build_pairs(model, state, scratch, pairs):
 
 
 @kernel
+def face_neighbours(grid_index, first, second):
+    """Whether two voxels sit one lattice step apart (`grid_index` (n, 3) their lattice
+    coordinates): in a listed pair, the two ends of a broken link."""
+    steps = 0
+    for axis in range(3):
+        steps += abs(grid_index[first, axis] - grid_index[second, axis])
+    return steps == 1
+
+
+@kernel
 def contact_forces(model, state, scratch, pairs):
     """Each voxel's contact force (N) of this substep into `scratch.contact_force`: the sum over
     the touching listed pairs, in list order, all from the state at the start of the pass,
@@ -555,13 +571,18 @@ def contact_forces(model, state, scratch, pairs):
     for q in range(listed):
         i, j = pairs[q, 0], pairs[q, 1]
         vi, vj = surface[i], surface[j]
-        touch = reach * (state.voxel_rest_scale[vi] + state.voxel_rest_scale[vj])
+        rest_sum = state.voxel_rest_scale[vi] + state.voxel_rest_scale[vj]
+        touch = reach * rest_sum
         dx = x[vi, 0] - x[vj, 0]
         dy = x[vi, 1] - x[vj, 1]
         dz = x[vi, 2] - x[vj, 2]
         distance_sq = dx * dx + dy * dy + dz * dz
         if distance_sq >= touch * touch or distance_sq == 0.0:
             continue
+        if face_neighbours(model.voxel_grid_index, vi, vj):  # they touch at their faces
+            touch = 0.5 * model.voxel_size_m * rest_sum
+            if distance_sq >= touch * touch:
+                continue
         distance = math.sqrt(distance_sq)
         nx, ny, nz = dx / distance, dy / distance, dz / distance  # from j to i
         mi, mj = model.voxel_inverse_mass[vi], model.voxel_inverse_mass[vj]

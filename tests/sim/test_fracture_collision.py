@@ -99,13 +99,14 @@ def assert_same_physics(first: VoxelState, second: VoxelState) -> None:
 def test_the_halves_of_a_broken_bar_collide_instead_of_passing_through_each_other():
     """The middle link breaks while the halves fly apart; then they are thrown back at each
     other at ±V. Before the break their facing voxels were 1 link apart (excluded); after it
-    they are not connected at all, so they must collide: the deepest overlap is bounded by the
-    relative kinetic energy going into one contact spring, δ ≤ 2V·√(μ/k) (μ = M/2 the reduced
-    mass of the two halves, k = 2·E·a), as for two blocks; and momentum stays zero throughout."""
+    they are not connected at all, so they must collide, the two facing voxels (former face
+    neighbours) where their faces meet, a apart: the deepest overlap is bounded by the relative
+    kinetic energy going into one contact spring, δ ≤ 2V·√(μ/k) (μ = M/2 the reduced mass of
+    the two halves, k = 2·E·a), as for two blocks; and momentum stays zero throughout."""
     model = breaking_bar(collision_damping=1.0)
     left = left_half(model)
     state = thrown_apart(model, 0.05)
-    advance(model, state, hold(0), 0.02)  # breaks, and the halves come apart beyond contact
+    advance(model, state, hold(0), 0.15)  # breaks, and the halves come apart beyond contact
     assert state.link_broken[middle_link(model)] and state.link_broken.sum() == 1
     gaps = np.diff(state.voxel_position[:, 0])
     assert gaps[BAR // 2 - 1] > TOUCH + A
@@ -124,17 +125,20 @@ def test_the_halves_of_a_broken_bar_collide_instead_of_passing_through_each_othe
     assert bound < 0.1 * A  # the bound means something
     x = poses.voxel_position_m[:, :, 0]
     closest = np.min(x[:, ~left].min(axis=1) - x[:, left].max(axis=1))
-    assert closest >= TOUCH - bound  # (with the intact structure's: about −4·a, right through)
+    # The facing voxels were face neighbours: they touch at their faces, a apart.
+    assert closest >= A - bound  # (with the intact structure's: about −4·a, right through)
+    assert closest < A  # and they did touch
     assert state.voxel_position[~left, 0].min() > state.voxel_position[left, 0].max()
 
 
-def test_the_first_substep_after_the_break_pushes_the_freed_voxels_apart_by_the_contact_law():
-    """Two voxels, one link, thrown apart: in the substep the link breaks in it carries nothing
-    and the contact pass still excludes the pair (its structure is the one at the substep's
-    start), so neither momentum changes; in the next substep the two are unlinked spheres
-    overlapping by δ = 1.25·a − d, and (no damping, no gravity, no floor) each momentum
-    changes by exactly ∓k·δ·dt along the line of centres. One `advance` call over the break
-    gives the same bits as single substeps."""
+def test_the_freed_voxels_of_a_break_touch_at_their_faces_by_the_contact_law():
+    """Two voxels, one link, thrown apart: the link breaks a little beyond a, and neither
+    momentum changes, in the break's substep (the link carries nothing) or after it: the two
+    are just apart at their faces (as spheres of 1.25·a they would overlap and be kicked
+    apart). Thrown back at each other, they touch where their faces meet:
+    in a substep that starts with them d < a apart, each momentum changes by exactly
+    ∓k·(a − d)·dt along the line of centres (no damping, no gravity, no floor). One `advance`
+    call over the break gives the same bits as single substeps."""
     material = Material(
         youngs_modulus_pa=E,
         density_kg_m3=RHO,
@@ -144,8 +148,9 @@ def test_the_first_substep_after_the_break_pushes_the_freed_voxels_apart_by_the_
     grid = np.ones((2, 1, 1), dtype=np.int64)
     model = build_model(RobotDescription("pair", A, (material,), grid, environment=FREE))
     speed = 0.05
-    state = initial_state(model)
-    state.voxel_linear_momentum[:, 0] = [-speed * model.voxel_mass[0], speed * model.voxel_mass[1]]
+    start = initial_state(model)
+    start.voxel_linear_momentum[:, 0] = [-speed * model.voxel_mass[0], speed * model.voxel_mass[1]]
+    state = start.copy()
     steps = 0
     while not state.link_broken[0]:
         before = state.voxel_linear_momentum.copy()
@@ -154,27 +159,37 @@ def test_the_first_substep_after_the_break_pushes_the_freed_voxels_apart_by_the_
         assert steps < 100
     np.testing.assert_array_equal(state.voxel_linear_momentum, before)  # the break's substep
     distance = state.voxel_position[1, 0] - state.voxel_position[0, 0]
-    assert A < distance < TOUCH
-    before = state.voxel_linear_momentum.copy()
-    advance(model, state, hold(0), substeps_of(model, 1))
-    impulse = CONTACT_STIFFNESS * (TOUCH - distance) * model.dt_s
+    assert A < distance < TOUCH  # apart at the faces, overlapping as spheres
+    broken = state.voxel_linear_momentum.copy()
+    advance(model, state, hold(0), substeps_of(model, 20))
+    np.testing.assert_array_equal(state.voxel_linear_momentum, broken)  # free flight apart
+    # The same substeps in one call: the kernel returns after the break's substep and goes on.
+    whole = start.copy()
+    advance(model, whole, hold(0), substeps_of(model, steps + 20))
+    assert_same_physics(whole, state)
+
+    state.voxel_linear_momentum[:, 0] *= -1.0  # back at each other
+    for _ in range(1000):
+        distance = state.voxel_position[1, 0] - state.voxel_position[0, 0]
+        before = state.voxel_linear_momentum.copy()
+        advance(model, state, hold(0), substeps_of(model, 1))
+        if distance < A:
+            break
+        np.testing.assert_array_equal(state.voxel_linear_momentum, before)  # not yet touching
+    assert distance < A
+    impulse = CONTACT_STIFFNESS * (A - distance) * model.dt_s
     np.testing.assert_allclose(
         state.voxel_linear_momentum[:, 0] - before[:, 0], [-impulse, impulse], rtol=1e-9
     )
     np.testing.assert_array_equal(state.voxel_linear_momentum[:, 1:], 0.0)
-    # The same substeps in one call: the kernel returns after the break's substep and goes on.
-    whole = initial_state(model)
-    whole.voxel_linear_momentum[:, 0] = [-speed * model.voxel_mass[0], speed * model.voxel_mass[1]]
-    advance(model, whole, hold(0), substeps_of(model, steps + 1))
-    assert_same_physics(whole, state)
 
 
 def test_a_fracturing_colliding_run_gives_the_same_bits_however_it_is_split():
     """The break in the middle of a call, of a chunk, at a call's end, between frames: the
-    state is the same bit for bit. And the contact acted from the break on: the halves fly
-    apart with more kinetic energy than they had (without a contact the links can only store
-    or dissipate energy), but no more than the contact spring held at the break, ½·k·(a/4)²
-    (the broken link was stretched, so the overlap was at most 1.25·a − a)."""
+    state is the same bit for bit. And the break gives the pieces no energy: the halves fly
+    apart with less kinetic energy than they had (the links store or dissipate it, and the
+    freed faces, a·(1 + ε) apart, do not touch), but most of it (the middle link broke at a
+    strain of 1e-4, holding next to nothing)."""
     model = breaking_bar(collision_damping=1.0)
     total = 300
     start = thrown_apart(model, 0.05)
@@ -184,8 +199,7 @@ def test_a_fracturing_colliding_run_gives_the_same_bits_however_it_is_split():
     advance(model, whole, hold(0), substeps_of(model, total))
     assert whole.link_broken.sum() == 1
     energy = kinetic_energy(model, whole)
-    assert initial_energy < energy <= initial_energy + 0.5 * CONTACT_STIFFNESS * (A / 4.0) ** 2
-    assert energy > 10.0 * initial_energy
+    assert 0.5 * initial_energy < energy <= initial_energy
 
     for chunk in (1, 7):
         chunked = start.copy()
