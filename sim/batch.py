@@ -11,7 +11,12 @@ tables and sample buffers. So every body gets **the same bits as advancing it al
 are (`advance(parallel=True)` agrees with its serial variant to rounding only). Every stage of
 `advance`'s interval kernel is a stage of the batch's; bodies never interact (no contact
 between bodies: each is alone in its own world); and the bodies may be at different times (a
-vector environment resets some of them while others run on).
+vector environment resets some of them while others run on). A self-colliding body runs the
+colliding interval kernel, contact pass and all, on its own collision scratch; when a link of it
+breaks, its kernel returns after that substep (`sim.advance.LINK_BROKEN`) and the body goes on
+from the next with the scratch of its new structure while the others go on as they were, as
+`advance` does for it alone. A batch without self-colliding bodies runs kernels without the
+contact pass.
 
 Per call: a body needs its own `Control` (any cell targets, waves, ramps or thermal settings).
 What the bodies must share is the time step `dt_s`, since the interval's substeps are counted
@@ -31,6 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numba
 import numpy as np
@@ -38,9 +44,12 @@ from numba import prange
 from numba.typed import List
 
 from sim.advance import (
+    LINK_BROKEN,
     OK,
     Samples,
     _Buffers,
+    _rescratch,
+    _substeps_colliding,
     _substeps_serial,
     check_state,
     interval_buffers,
@@ -50,6 +59,7 @@ from sim.advance import (
 from sim.control import Control, hold
 from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
 from sim.kernels import kernel, parallel_kernel
+from sim.kernels.collision import keep_pair_capacity, release_collision_scratch
 from sim.kernels.links import LinkTables, link_tables
 from sim.kernels.sensors import total_momentum
 from sim.model import VoxelModel
@@ -60,42 +70,54 @@ CHUNK_VOXEL_SUBSTEPS = 1_000_000
 `sim.advance.CHUNK_VOXEL_SUBSTEPS` for one body: `should_stop` is asked about every 0.1 s."""
 
 
-@kernel
-def _advance_body(bodies, body, origins, first, count, every, momenta, status):
-    """Substeps `first` .. `first + count - 1` of `body` if its `status` is still OK; its status
-    becomes its interval kernel's."""
-    if status[body] == OK:
+def _batch_kernels(colliding: bool) -> tuple[Any, Any]:
+    """The serial and the parallel batch kernel, with the self-colliding bodies' interval kernel
+    if `colliding` (a constant of the kernels: a batch without such bodies compiles no trace of
+    the contact pass)."""
+
+    def advance_body(bodies, body, origins, firsts, stop, every, momenta, status):
+        """Substeps `firsts[body]` .. `stop - 1` of `body` if its `status` is still OK; its
+        status becomes its interval kernel's, and `firsts[body]` `stop` if that is OK."""
+        first = firsts[body]
+        if status[body] != OK or first >= stop:
+            return
         model, state, control, buffers, samples = bodies[body]
-        status[body] = _substeps_serial(
-            model,
-            state,
-            control,
-            buffers,
-            origins[body],
-            first,
-            count,
-            every,
-            samples,
-            momenta[body],
-        )
+        origin, momentum = origins[body], momenta[body]
+        if colliding and model.self_collision_enabled:
+            result = _substeps_colliding(
+                model, state, control, buffers, origin, first, stop - first, every, samples,
+                momentum,
+            )  # fmt: skip
+        else:
+            result = _substeps_serial(
+                model, state, control, buffers, origin, first, stop - first, every, samples,
+                momentum,
+            )  # fmt: skip
+        status[body] = result
+        if result == OK:
+            firsts[body] = stop
+
+    body_kernel = kernel(advance_body)
+
+    def batch_substeps(bodies, origins, firsts, stop, every, momenta, status):
+        """Each body whose `status` is still OK from `firsts[body]` up to substep `stop`, one
+        body after the other. `bodies` holds one (model, state, control, buffers, samples)
+        tuple per body."""
+        for body in range(status.shape[0]):
+            body_kernel(bodies, body, origins, firsts, stop, every, momenta, status)
+
+    def batch_substeps_parallel(bodies, origins, firsts, stop, every, momenta, status):
+        """`batch_substeps` with one body per task on all numba threads (every body writes
+        only its own state, buffers, samples, status and next substep: deterministic)."""
+        for task in prange(status.shape[0]):
+            body = np.int64(task)  # prange counts in uint64; the typed list takes an int64 index
+            body_kernel(bodies, body, origins, firsts, stop, every, momenta, status)
+
+    return kernel(batch_substeps), parallel_kernel(batch_substeps_parallel)
 
 
-@kernel
-def _batch_substeps(bodies, origins, first, count, every, momenta, status):
-    """Substeps `first` .. `first + count - 1` of every body whose `status` is still OK, one
-    body after the other. `bodies` holds one (model, state, control, buffers, samples) tuple
-    per body."""
-    for body in range(status.shape[0]):
-        _advance_body(bodies, body, origins, first, count, every, momenta, status)
-
-
-@parallel_kernel
-def _batch_substeps_parallel(bodies, origins, first, count, every, momenta, status):
-    """`_batch_substeps` with one body per task on all numba threads (every body writes only
-    its own state, buffers, samples and status: deterministic)."""
-    for task in prange(status.shape[0]):
-        body = np.int64(task)  # prange counts in uint64; the typed list takes an int64 index
-        _advance_body(bodies, body, origins, first, count, every, momenta, status)
+_batch_substeps, _batch_substeps_parallel = _batch_kernels(False)
+_batch_substeps_colliding, _batch_substeps_colliding_parallel = _batch_kernels(True)
 
 
 class BatchDiverged(SimulationDiverged):
@@ -134,8 +156,8 @@ class Batch:
             many times: each body has its own state).
 
     Raises:
-        SimInputError: no models, different time steps, a model with self-collision, or arrays
-            of other types than the first model's (a model not made by `sim.model.build_model`).
+        SimInputError: no models, different time steps, or arrays of other types than the first
+            model's (a model not made by `sim.model.build_model`).
     """
 
     def __init__(self, models: Sequence[VoxelModel]) -> None:
@@ -148,11 +170,6 @@ class Batch:
                     f"every body of a batch needs the same time step: body {body} has dt_s = "
                     f"{model.dt_s!r} s, body 0 has {dt_s!r} s (build them with one dt_fraction "
                     "and materials of one stiffness-to-density ratio, or advance them apart)"
-                )
-            if model.self_collision_enabled:
-                raise SimInputError(
-                    f"body {body} has self-collision on, which a batch does not simulate yet "
-                    "(advance that robot on its own with sim.advance.advance)"
                 )
         # A body with load profiles writes its current loads into its model's load arrays
         # (sim.kernels.loads), so it gets copies of its own.
@@ -182,17 +199,17 @@ class Batch:
                     "sim.model.build_model"
                 )
         # The kernel's item type, from a body at rest (every body's item has this type).
-        self._body_type = numba.typeof(
-            _body_item(
-                0,
-                models[0],
-                initial_state(models[0]),
-                hold(models[0].cell_count),
-                self._tables[0],
-                self._state_layouts[0],
-                0,
-            )
+        item = _body_item(
+            0,
+            models[0],
+            initial_state(models[0]),
+            hold(models[0].cell_count),
+            self._tables[0],
+            self._state_layouts[0],
+            0,
         )
+        release_collision_scratch(models[0], item[3].collision)
+        self._body_type = numba.typeof(item)
 
     def __len__(self) -> int:
         return len(self.models)
@@ -285,14 +302,26 @@ class Batch:
             [total_momentum(item[0], item[1]) for item in items], dtype=np.float64
         ).reshape(bodies, 3)
         status = np.full(bodies, OK, dtype=np.int64)
-        kernel = _batch_substeps_parallel if parallel else _batch_substeps
-        done = 0
-        while done < substeps and np.any(status == OK):
-            if should_stop is not None and should_stop():
-                raise SimulationStopped(min(state.time for state in states), done, substeps)
-            count = min(per_call, substeps - done)
-            kernel(kernel_bodies, origins, done, count, every, momenta, status)
-            done += count
+        firsts = np.zeros(bodies, dtype=np.int64)  # each body's next substep
+        colliding = [body for body, model in enumerate(self.models) if model.self_collision_enabled]
+        if colliding:
+            kernel = _batch_substeps_colliding_parallel if parallel else _batch_substeps_colliding
+        else:
+            kernel = _batch_substeps_parallel if parallel else _batch_substeps
+        try:  # the colliding bodies' collision scratches are lent from here on
+            while np.any(running := (status == OK) & (firsts < substeps)):
+                if should_stop is not None and should_stop():
+                    done = int(firsts[running].min())
+                    raise SimulationStopped(min(state.time for state in states), done, substeps)
+                stop = min(substeps, int(firsts[running].min()) + per_call)
+                kernel(kernel_bodies, origins, firsts, stop, every, momenta, status)
+                for body in colliding:  # chunking changes no result: go on as `advance` does
+                    items[body] = _went_on(self.models[body], items[body], body, status, firsts)
+                    kernel_bodies[body] = items[body]
+        finally:  # for each model's next call, however this one ended
+            for body in colliding:
+                stale = status[body] != OK  # diverged: its list may be built at non-finite places
+                release_collision_scratch(self.models[body], items[body][3].collision, stale)
         diverged = {}
         for body, (model, state) in enumerate(zip(self.models, states, strict=True)):
             try:
@@ -302,6 +331,22 @@ class Batch:
         if diverged:
             raise BatchDiverged(diverged, samples)
         return samples
+
+
+def _went_on(
+    model: VoxelModel, item: _BodyItem, body: int, status: np.ndarray, firsts: np.ndarray
+) -> _BodyItem:
+    """A self-colliding body's kernel item after a chunk, as `sim.advance` goes on between
+    chunks: its collision scratch keeps the pair capacity it grew to, and after a break
+    (`LINK_BROKEN`) the body goes on from the substep after it (`firsts`, `status` updated)
+    with the scratch of its new structure."""
+    _, state, control, buffers, samples = item
+    collision = keep_pair_capacity(buffers.collision)
+    if status[body] == LINK_BROKEN:
+        firsts[body] = int(collision.break_substep[0])
+        collision = _rescratch(model, state, collision)
+        status[body] = OK
+    return model, state, control, buffers._replace(collision=collision), samples
 
 
 def advance_batch(
@@ -334,6 +379,10 @@ def _check_distinct(states: Sequence[VoxelState]) -> None:
                 )
 
 
+_BodyItem = tuple[VoxelModel, VoxelState, Control, _Buffers, tuple[np.ndarray, ...]]
+"""What the batch kernel takes for one body: the arguments of `advance`'s interval kernel."""
+
+
 def _body_item(
     body: int,
     model: VoxelModel,
@@ -342,7 +391,7 @@ def _body_item(
     tables: LinkTables,
     layout: tuple[tuple[np.dtype, tuple[int, ...]], ...],
     rows: int,
-) -> tuple[VoxelModel, VoxelState, Control, _Buffers, tuple[np.ndarray, ...]]:
+) -> _BodyItem:
     """What the batch kernel takes for one body: its model, state, kernel control, buffers and
     new sample buffers of `rows` rows (the arguments of `advance`'s interval kernel)."""
     for name, array, (dtype, shape) in zip(state._fields, state, layout, strict=True):

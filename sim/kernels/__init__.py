@@ -180,7 +180,9 @@ class ClosureCache(KernelCache):
     uuid drawn anew in every process: every process missed the cache, compiled the interval
     kernel again (3-7 s, longer under load) and added one more entry to the cache files. Here a
     cell that holds a kernel is keyed by the kernel's module, name and bytecode instead, which
-    are the same in every process; any other cell by its pickle, as numba does.
+    are the same in every process, and by its own cells if it is a closure too (the batch's
+    kernels are built over kernels of one factory); any other cell by its pickle, as numba
+    does.
     """
 
     def _index_key(self, sig: Any, codegen: Any) -> tuple[Any, ...]:
@@ -194,7 +196,10 @@ def _cell_identity(value: Any) -> bytes:
     if py_func is None:
         return dumps(value)
     name = f"{py_func.__module__}.{py_func.__qualname__}:".encode()
-    return name + py_func.__code__.co_code + repr(py_func.__code__.co_consts).encode()
+    # A kernel that is itself a closure is the kernel of its cells too: two built by one
+    # factory share name and bytecode, and only their cells tell them apart.
+    cells = b"".join(_cell_identity(cell.cell_contents) for cell in py_func.__closure__ or ())
+    return name + py_func.__code__.co_code + repr(py_func.__code__.co_consts).encode() + cells
 
 
 def _cached(dispatcher: Any) -> Any:

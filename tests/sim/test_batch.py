@@ -20,6 +20,7 @@ from sim.morphology import generate
 from sim.robots import load_robot
 from sim.scenes import benchmark_block
 from sim.state import VoxelState, initial_state
+from tests.sim.test_fracture_collision import breaking_bar, left_half, thrown_apart
 
 DURATION_S = 0.2
 SAMPLE_S = 0.01
@@ -312,8 +313,38 @@ def test_a_body_with_a_load_profile_moves_as_the_ramp_law_says_and_leaves_its_mo
     np.testing.assert_array_equal(model.voxel_external_force, before)
 
 
-def test_a_self_colliding_body_is_refused():
-    robot = load_robot("inchworm")
-    colliding = replace(robot, environment=replace(robot.environment, self_collision_enabled=True))
-    with pytest.raises(SimInputError, match="self-collision"):
-        Batch([inchworm_model(), build_model(colliding)])
+@pytest.mark.parametrize(("parallel", "chunk"), [(False, None), (False, 7), (True, 11)])
+def test_self_colliding_and_fracturing_bodies_get_the_bits_of_each_advanced_alone(parallel, chunk):
+    """Bars whose middle link breaks, with self-collision (tests/sim/test_fracture_collision.py
+    checks their physics), beside the same bar without it: each body, the colliding ones
+    through their breaks (a kernel return mid-chunk, after which only that body goes on with
+    its new structure) and their contacts (one pair of halves thrown back at each other after
+    the break), gets the bits of advancing it alone."""
+    colliding = breaking_bar(collision_damping=1.0)
+    plain = breaking_bar(collision_damping=1.0, self_collision=False)
+    assert colliding.dt_s == plain.dt_s
+    models = [colliding, plain, colliding, colliding]
+    speeds = (0.05, 0.05, 0.2, 0.05)  # m/s: the third bar breaks sooner
+    states = [thrown_apart(model, speed) for model, speed in zip(models, speeds, strict=True)]
+    # Body 3: broken already, its halves thrown back at each other (they collide in the run).
+    advance(colliding, states[3], hold(0), 0.15)
+    assert states[3].link_broken.sum() == 1
+    left = left_half(colliding)
+    states[3].voxel_linear_momentum[:, 0] = np.where(left, 1.0, -1.0) * colliding.voxel_mass
+    controls = [hold(0)] * len(models)
+    duration = 400 * colliding.dt_s
+    want = [state.copy() for state in states]
+    want_samples = [
+        advance(model, state, control, duration, 10 * colliding.dt_s)
+        for model, state, control in zip(models, want, controls, strict=True)
+    ]
+    samples = Batch(models).advance(
+        states, controls, duration, 10 * colliding.dt_s, parallel=parallel, chunk=chunk
+    )
+    for body in range(len(models)):
+        assert_same_bits(states[body], want[body])
+        assert_same_bits(samples[body], want_samples[body])
+    assert all(state.link_broken.sum() == 1 for state in states)  # every bar broke
+    # Not vacuous: the colliding bar's halves met (the plain bar's pass through each other).
+    gap = states[3].voxel_position[~left, 0].min() - states[3].voxel_position[left, 0].max()
+    assert gap > 0.0

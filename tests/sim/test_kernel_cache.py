@@ -44,6 +44,25 @@ def test_a_closure_over_another_kernel_has_another_key() -> None:
     assert _key(ClosureCache, doubling) != _key(ClosureCache, tripling)
 
 
+def _scaling(factor):
+    def scale(x):
+        return factor * x
+
+    return scale
+
+
+def test_a_closure_over_closures_of_one_factory_has_the_key_of_their_cells() -> None:
+    """Kernels one factory builds share their name and bytecode: a closure over one of them is
+    keyed by that kernel's own cells too (else the batch's colliding kernel, built over the
+    colliding body kernel, loaded the entry of the one without the contact pass)."""
+    over_two = _applying(kernel(_scaling(2.0)))
+    over_three = _applying(kernel(_scaling(3.0)))
+    assert _key(ClosureCache, over_two) != _key(ClosureCache, over_three)
+    assert _key(ClosureCache, over_two) == _key(ClosureCache, _applying(kernel(_scaling(2.0))))
+    assert kernel(over_two)(np.float64(1.0)) == 3.0
+    assert kernel(over_three)(np.float64(1.0)) == 4.0
+
+
 def test_an_edit_of_any_kernel_module_changes_every_kernel_key(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
