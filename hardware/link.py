@@ -8,8 +8,9 @@
 * heartbeat PING every `heartbeat_s` (the device vents after `watchdog_s` of host silence);
 * while the host e-stop is latched, STOP every `reply_timeout_s` until a sample shows the
   device's e-stop flag;
-* requests (CFG, ARM, CMD) resent with the same seq until acknowledged; a CMD never acknowledged
-  latches the host e-stop and sends STOP;
+* requests (CFG, ARM, CMD) resent with the same seq until acknowledged (a late reply to an
+  earlier attempt counts: the device re-ACKs a resend); a CMD never acknowledged latches the
+  host e-stop and sends STOP;
 * recovery: a re-handshake on the same port, or after a serial error close, back off, find the
   device again (`locate`) and reopen. Every recovery increments `link_epoch` and leaves the
   device disarmed (HELLO vents it); one that cannot succeed latches and fails the link.
@@ -275,20 +276,21 @@ class RigLink:
         """Send, wait `reply_timeout_s` for the ACK/NAK, resend the same message; give up.
 
         `epoch` is the link epoch the request belongs to: a recovery meanwhile raises
-        `StepInterruptedError` (None: never). `pump` says the caller is the I/O thread, which
-        must read the reply itself; other threads wait for the I/O thread to read it.
+        `StepInterruptedError` (None: never), and nothing is resent into the new link. `pump`
+        says the caller is the I/O thread, which must read the reply itself; other threads wait
+        for the I/O thread to read it.
         """
         key = (ref, seq)
-        for attempt in range(self._config.command_attempts):
+        with self._lock:
+            self._check_epoch_locked(epoch)
+            self._receiver.await_reply_locked(key)
+        try:
+            reply = self._send_until_answered(message, key, epoch, pump)
+        finally:
             with self._lock:
-                self._receiver.forget_reply_locked(key)
-                if attempt:
-                    self._facts.counters.command_resends += 1
-            self._port.send(message)
-            deadline_s = time.monotonic() + self._config.reply_timeout_s
-            reply = self._await_reply(key, deadline_s, epoch, pump)
-            if reply is not None:
-                return reply
+                self._receiver.end_await_locked(key)
+        if reply is not None:
+            return reply
         attempts = self._config.command_attempts
         text = f"{message.TYPE} seq {seq} unacknowledged after {attempts} tries"
         if not isinstance(message, Command):
@@ -304,10 +306,39 @@ class RigLink:
             "arm(clear_estop=True)"
         )
 
+    def _send_until_answered(
+        self, message: Message, key: ReplyKey, epoch: int | None, pump: bool
+    ) -> Ack | Nak | None:
+        """Send `message` up to `command_attempts` times until a reply; None if none came.
+
+        The device treats a resend (same seq) as idempotent and re-ACKs it, so a reply to any
+        attempt answers them all: one that came after an attempt's deadline is taken before the
+        resend (no resend then), during a later wait, or after the last attempt.
+        """
+        for attempt in range(self._config.command_attempts):
+            if attempt:
+                with self._lock:
+                    reply = self._late_reply_locked(key, epoch)
+                    if reply is not None:
+                        return reply
+                    self._facts.counters.command_resends += 1
+            self._port.send(message)
+            deadline_s = time.monotonic() + self._config.reply_timeout_s
+            reply = self._await_reply(key, deadline_s, epoch, pump)
+            if reply is not None:
+                return reply
+        with self._lock:
+            return self._late_reply_locked(key, epoch)
+
+    def _late_reply_locked(self, key: ReplyKey, epoch: int | None) -> Ack | Nak | None:
+        """A reply stored after the last wait for it ended (the I/O thread got the lock first)."""
+        self._check_epoch_locked(epoch)
+        return self._receiver.take_reply_locked(key)
+
     def _await_reply(
         self, key: ReplyKey, deadline_s: float, epoch: int | None, pump: bool
     ) -> Ack | Nak | None:
-        if pump:
+        if pump:  # the I/O thread itself: no recovery can start meanwhile
             while time.monotonic() < deadline_s and not self._closing.is_set():
                 try:
                     self.pump()
@@ -319,18 +350,26 @@ class RigLink:
                     return reply
             return None
         with self._lock:
-            while (reply := self._receiver.take_reply_locked(key)) is None:
-                if epoch is not None and self._facts.link_epoch != epoch:
-                    raise StepInterruptedError(
-                        f"the link was re-established while waiting ({self._facts.last_fault}); "
-                        "call arm() (RigBody.reset()) before the next command",
-                        "INTERRUPTED",
-                    )
+            while True:
+                # the epoch first: a reply that came after a recovery answers the old link,
+                # whose command the recovery's HELLO vented
+                self._check_epoch_locked(epoch)
+                reply = self._receiver.take_reply_locked(key)
+                if reply is not None:
+                    return reply
                 remaining_s = deadline_s - time.monotonic()
                 if remaining_s <= 0:
                     return None
                 self._lock.wait(remaining_s)
-            return reply
+
+    def _check_epoch_locked(self, epoch: int | None) -> None:
+        """Raise `StepInterruptedError` if the link was re-established since `epoch`."""
+        if epoch is not None and self._facts.link_epoch != epoch:
+            raise StepInterruptedError(
+                f"the link was re-established while waiting ({self._facts.last_fault}); "
+                "call arm() (RigBody.reset()) before the next command",
+                "INTERRUPTED",
+            )
 
     # -- recovery (I/O thread) -------------------------------------------------------------
 

@@ -9,7 +9,7 @@ judges whether the link needs recovery (`link_problem_locked`).
 
 from __future__ import annotations
 
-from collections import deque
+from collections import Counter, deque
 
 from hardware.driver_log import DriverLog
 from hardware.driver_types import HostEvent, ReceivedSample, RigConfig
@@ -41,6 +41,7 @@ class LinkReceiver:
         self._facts = facts
         self._log = log
         self._replies: dict[ReplyKey, Ack | Nak] = {}
+        self._awaited: Counter[ReplyKey] = Counter()  # requests in flight, per key
         self._pending_hi: dict[int, Hi] = {}
         self._ping_sent_s: dict[int, float] = {}
         self._last_seq: int | None = None
@@ -51,12 +52,23 @@ class LinkReceiver:
 
     # -- what waiters take -----------------------------------------------------------------
 
-    def forget_reply_locked(self, key: ReplyKey) -> None:
-        """Drop a stale reply before (re)sending the request it would answer."""
-        self._replies.pop(key, None)
+    def await_reply_locked(self, key: ReplyKey) -> None:
+        """A request for `key` is about to be sent: keep its replies until `end_await_locked`.
+
+        Replies to a key nobody awaits are not kept, so one that comes after its request ended
+        (a re-ACK of a resend, an answer after the give-up) never answers a later request.
+        """
+        self._awaited[key] += 1
+
+    def end_await_locked(self, key: ReplyKey) -> None:
+        """The request for `key` is over (answered, given up or interrupted)."""
+        self._awaited[key] -= 1
+        if self._awaited[key] <= 0:
+            del self._awaited[key]
+            self._replies.pop(key, None)
 
     def take_reply_locked(self, key: ReplyKey) -> Ack | Nak | None:
-        """The reply to `key` if it arrived (removed, so a resend waits for a fresh one)."""
+        """The reply to `key` if it arrived since `await_reply_locked` (removed: taken once)."""
         return self._replies.pop(key, None)
 
     def take_hi_locked(self, nonce: int) -> Hi | None:
@@ -117,7 +129,9 @@ class LinkReceiver:
             case Event():
                 self._on_device_event(message)
             case Ack() | Nak():
-                self._replies[(message.ref, message.seq)] = message
+                key = (message.ref, message.seq)
+                if key in self._awaited:
+                    self._replies[key] = message
                 if (
                     isinstance(message, Ack)
                     and message.ref is Ref.ARM
