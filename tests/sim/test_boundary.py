@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.advance import advance
+from sim.advance import advance, advance_with_poses
 from sim.control import hold
 from sim.description import (
     FIX_ALL,
@@ -62,8 +62,8 @@ def test_a_pinned_bar_turns_about_its_free_axis_as_a_rigid_body():
     """Voxel 0 of a 5-voxel line has its translations and its x and y rotations fixed, z free; a
     tip force (0, F_y, F_z) turns the bar about z with the rigid-body angular acceleration
     α = F_y·L / I_pivot, I_pivot = Σ (I_voxel + m r²), while about x and y the root holds like a
-    clamp: the pin never turns about them and the tip's z deflection stays within the elastic
-    cantilever's."""
+    clamp: the pin never turns about them, and the tip's z deflection oscillates about the
+    Euler–Bernoulli cantilever's F_z·L³/3EI (its time average over the run is that)."""
     voxels, force_y, force_z = 5, 1.2e-5, 1e-6
     length = (voxels - 1) * A
     pin = FIX_TRANSLATION | FIX_RX | FIX_RY
@@ -73,10 +73,12 @@ def test_a_pinned_bar_turns_about_its_free_axis_as_a_rigid_body():
     model = build_model(robot)
     state = initial_state(model)
     duration = 0.5
-    advance(model, state, hold(0), duration)
+    # the same run as advance() (bit-identical), with the poses of every step
+    _, poses = advance_with_poses(model, state, hold(0), duration, frame_interval_s=model.dt_s)
 
     mass = RHO * A**3
-    pivot_inertia = sum(mass * A**2 / 6 + mass * (i * A) ** 2 for i in range(voxels))
+    voxel_inertia = mass * A**2 / 6
+    pivot_inertia = sum(voxel_inertia + mass * (i * A) ** 2 for i in range(voxels))
     alpha = force_y * length / pivot_inertia
     expected = 0.5 * alpha * duration**2
     tip, root = state.voxel_position[-1], state.voxel_position[0]
@@ -92,8 +94,31 @@ def test_a_pinned_bar_turns_about_its_free_axis_as_a_rigid_body():
     _, qx, qy, qz = state.voxel_orientation[0]
     assert qx == 0.0 and qy == 0.0 and abs(qz) > 0.0
     assert state.voxel_angular_momentum[0, 0] == 0.0 and state.voxel_angular_momentum[0, 1] == 0.0
+    # The tip's z deflection, suddenly loaded from rest, oscillates about the static cantilever
+    # deflection s = F_z L³/3EI (the links are exact Euler–Bernoulli beams for nodal loads; F_z
+    # stays perpendicular to the bar as it turns in the x-y plane, whose spin, ω_z² < 1e-6 ω₁²,
+    # stiffens nothing measurably). Each bending mode n, from rest, contributes s_n ≥ 0 to s
+    # (Σ s_n = s) and a transient s_n e^(−a t)(cos b t + (a/b) sin b t), whose integral over any
+    # [0, T] is at most 2 s_n / b in size. So |mean − s| ≤ 2 s / (b₁ T), b₁ the damped frequency
+    # of the first mode (the lowest b): ω₁ ≥ ω_D, Dunkerley's bound 1/ω_D² = Σ_i (m x_i³/3EI +
+    # I_voxel x_i/EI), and the bond damping of bending is stiffness-proportional (sim/model.py:
+    # β = ζ√(I_link/2k_b), I_link = (m/2)a²/6, k_b = E a³/6), so ζ₁ = β ω₁ / 2 with ω₁ ≤ ω_R =
+    # √(3EI/(m L³)) (Rayleigh with the tip mass only): b₁ ≥ ω_D √(1 − (β ω_R / 2)²). The
+    # trapezoid rule over every step adds about (ω dt)²/12 of each mode's part: < 1e-4 of s for
+    # the first, and the higher modes hold little of s.
     static_z = force_z * length**3 / (3 * bending)
-    assert abs(tip[2] - root[2]) <= 2 * static_z + 1e-12
+    x = np.arange(1, voxels) * A
+    omega_dunkerley = np.sum(mass * x**3 / (3 * bending) + voxel_inertia * x / bending) ** -0.5
+    omega_rayleigh = math.sqrt(3 * bending / (mass * length**3))
+    beta = math.sqrt((mass / 2 * A**2 / 6) / (2 * E * A**3 / 6))  # ζ_bond = 1
+    damped = omega_dunkerley * math.sqrt(1 - (beta * omega_rayleigh / 2) ** 2)
+    time_s = np.concatenate(([0.0], poses.time_s))
+    tip_z = poses.voxel_position_m[:, -1, 2] - poses.voxel_position_m[:, 0, 2]
+    tip_z = np.concatenate(([0.0], tip_z))
+    mean_z = np.trapezoid(tip_z, time_s) / time_s[-1]
+    tolerance_z = static_z * (2 / (damped * time_s[-1]) + (omega_rayleigh * model.dt_s) ** 2 / 12)
+    assert tolerance_z < 0.05 * static_z  # sharp: a tip 5 % stiffer or softer fails
+    assert abs(mean_z - static_z) <= tolerance_z, (mean_z, static_z, tolerance_z)
 
 
 def test_fixing_every_rotation_still_clamps():
