@@ -45,7 +45,7 @@ from sim.kernels.links import (
     link_tables,
 )
 from sim.kernels.loads import apply_load_profiles
-from sim.kernels.materials import material_stage
+from sim.kernels.materials import material_stage, material_stage_parallel
 from sim.kernels.quaternion import MAX_SERIES_ANGLE_RAD
 from sim.kernels.sensors import record_sample, total_momentum
 from sim.kernels.voxels import advance_voxels, advance_voxels_parallel
@@ -108,7 +108,7 @@ class _Buffers(NamedTuple):
     collision: CollisionScratch  # lent by sim.kernels.collision (empty unless the model collides)
 
 
-def _interval_kernel(link_stage, voxel_stage, colliding):
+def _interval_kernel(link_stage, material_stage, voxel_stage, colliding):
     """The kernel of one interval, built on serial or parallel stage functions, with the
     self-collision pass if `colliding` (a constant of the kernel: numba prunes the other branch)
     (compiled lazily: a serial run never pays for compiling the parallel variant, a robot
@@ -164,11 +164,13 @@ def _interval_kernel(link_stage, voxel_stage, colliding):
     return kernel(substeps)
 
 
-_substeps_serial = _interval_kernel(link_forces, advance_voxels, False)
-_substeps_parallel = _interval_kernel(link_forces_parallel, advance_voxels_parallel, False)
+_SERIAL = (link_forces, material_stage, advance_voxels)
+_PARALLEL = (link_forces_parallel, material_stage_parallel, advance_voxels_parallel)
+_substeps_serial = _interval_kernel(*_SERIAL, False)
+_substeps_parallel = _interval_kernel(*_PARALLEL, False)
 # Self-collision (a model with `self_collision_enabled`): the same stages plus the contact pass.
-_substeps_colliding = _interval_kernel(link_forces, advance_voxels, True)
-_substeps_colliding_parallel = _interval_kernel(link_forces_parallel, advance_voxels_parallel, True)
+_substeps_colliding = _interval_kernel(*_SERIAL, True)
+_substeps_colliding_parallel = _interval_kernel(*_PARALLEL, True)
 
 
 def flat_view(array: np.ndarray) -> np.ndarray:

@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import math
 
-from sim.kernels import kernel
+from numba import prange
+
+from sim.kernels import PARALLEL_BLOCK, kernel, parallel_kernel
 from sim.kernels.links import (
     LOAD_FORCE_NEG,
     LOAD_MOMENT_POS,
@@ -44,10 +46,10 @@ from sim.kernels.voxels import FIX_X
 
 
 @kernel
-def voxel_strains(model, state, loads, voxel_strain):
-    """Write each voxel's strain along x, y, z into `voxel_strain` (n, 3) from its links' axial
-    strains (`loads` row `LOAD_STRAIN`); broken links count as absent."""
-    for i in range(model.voxel_mass.shape[0]):
+def voxel_strains(model, state, loads, voxel_strain, start, stop):
+    """Write the strain along x, y, z of voxels start..stop into `voxel_strain` (n, 3) from their
+    links' axial strains (`loads` row `LOAD_STRAIN`); broken links count as absent."""
+    for i in range(start, stop):
         tension_sum = 0.0
         all_in_tension = True
         for axis in range(3):
@@ -135,16 +137,16 @@ def still_exploded(model, state, loads, link):
 
 
 @kernel
-def material_loads(model, state, parameters, loads, voxel_strain):
-    """Replace the axial force of every link by its constitutive one (see the module), break the
-    links that fail, and zero the loads of broken links. Return how many broken links
+def material_loads(model, state, parameters, loads, voxel_strain, start, stop):
+    """Replace the axial force of links start..stop by their constitutive one (see the module),
+    break the links that fail, and zero the loads of broken links. Return how many broken links
     `evaluate_links` counted as exploded (they carry nothing, so they are not) and how many
     links broke now (the self-colliding kernel then changes its structure: sim.advance)."""
     a = model.voxel_size_m
     exploded_broken = 0
     broke = 0
     last = model.link_voxel_neg.shape[0] - 1
-    for link in range(model.link_voxel_neg.shape[0]):
+    for link in range(start, stop):
         if not state.link_broken[link]:
             strain = loads[LOAD_STRAIN, link]
             stress = uniaxial_stress(model, state, link, strain)
@@ -197,5 +199,31 @@ def material_stage(model, state, tables, voxel_strain):
     """The material stage of one substep, after the link stage on `tables` (`LinkTables`);
     returns what `material_loads` returns."""
     if model.poisson_enabled:
-        voxel_strains(model, state, tables.loads, voxel_strain)
-    return material_loads(model, state, tables.parameters, tables.loads, voxel_strain)
+        voxel_strains(model, state, tables.loads, voxel_strain, 0, model.voxel_mass.shape[0])
+    links = model.link_voxel_neg.shape[0]
+    return material_loads(model, state, tables.parameters, tables.loads, voxel_strain, 0, links)
+
+
+@parallel_kernel
+def material_stage_parallel(model, state, tables, voxel_strain):
+    """`material_stage` on all numba threads, a block of `PARALLEL_BLOCK` voxels, then links, at
+    a time: every voxel and link writes only its own rows, and the counts are integer sums, so
+    it gives the serial stage's bits."""
+    if model.poisson_enabled:
+        voxels = model.voxel_mass.shape[0]
+        for block in prange((voxels + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
+            start = block * PARALLEL_BLOCK
+            stop = min(start + PARALLEL_BLOCK, voxels)
+            voxel_strains(model, state, tables.loads, voxel_strain, start, stop)
+    links = model.link_voxel_neg.shape[0]
+    exploded_broken = 0
+    broke = 0
+    for block in prange((links + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
+        start = block * PARALLEL_BLOCK
+        stop = min(start + PARALLEL_BLOCK, links)
+        block_exploded, block_broke = material_loads(
+            model, state, tables.parameters, tables.loads, voxel_strain, start, stop
+        )
+        exploded_broken += block_exploded
+        broke += block_broke
+    return exploded_broken, broke

@@ -22,6 +22,8 @@ from sim.description import (
     RobotDescription,
 )
 from sim.errors import DescriptionError, RobotFileError
+from sim.kernels.links import LOAD_STRAIN, link_forces, link_tables
+from sim.kernels.materials import material_stage, material_stage_parallel
 from sim.model import build_model, recommended_time_step
 from sim.state import broken_link_count, initial_state
 from sim.threads import thread_policy, uses_parallel_kernel
@@ -579,3 +581,48 @@ def test_a_link_holds_5_percent_below_its_failure_limit_and_breaks_5_percent_abo
         assert broken_link_count(state) == 0
         strain = np.diff(state.voxel_position[:, 0]) / A - 1.0  # every link's, at rest
         np.testing.assert_allclose(strain, pull / (E * A * A), rtol=1e-6)
+
+
+def test_the_parallel_material_stage_gives_the_serial_stages_bits():
+    """Poisson's ratio, a bilinear curve with yield and failure, some links already broken,
+    mid-run strains: the material stage on all threads (a block of voxels, then of links, at a
+    time) writes the same loads, voxel strains, plastic state and broken links, and counts the
+    same, as the serial stage."""
+    shape = (20, 6, 5)  # 600 voxels: several blocks of voxels and of links
+    pull = STRESS * shape[1] * shape[2] * A * A
+    material = damped(0.35, yield_stress_pa=0.5 * STRESS, plastic_modulus_pa=2e5)
+    description = RobotDescription(
+        "bar",
+        A,
+        (material,),
+        np.ones(shape, dtype=np.int64),
+        boundary_conditions=(
+            BoundaryCondition(face(shape, 0, 0), 0, (-pull, 0.0, 0.0)),
+            BoundaryCondition(face(shape, 0, shape[0] - 1), 0, (pull, 0.0, 0.0)),
+        ),
+        environment=NO_GRAVITY,
+    )
+    model = build_model(description)
+    state = initial_state(model)
+    advance(model, state, rest(), 0.02)
+    state.link_broken[::97] = True
+    # Links that break in this substep: limits just below their current strain.
+    tables = link_tables(model)
+    link_forces(model, state, tables)
+    strain = tables.loads[LOAD_STRAIN, : model.link_count]
+    limit = np.full(model.link_count, np.inf)
+    limit[1::89] = 0.5 * strain[1::89] - 1e-9
+    model = model._replace(link_failure_strain=limit)
+    runs = []
+    for stage in (material_stage, material_stage_parallel):
+        copy, loads = state.copy(), tables.loads.copy()
+        voxel_strain = np.zeros((model.voxel_count, 3))
+        counts = stage(model, copy, tables._replace(loads=loads), voxel_strain)
+        runs.append((counts, loads, voxel_strain, copy))
+    (counts, loads, voxel_strain, after), (p_counts, p_loads, p_strain, p_after) = runs
+    assert counts == p_counts and counts[1] >= 1  # some links broke in the stage
+    np.testing.assert_array_equal(p_loads, loads)
+    np.testing.assert_array_equal(p_strain, voxel_strain)
+    for field, expected in zip(p_after, after, strict=True):
+        np.testing.assert_array_equal(field, expected)
+    assert after.link_max_strain.max() > 0.5 * STRESS / E  # it yields
