@@ -27,18 +27,13 @@ CALLS = 300
 
 
 @njit(nogil=True)
-def repeat_serial(model, state, tables, voxel_strain, calls):
+def repeat(model, state, tables, voxel_strain, calls, threaded):
     total = 0
     for _ in range(calls):
-        total += material_stage(model, state, tables, voxel_strain)[0]
-    return total
-
-
-@njit(nogil=True)
-def repeat_parallel(model, state, tables, voxel_strain, calls):
-    total = 0
-    for _ in range(calls):
-        total += material_stage_parallel(model, state, tables, voxel_strain)[0]
+        if threaded:
+            total += material_stage_parallel(model, state, tables, voxel_strain)[0]
+        else:
+            total += material_stage(model, state, tables, voxel_strain)[0]
     return total
 
 
@@ -55,14 +50,14 @@ def main() -> None:
     tables = link_tables(model)
     link_forces(model, state, tables)
     voxel_strain = np.zeros((model.voxel_count, 3))
-    variants = {"1 thread": repeat_serial, f"{numba.get_num_threads()} threads": repeat_parallel}
+    variants = {"1 thread": False, f"{numba.get_num_threads()} threads": True}
     best = dict.fromkeys(variants, float("inf"))
-    for run in variants.values():
-        run(model, state, tables, voxel_strain, 2)  # compile (or load)
+    for threaded in variants.values():
+        repeat(model, state, tables, voxel_strain, 2, threaded)  # compile (or load)
     for _ in range(args.repeats):
-        for name, run in variants.items():
+        for name, threaded in variants.items():
             started = time.perf_counter()
-            run(model, state, tables, voxel_strain, CALLS)
+            repeat(model, state, tables, voxel_strain, CALLS, threaded)
             best[name] = min(best[name], (time.perf_counter() - started) / CALLS)
     print(f"{model.voxel_count} voxels, {model.link_count} links, Poisson's ratio 0.35:")
     for name, seconds in best.items():
