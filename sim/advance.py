@@ -399,14 +399,12 @@ def _advance(
                 tuple(samples),
                 momentum,
             )
-            if model.self_collision_enabled:  # the next chunk starts with the capacity it grew to
-                buffers = buffers._replace(collision=keep_pair_capacity(buffers.collision))
-            if status == LINK_BROKEN:  # a chunk boundary after the break: the new structure
-                done = int(buffers.collision.break_substep[0])
-                buffers = buffers._replace(collision=_rescratch(model, state, buffers.collision))
-                status = OK
-            else:
-                done += count
+            done += count
+            if model.self_collision_enabled:
+                collision, resume = collision_after_chunk(model, state, buffers.collision, status)
+                buffers = buffers._replace(collision=collision)
+                if status == LINK_BROKEN:  # a chunk boundary after the break
+                    done, status = resume, OK
             if done == boundaries[taken]:
                 if snapshots is not None:
                     _snapshot(state, snapshots, taken)
@@ -420,10 +418,19 @@ def _advance(
     return samples, snapshots
 
 
-def _rescratch(model: VoxelModel, state: VoxelState, lent: CollisionScratch) -> CollisionScratch:
-    """Give back the collision scratch `lent` and borrow the one of the state's broken set."""
-    release_collision_scratch(model, lent)
-    return collision_scratch(model, state.link_broken)
+def collision_after_chunk(
+    model: VoxelModel, state: VoxelState, lent: CollisionScratch, status: int
+) -> tuple[CollisionScratch, int]:
+    """The collision scratch a self-colliding model's next chunk goes on with, and, after a
+    break (`status` `LINK_BROKEN`), the substep it goes on from (else -1): the scratch keeps the
+    pair capacity it grew to; after a break it is given back for the one of the state's new
+    broken set (`sim.batch` goes on the same way, body by body)."""
+    kept = keep_pair_capacity(lent)
+    if status != LINK_BROKEN:
+        return kept, -1
+    resume = int(kept.break_substep[0])
+    release_collision_scratch(model, kept)
+    return collision_scratch(model, state.link_broken), resume
 
 
 def _snapshot_buffers(model: VoxelModel, frames: int) -> PoseSnapshots:

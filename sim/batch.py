@@ -48,10 +48,10 @@ from sim.advance import (
     OK,
     Samples,
     _Buffers,
-    _rescratch,
     _substeps_colliding,
     _substeps_serial,
     check_state,
+    collision_after_chunk,
     interval_buffers,
     kernel_control,
     substep_count,
@@ -59,7 +59,7 @@ from sim.advance import (
 from sim.control import Control, hold
 from sim.errors import SimInputError, SimulationDiverged, SimulationStopped
 from sim.kernels import kernel, parallel_kernel
-from sim.kernels.collision import keep_pair_capacity, release_collision_scratch
+from sim.kernels.collision import release_collision_scratch
 from sim.kernels.links import LinkTables, link_tables
 from sim.kernels.sensors import total_momentum
 from sim.model import VoxelModel
@@ -341,11 +341,9 @@ def _went_on(
     (`LINK_BROKEN`) the body goes on from the substep after it (`firsts`, `status` updated)
     with the scratch of its new structure."""
     _, state, control, buffers, samples = item
-    collision = keep_pair_capacity(buffers.collision)
+    collision, resume = collision_after_chunk(model, state, buffers.collision, int(status[body]))
     if status[body] == LINK_BROKEN:
-        firsts[body] = int(collision.break_substep[0])
-        collision = _rescratch(model, state, collision)
-        status[body] = OK
+        firsts[body], status[body] = resume, OK
     return model, state, control, buffers._replace(collision=collision), samples
 
 
